@@ -1,0 +1,78 @@
+"""Command line: ``robustpiezo [--version] COMMAND ...``.
+
+Each subcommand lives in the module that owns its job; that module provides
+``add_arguments(parser)`` and ``run(args) -> int``. Bad input exits with status 2 and a
+one-line message, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from . import __version__
+
+# name -> (module, help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("robustpiezo.cli", "a short tour of the interval kernel"),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``robustpiezo demo`` (none)."""
+
+
+def run(args: argparse.Namespace) -> int:
+    """``robustpiezo demo``: the dependency problem and exact decimal input, printed."""
+    import numpy as np
+
+    from .intervals import Interval, interval
+
+    x = Interval(-1.0, 2.0)
+    print("robustpiezo", __version__, "interval kernel")
+    print(f"  x            = {x}")
+    print(f"  x*x          = {x * x}   (naive: x appears twice)")
+    print(f"  x**2         = {x**2}   (sqr: tight)")
+    print(f"  1/x          = {1 / x}   (hull, IEEE 1788)")
+    print(f"  '320e-12'    = {interval('320e-12')}   (320e-12 is not a binary float)")
+    print(f"  sqrt([2, 3]) = {np.sqrt(Interval(2.0, 3.0))}")
+    batch = Interval(np.linspace(1, 2, 5), np.linspace(1, 2, 5) + 0.25)
+    print(f"  exp of a batch of 5 intervals: lo = {np.exp(batch).lo}")
+    return 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="robustpiezo",
+        description="Interval and robust analysis of piezoelectric actuators with a collocated sensor.",
+    )
+    parser.add_argument("--version", action="version", version=f"robustpiezo {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        importlib.import_module(module).add_arguments(p)
+        p.set_defaults(_module=module)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``robustpiezo`` script; returns the exit status."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    from .errors import RobustPiezoError
+
+    try:
+        return int(importlib.import_module(args._module).run(args) or 0)
+    except (RobustPiezoError, ValueError, KeyError, TypeError, OSError) as exc:
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"robustpiezo {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,971 @@
+"""The interval kernel: arrays of closed real intervals with guaranteed rounding.
+
+An :class:`Interval` holds two float64 numpy arrays of one shape, ``lo`` and ``hi``.
+Every operation returns an interval array that *encloses* the exact real result for
+every choice of reals inside the operands (the inclusion property of IEEE 1788-2015).
+Operations are vectorised: one call processes a whole batch of boxes.
+
+Rounding, all in the functions ``_down``/``_up``/``_widen_*`` below
+--------------------------------------------------------------------
+numpy's ``+ - * /`` and ``sqrt`` are IEEE 754 operations correctly rounded to nearest,
+so the exact result lies within one ulp of the computed one: stepping one float outward
+with ``np.nextafter`` yields a guaranteed bound ("ulp mode" in IntervalArithmetic.jl's
+terms). ``exp`` and ``log`` in numpy are *not* correctly rounded (on x86-64 with AVX-512
+numpy uses Intel's SVML, documented at most 4 ulp); we widen them by
+``_TRANSCENDENTAL_ULPS`` ulps, and ``tests/test_intervals_rounding.py`` measures the
+error on this machine against mpmath so a worse libm is caught. Squares are rounded
+tightly (exact when the square is a float) with Dekker's error-free product.
+
+Semantics
+---------
+* Empty intervals are stored as ``lo = hi = NaN`` and are created only by set
+  operations (:meth:`Interval.intersection`, :meth:`Interval.empty`) or functions
+  outside their domain (``sqrt([-2,-1])``); user-supplied NaN bounds are refused.
+* Division by an interval containing 0 returns the hull of the result (IEEE 1788);
+  :func:`extended_div` returns the two pieces.
+* ``0 * [-inf, inf] == [0, 0]``; no NaN ever escapes an arithmetic operation.
+* Python ``float``/numpy float operands are exact binary numbers. Decimal strings,
+  ``Fraction``, ``Decimal`` and ``int`` are enclosed exactly (:func:`interval`).
+"""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Callable, Iterable, Sequence
+from decimal import Decimal
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+from numpy.lib.mixins import NDArrayOperatorsMixin
+
+from . import numeric
+
+__all__ = [
+    "Interval",
+    "interval",
+    "hull",
+    "extended_div",
+    "from_pyinterval",
+    "to_pyinterval",
+]
+
+_INF = np.inf
+_MAX = np.finfo(np.float64).max
+_TINY = np.finfo(np.float64).smallest_subnormal
+_EPS = np.finfo(np.float64).eps  # 2**-52
+
+# ---------------------------------------------------------------------------------
+# rounding: the only place where outward rounding happens
+# ---------------------------------------------------------------------------------
+
+
+def _down(x: np.ndarray) -> np.ndarray:
+    """A float <= the exact value whose round-to-nearest is ``x``.
+
+    For a correctly rounded operation the exact value lies strictly within one ulp of
+    ``x``, so the next float towards -inf is a lower bound. If ``x`` overflowed to +inf,
+    the exact value is finite and above the largest float, which nextafter returns.
+    """
+    return np.nextafter(x, -_INF)
+
+
+def _up(x: np.ndarray) -> np.ndarray:
+    """A float >= the exact value whose round-to-nearest is ``x`` (see :func:`_down`)."""
+    return np.nextafter(x, _INF)
+
+
+# numpy's exp/log error bound in ulps of the result. SVML (AVX-512) documents <= 4 ulp,
+# glibc's libm <= 1 ulp; we take 8 for margin: the cost is ~2e-15 relative width.
+_TRANSCENDENTAL_ULPS = 8
+_REL = _TRANSCENDENTAL_ULPS * _EPS
+
+
+def _widen_down(r: np.ndarray) -> np.ndarray:
+    """Lower bound for a value computed to within ``_TRANSCENDENTAL_ULPS`` ulps.
+
+    One ulp of ``r`` is at most ``eps*|r|`` for normal ``r`` and ``_TINY`` for
+    subnormal ``r``; subtracting ``k*(eps*|r| + tiny)`` and stepping one more float down
+    covers the k-ulp error plus the rounding of this correction itself.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = _down(r - (np.abs(r) * _REL + _TRANSCENDENTAL_ULPS * _TINY))
+    # an overflowed +inf lower bound means the exact value exceeds _MAX
+    return np.where(np.isposinf(r), _MAX, np.where(np.isneginf(r), -_INF, out))
+
+
+def _widen_up(r: np.ndarray) -> np.ndarray:
+    """Upper bound for a value computed to within ``_TRANSCENDENTAL_ULPS`` ulps."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = _up(r + (np.abs(r) * _REL + _TRANSCENDENTAL_ULPS * _TINY))
+    return np.where(np.isneginf(r), -_MAX, np.where(np.isposinf(r), _INF, out))
+
+
+_SPLITTER = 134217729.0  # 2**27 + 1, Veltkamp's splitting constant for binary64
+_SAFE_LO = 2.0**-960  # above it no partial product of Dekker's method underflows
+_SAFE_HI = 2.0**995  # below it the splitting of an operand cannot overflow
+
+
+def _square_bounds(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tight directed bounds of ``a*a`` (``a >= 0``).
+
+    Dekker's product gives the exact error ``e = a*a - fl(a*a)`` when no intermediate
+    under- or overflows; then the rounded value is itself a bound on the side of the
+    error, and the square is exact (``[4, 4]`` for ``2**2``) when ``e == 0``. Outside
+    the safe range we fall back to one ulp outward.
+    """
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+        p = a * a
+        c = _SPLITTER * a
+        ah = c - (c - a)
+        al = a - ah
+        err = ((ah * ah - p) + 2.0 * ah * al) + al * al
+    safe = (a >= _SAFE_LO) & (a <= _SAFE_HI)
+    lo = np.where(safe & (err >= 0), p, _down(p))
+    hi = np.where(safe & (err <= 0), p, _up(p))
+    zero = a == 0
+    return np.where(zero, 0.0, lo), np.where(zero, 0.0, hi)
+
+
+def _pow_nonneg_bounds(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Directed bounds of ``a**n`` for ``a >= 0`` and integer ``n >= 1``.
+
+    Square-and-multiply with each product rounded outward: for non-negative factors
+    multiplication is monotone, so chaining lower (upper) bounds gives a lower (upper)
+    bound.
+    """
+    if n == 1:
+        return a.copy(), a.copy()
+    if n == 2:
+        return _square_bounds(a)
+    half_lo, half_hi = _pow_nonneg_bounds(a, n // 2)
+    with np.errstate(over="ignore", under="ignore"):
+        lo, hi = _square_bounds(half_lo)[0], _square_bounds(half_hi)[1]
+        if n % 2:
+            lo, hi = _down(lo * a), _up(hi * a)
+    zero = a == 0
+    return np.maximum(np.where(zero, 0.0, lo), 0.0), np.where(zero, 0.0, hi)
+
+
+# ---------------------------------------------------------------------------------
+# exact conversion of user input
+# ---------------------------------------------------------------------------------
+
+_EXACT_TYPES = (str, Fraction, Decimal, numbers.Integral)
+
+
+def _bounds_of(value: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) float arrays enclosing ``value`` (scalar or nested sequence)."""
+    if isinstance(value, Interval):
+        return value.lo, value.hi
+    if isinstance(value, _EXACT_TYPES) and not isinstance(value, (bool, np.bool_)):
+        lo, hi = numeric.exact_bounds(value if not isinstance(value, numbers.Integral) else int(value))
+        return np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    if isinstance(value, (list, tuple)) and any(
+        isinstance(v, _EXACT_TYPES) for v in np.asarray(value, dtype=object).ravel()
+    ):
+        obj = np.asarray(value, dtype=object)
+        pairs = [numeric.exact_bounds(v if not isinstance(v, float) else float(v)) for v in obj.ravel()]
+        lo = np.array([p[0] for p in pairs], dtype=np.float64).reshape(obj.shape)
+        hi = np.array([p[1] for p in pairs], dtype=np.float64).reshape(obj.shape)
+        return lo, hi
+    try:
+        arr = np.asarray(value)
+    except Exception as exc:  # pragma: no cover - numpy raises many types here
+        raise TypeError(f"{name}: cannot read {value!r} as a number: {exc}") from None
+    if arr.dtype.kind not in "fiub":
+        raise TypeError(f"{name}: unsupported type {type(value).__name__} (value {value!r})")
+    if arr.dtype.kind == "b":
+        raise TypeError(f"{name}: booleans are not numbers (value {value!r})")
+    if arr.dtype.kind in "iu" and arr.size and np.abs(arr.astype(object)).max() > 2**53:
+        return _bounds_of(arr.astype(object).tolist(), name)  # not exact as floats
+    f = arr.astype(np.float64)
+    return f, f
+
+
+class Interval(NDArrayOperatorsMixin):
+    """An array of closed real intervals ``[lo, hi]`` (IEEE 1788 bare intervals).
+
+    ``Interval(lo, hi)`` builds an interval array from bounds (scalars, sequences or
+    arrays, broadcast together); ``Interval(x)`` is the degenerate ``[x, x]``. Bounds
+    given as decimal strings, ``Fraction``, ``Decimal`` or ``int`` are enclosed exactly:
+    ``Interval("0.1")`` contains 1/10. Refused: ``lo > hi``, NaN bounds, ``lo = +inf``
+    or ``hi = -inf``, shapes that do not broadcast, non-numeric types.
+    """
+
+    __slots__ = ("lo", "hi")
+    __array_priority__ = 20
+
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def __init__(self, lo: Any, hi: Any = None) -> None:
+        lo_lo, lo_hi = _bounds_of(lo, "lo")
+        hi_lo, hi_hi = (lo_lo, lo_hi) if hi is None else _bounds_of(hi, "hi")
+        a, b = lo_lo, hi_hi
+        try:
+            a, b = np.broadcast_arrays(a, b)
+        except ValueError:
+            raise ValueError(f"bounds of shapes {np.shape(a)} and {np.shape(b)} do not broadcast") from None
+        if np.isnan(a).any() or np.isnan(b).any():
+            raise ValueError(f"NaN bound in interval (lo={lo!r}, hi={hi!r}); use Interval.empty() for the empty set")
+        bad = a > b
+        if bad.any():
+            i = np.argwhere(bad)[0] if bad.ndim else ()
+            raise ValueError(f"interval with lo > hi: lo={a[tuple(i)]!r} > hi={b[tuple(i)]!r}")
+        if np.isposinf(a).any() or np.isneginf(b).any():
+            raise ValueError("an interval bound lo = +inf or hi = -inf encloses no real number")
+        self.lo = np.array(a, dtype=np.float64)
+        self.hi = np.array(b, dtype=np.float64)
+
+    # -- construction without checks (internal) --------------------------------------
+    @classmethod
+    def _make(cls, lo: np.ndarray, hi: np.ndarray) -> Interval:
+        self = object.__new__(cls)
+        self.lo = np.asarray(lo, dtype=np.float64)
+        self.hi = np.asarray(hi, dtype=np.float64)
+        return self
+
+    @classmethod
+    def empty(cls, shape: int | tuple[int, ...] = ()) -> Interval:
+        """An array of empty intervals."""
+        nan = np.full(shape, np.nan)
+        return cls._make(nan, nan.copy())
+
+    @classmethod
+    def entire(cls, shape: int | tuple[int, ...] = ()) -> Interval:
+        """An array of ``[-inf, inf]``."""
+        return cls._make(np.full(shape, -_INF), np.full(shape, _INF))
+
+    @classmethod
+    def from_midrad(cls, mid: Any, rad: Any) -> Interval:
+        """``[mid - rad, mid + rad]``, rounded outward (``rad >= 0``)."""
+        m_lo, m_hi = _bounds_of(mid, "mid")
+        r_lo, r_hi = _bounds_of(rad, "rad")
+        if (r_lo < 0).any():
+            raise ValueError(f"negative radius {rad!r}")
+        return cls._make(_down(m_lo - r_hi), _up(m_hi + r_hi))
+
+    # -- array protocol ---------------------------------------------------------------
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.lo.shape
+
+    @property
+    def ndim(self) -> int:
+        return self.lo.ndim
+
+    @property
+    def size(self) -> int:
+        return self.lo.size
+
+    def __len__(self) -> int:
+        return len(self.lo)
+
+    def __iter__(self):
+        for i in range(len(self)):
+            yield self[i]
+
+    def __getitem__(self, key: Any) -> Interval:
+        return Interval._make(self.lo[key], self.hi[key])
+
+    def __setitem__(self, key: Any, value: Any) -> None:
+        v = _as_interval(value)
+        self.lo[key] = v.lo
+        self.hi[key] = v.hi
+
+    def reshape(self, *shape: Any) -> Interval:
+        return Interval._make(self.lo.reshape(*shape), self.hi.reshape(*shape))
+
+    @property
+    def T(self) -> Interval:  # noqa: N802 - numpy's name
+        return Interval._make(self.lo.T, self.hi.T)
+
+    def copy(self) -> Interval:
+        return Interval._make(self.lo.copy(), self.hi.copy())
+
+    def __repr__(self) -> str:
+        if self.ndim == 0:
+            return f"Interval({self._str_scalar()})"
+        return f"Interval(shape={self.shape}, lo={self.lo!r}, hi={self.hi!r})"
+
+    def _str_scalar(self) -> str:
+        if np.isnan(self.lo):
+            return "empty"
+        return f"[{float(self.lo)!r}, {float(self.hi)!r}]"
+
+    def __bool__(self) -> bool:
+        raise TypeError("the truth value of an interval is undefined; use a predicate such as .contains()")
+
+    def __float__(self) -> float:
+        if self.size == 1 and self.lo == self.hi:
+            return float(self.lo)
+        raise TypeError(f"only a degenerate scalar interval converts to float, not {self!r}")
+
+    __hash__ = None  # type: ignore[assignment]
+
+    # -- numpy dispatch ---------------------------------------------------------------
+    def __array_ufunc__(self, ufunc: np.ufunc, method: str, *inputs: Any, **kwargs: Any) -> Any:
+        if method != "__call__" or kwargs.get("out") is not None:
+            return NotImplemented
+        impl = _UFUNCS.get(ufunc)
+        if impl is None:
+            if ufunc in _REFUSED_UFUNCS:
+                raise TypeError(_REFUSED_UFUNCS[ufunc])
+            raise TypeError(f"np.{ufunc.__name__} is not supported on intervals (it would not be enclosed)")
+        args = []
+        for x in inputs:
+            if isinstance(x, Interval):
+                args.append(x)
+            elif isinstance(x, (np.ndarray, numbers.Number)) and not isinstance(x, (bool, np.bool_)):
+                args.append(x)
+            else:
+                return NotImplemented
+        return impl(*args)
+
+    def __array_function__(self, func: Callable, types: Iterable[type], args: Any, kwargs: Any) -> Any:
+        impl = _FUNCTIONS.get(func)
+        if impl is None:
+            raise TypeError(f"np.{func.__name__} is not supported on intervals")
+        return impl(*args, **kwargs)
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        raise TypeError("an Interval cannot be converted to a plain numpy array; use .lo, .hi or .mid()")
+
+    # -- power ---------------------------------------------------------------------
+    def __pow__(self, n: Any) -> Interval:
+        return pown(self, n)
+
+    # -- numeric functions (IEEE 1788 Sec. 9.4) -------------------------------------
+    @property
+    def inf(self) -> np.ndarray:
+        """Lower bounds (+inf for an empty interval, as IEEE 1788's ``inf``)."""
+        return np.where(np.isnan(self.lo), _INF, self.lo)
+
+    @property
+    def sup(self) -> np.ndarray:
+        """Upper bounds (-inf for an empty interval, as IEEE 1788's ``sup``)."""
+        return np.where(np.isnan(self.hi), -_INF, self.hi)
+
+    def _refuse_empty(self, what: str) -> None:
+        if np.isnan(self.lo).any():
+            raise ValueError(f"{what} of an empty interval is undefined")
+
+    def mid(self) -> np.ndarray:
+        """A point inside each interval, the midpoint up to rounding (IEEE 1788 ``mid``).
+
+        Unbounded intervals give 0 (entire) or -+MAX (half-bounded).
+        """
+        self._refuse_empty("mid")
+        lo, hi = self.lo, self.hi
+        with np.errstate(over="ignore", invalid="ignore"):
+            m = (lo + hi) * 0.5
+            m = np.where(np.isfinite(m), m, lo * 0.5 + hi * 0.5)
+        m = np.where(np.isneginf(lo) & np.isposinf(hi), 0.0, m)
+        m = np.where(np.isneginf(lo) & np.isfinite(hi), -_MAX, m)
+        m = np.where(np.isfinite(lo) & np.isposinf(hi), _MAX, m)
+        return np.clip(m, lo, hi)
+
+    def wid(self) -> np.ndarray:
+        """Width ``hi - lo`` rounded up (IEEE 1788 ``wid``)."""
+        self._refuse_empty("wid")
+        with np.errstate(over="ignore"):
+            d = self.hi - self.lo
+        return np.where(d == 0, 0.0, _up(d))
+
+    def rad(self) -> np.ndarray:
+        """Radius: the smallest float ``r`` with ``[mid - r, mid + r]`` covering it."""
+        m = self.mid()
+        with np.errstate(over="ignore", invalid="ignore"):
+            r = np.maximum(m - self.lo, self.hi - m)
+        return np.where(r == 0, 0.0, _up(r))
+
+    def mag(self) -> np.ndarray:
+        """Magnitude ``max |x|`` (exact)."""
+        self._refuse_empty("mag")
+        return np.maximum(np.abs(self.lo), np.abs(self.hi))
+
+    def mig(self) -> np.ndarray:
+        """Mignitude ``min |x|`` (exact)."""
+        self._refuse_empty("mig")
+        return np.where((self.lo <= 0) & (self.hi >= 0), 0.0, np.minimum(np.abs(self.lo), np.abs(self.hi)))
+
+    # -- predicates (IEEE 1788 Sec. 9.3) -------------------------------------------
+    def is_empty(self) -> np.ndarray:
+        return np.isnan(self.lo)
+
+    def is_entire(self) -> np.ndarray:
+        return np.isneginf(self.lo) & np.isposinf(self.hi)
+
+    def is_degenerate(self) -> np.ndarray:
+        return self.lo == self.hi
+
+    def contains(self, x: Any) -> np.ndarray:
+        """Whether the real ``x`` (float, array, or exact decimal) is in each interval.
+
+        An exact decimal ``x`` is contained when its whole enclosure is.
+        """
+        lo, hi = _bounds_of(x, "x")
+        return (self.lo <= lo) & (hi <= self.hi)
+
+    def subset(self, other: Any) -> np.ndarray:
+        """Whether each interval is a subset of ``other`` (empty is a subset of all)."""
+        o = _as_interval(other)
+        return self.is_empty() | ((o.lo <= self.lo) & (self.hi <= o.hi))
+
+    def interior(self, other: Any) -> np.ndarray:
+        """Whether each interval lies in the interior of ``other`` (IEEE 1788 ``interior``)."""
+        o = _as_interval(other)
+        left = (o.lo < self.lo) | (np.isneginf(o.lo) & np.isneginf(self.lo))
+        right = (self.hi < o.hi) | (np.isposinf(o.hi) & np.isposinf(self.hi))
+        return self.is_empty() | (left & right)
+
+    def disjoint(self, other: Any) -> np.ndarray:
+        o = _as_interval(other)
+        return self.is_empty() | o.is_empty() | (self.hi < o.lo) | (o.hi < self.lo)
+
+    def set_equal(self, other: Any) -> np.ndarray:
+        o = _as_interval(other)
+        both_empty = self.is_empty() & o.is_empty()
+        return both_empty | ((self.lo == o.lo) & (self.hi == o.hi))
+
+    def straddles_zero(self) -> np.ndarray:
+        """Whether 0 is in each interval."""
+        return (self.lo <= 0) & (self.hi >= 0)
+
+    # -- set operations ---------------------------------------------------------------
+    def intersection(self, other: Any) -> Interval:
+        o = _as_interval(other)
+        lo = np.maximum(self.lo, o.lo)
+        hi = np.minimum(self.hi, o.hi)
+        empty = (lo > hi) | np.isnan(lo) | np.isnan(hi)
+        return Interval._make(np.where(empty, np.nan, lo), np.where(empty, np.nan, hi))
+
+    def hull(self, other: Any) -> Interval:
+        o = _as_interval(other)
+        lo = np.fmin(self.lo, o.lo)  # fmin ignores the NaN of an empty operand
+        hi = np.fmax(self.hi, o.hi)
+        return Interval._make(lo, hi)
+
+    # -- bisection ----------------------------------------------------------------
+    def bisect(self, index: Any = None, fraction: float = 0.5) -> tuple[Interval, Interval]:
+        """Split into two halves sharing the cut point.
+
+        For a scalar-per-element array (``index=None``) every element is split. For a
+        batch of boxes of shape ``(..., d)``, ``index`` (an int or an int array of shape
+        ``(...)``) names which component of each box is split; the other components are
+        copied. ``fraction`` in (0, 1) places the cut (IntervalRootFinding uses
+        127/256 to avoid cutting at a symmetric zero). Both halves together cover the
+        input exactly: the cut point belongs to both.
+        """
+        if not 0.0 < fraction < 1.0:
+            raise ValueError(f"fraction must be in (0, 1), got {fraction!r}")
+        if index is None:
+            cut = self._cut(self.lo, self.hi, fraction)
+            return Interval._make(self.lo.copy(), cut), Interval._make(cut, self.hi.copy())
+        idx = np.broadcast_to(np.asarray(index), self.shape[:-1])
+        sel = np.expand_dims(idx, -1)
+        lo_j = np.take_along_axis(self.lo, sel, -1)
+        hi_j = np.take_along_axis(self.hi, sel, -1)
+        cut = self._cut(lo_j, hi_j, fraction)
+        left_hi = self.hi.copy()
+        np.put_along_axis(left_hi, sel, cut, -1)
+        right_lo = self.lo.copy()
+        np.put_along_axis(right_lo, sel, cut, -1)
+        return Interval._make(self.lo.copy(), left_hi), Interval._make(right_lo, self.hi.copy())
+
+    @staticmethod
+    def _cut(lo: np.ndarray, hi: np.ndarray, fraction: float) -> np.ndarray:
+        with np.errstate(over="ignore", invalid="ignore"):
+            c = lo + fraction * (hi - lo)
+            c = np.where(np.isfinite(c), c, (1 - fraction) * lo + fraction * hi)
+        c = np.where(np.isneginf(lo) & np.isposinf(hi), 0.0, c)
+        c = np.where(np.isneginf(lo) & np.isfinite(hi), np.minimum(-_MAX, hi), c)
+        c = np.where(np.isfinite(lo) & np.isposinf(hi), np.maximum(_MAX, lo), c)
+        return np.clip(c, lo, hi)
+
+
+def _as_interval(x: Any) -> Interval:
+    if isinstance(x, Interval):
+        return x
+    return Interval(x)
+
+
+# ---------------------------------------------------------------------------------
+# arithmetic
+# ---------------------------------------------------------------------------------
+
+
+def _operands(a: Any, b: Any) -> tuple[Interval, Interval]:
+    return _as_interval(a), _as_interval(b)
+
+
+def add(a: Any, b: Any) -> Interval:
+    """``a + b`` (IEEE 1788 ``add``)."""
+    a, b = _operands(a, b)
+    with np.errstate(over="ignore"):
+        return Interval._make(_down(a.lo + b.lo), _up(a.hi + b.hi))
+
+
+def sub(a: Any, b: Any) -> Interval:
+    """``a - b`` (IEEE 1788 ``sub``)."""
+    a, b = _operands(a, b)
+    with np.errstate(over="ignore"):
+        return Interval._make(_down(a.lo - b.hi), _up(a.hi - b.lo))
+
+
+def neg(a: Interval) -> Interval:
+    """``-a`` (exact)."""
+    return Interval._make(-a.hi, -a.lo)
+
+
+def pos(a: Interval) -> Interval:
+    return a.copy()
+
+
+def _min4(p: Sequence[np.ndarray]) -> np.ndarray:
+    return np.minimum(np.minimum(p[0], p[1]), np.minimum(p[2], p[3]))
+
+
+def _max4(p: Sequence[np.ndarray]) -> np.ndarray:
+    return np.maximum(np.maximum(p[0], p[1]), np.maximum(p[2], p[3]))
+
+
+def mul(a: Any, b: Any) -> Interval:
+    """``a * b`` (IEEE 1788 ``mul``): extremes of the four bound products, outward.
+
+    Each exact bound product lies within one ulp of its rounded value and ``nextafter``
+    is monotone, so stepping the smallest (largest) rounded product down (up) bounds the
+    smallest (largest) exact product. ``0 * inf`` products are 0 (the limit that IEEE
+    1788 prescribes, since a bound of ``inf`` is not attained).
+    """
+    a, b = _operands(a, b)
+    with np.errstate(invalid="ignore", over="ignore", under="ignore"):
+        p = (a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi)
+        lo, hi = _min4(p), _max4(p)
+        bad = np.isnan(lo) | np.isnan(hi)
+        if bad.any():
+            # NaN came from 0*inf (replace by 0) or from an empty operand (stays empty)
+            p = tuple(np.where(np.isnan(q), 0.0, q) for q in p)
+            lo, hi = _min4(p), _max4(p)
+            empty = np.isnan(a.lo) | np.isnan(b.lo)
+            lo = np.where(empty, np.nan, lo)
+            hi = np.where(empty, np.nan, hi)
+        lo, hi = np.broadcast_arrays(lo, hi)
+        return Interval._make(_down(lo), _up(hi))
+
+
+def _div_nonzero(a: Interval, b: Interval) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of ``a / b`` for ``b`` not containing 0 (quotients rounded outward).
+
+    ``inf/inf`` quotients are ignored: when both a bound of ``a`` and of ``b`` are
+    infinite, the quotients ``a_lo/b_hi`` or ``a_hi/b_lo`` already give the extremes
+    (0 and +-inf).
+    """
+    with np.errstate(invalid="ignore", over="ignore", under="ignore", divide="ignore"):
+        q = (a.lo / b.lo, a.lo / b.hi, a.hi / b.lo, a.hi / b.hi)
+        lo, hi = _min4(q), _max4(q)
+        bad = np.isnan(lo) | np.isnan(hi)
+        if bad.any():
+            lo = np.fmin(np.fmin(q[0], q[1]), np.fmin(q[2], q[3]))
+            hi = np.fmax(np.fmax(q[0], q[1]), np.fmax(q[2], q[3]))
+    return _down(lo), _up(hi)
+
+
+def div(a: Any, b: Any) -> Interval:
+    """``a / b`` (IEEE 1788 ``div``); the hull of the result when ``0 in b``.
+
+    ``b == [0, 0]`` gives the empty interval.
+    """
+    a, b = _operands(a, b)
+    shape = np.broadcast_shapes(a.shape, b.shape)
+    lo, hi = (np.broadcast_to(x, shape) for x in _div_nonzero(a, b))
+    b_lo, b_hi = np.broadcast_to(b.lo, shape), np.broadcast_to(b.hi, shape)
+    zero_in_b = (b_lo <= 0) & (b_hi >= 0)
+    if not zero_in_b.any():
+        return Interval._make(lo, hi)
+    lo, hi = lo.copy(), hi.copy()
+    a_lo, a_hi = np.broadcast_to(a.lo, shape), np.broadcast_to(a.hi, shape)
+    # Table of IEEE 1788 (and Hickey et al. 2001) for 0 in b, hull form
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        z = zero_in_b
+        b_zero = z & (b_lo == 0) & (b_hi == 0)
+        a_has0 = (a_lo <= 0) & (a_hi >= 0)
+        neg_a = a_hi < 0
+        pos_a = a_lo > 0
+        b_left = z & (b_hi == 0) & (b_lo < 0)  # [c, 0]
+        b_right = z & (b_lo == 0) & (b_hi > 0)  # [0, d]
+        b_both = z & (b_lo < 0) & (b_hi > 0)
+        new_lo = np.full(shape, -_INF)
+        new_hi = np.full(shape, _INF)
+        # a < 0
+        m = neg_a & b_left
+        new_lo = np.where(m, _down(a_hi / b_lo), new_lo)
+        m = neg_a & b_right
+        new_hi = np.where(m, _up(a_hi / b_hi), new_hi)
+        # a > 0
+        m = pos_a & b_left
+        new_hi = np.where(m, _up(a_lo / b_lo), new_hi)
+        m = pos_a & b_right
+        new_lo = np.where(m, _down(a_lo / b_hi), new_lo)
+        del b_both, a_has0  # those cases give [-inf, inf]: the default above
+        new_lo = np.where(b_zero | np.isnan(a_lo), np.nan, new_lo)
+        new_hi = np.where(b_zero | np.isnan(a_lo), np.nan, new_hi)
+    lo[z] = new_lo[z]
+    hi[z] = new_hi[z]
+    return Interval._make(lo, hi)
+
+
+def extended_div(a: Any, b: Any) -> tuple[Interval, Interval]:
+    """``a / b`` as two pieces whose union is the exact set (IEEE 1788 ``mulRevToPair``).
+
+    Where the result is one interval, the second piece is empty. Where ``0`` is
+    interior to ``b`` and ``0 not in a``, the pieces are ``[-inf, x]`` and ``[y, inf]``.
+    """
+    a, b = _operands(a, b)
+    first = div(a, b)
+    shape = first.shape
+    second = Interval.empty(shape)
+    a_lo, a_hi = np.broadcast_to(a.lo, shape), np.broadcast_to(a.hi, shape)
+    b_lo, b_hi = np.broadcast_to(b.lo, shape), np.broadcast_to(b.hi, shape)
+    split = (b_lo < 0) & (b_hi > 0) & ((a_hi < 0) | (a_lo > 0))
+    if split.any():
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+            # a < 0: (-inf, a_hi/b_hi] u [a_hi/b_lo, inf);  a > 0: (-inf, a_lo/b_lo] u [a_lo/b_hi, inf)
+            x = np.where(a_hi < 0, _up(a_hi / b_hi), _up(a_lo / b_lo))
+            y = np.where(a_hi < 0, _down(a_hi / b_lo), _down(a_lo / b_hi))
+        flo, fhi = first.lo.copy(), first.hi.copy()
+        flo[split], fhi[split] = -_INF, x[split]
+        slo, shi = second.lo.copy(), second.hi.copy()
+        slo[split], shi[split] = y[split], _INF
+        first, second = Interval._make(flo, fhi), Interval._make(slo, shi)
+    return first, second
+
+
+def recip(a: Any) -> Interval:
+    """``1 / a`` (IEEE 1788 ``recip``)."""
+    return div(1.0, a)
+
+
+def sqr(a: Any) -> Interval:
+    """``a**2`` with the dependency handled (``sqr([-1, 2]) == [0, 4]``), tight."""
+    a = _as_interval(a)
+    mig, mag = _mig_mag(a)
+    lo = _square_bounds(mig)[0]
+    hi = _square_bounds(mag)[1]
+    return Interval._make(lo, hi)
+
+
+def _mig_mag(a: Interval) -> tuple[np.ndarray, np.ndarray]:
+    abs_lo, abs_hi = np.abs(a.lo), np.abs(a.hi)
+    mig = np.where((a.lo <= 0) & (a.hi >= 0), 0.0, np.minimum(abs_lo, abs_hi))
+    mig = np.where(np.isnan(a.lo), np.nan, mig)
+    return mig, np.maximum(abs_lo, abs_hi)
+
+
+def pown(a: Any, n: Any) -> Interval:
+    """``a**n`` for an integer ``n`` (IEEE 1788 ``pown``); ``a**0 == [1, 1]``."""
+    if isinstance(n, (bool, np.bool_)) or not isinstance(n, numbers.Integral):
+        if isinstance(n, float) and n.is_integer():
+            n = int(n)
+        else:
+            raise TypeError(
+                f"interval power needs an integer exponent, got {n!r}; use sqrt/exp/log for real exponents"
+            )
+    n = int(n)
+    a = _as_interval(a)
+    if n == 0:
+        one = np.ones(a.shape)
+        return Interval._make(np.where(np.isnan(a.lo), np.nan, one), np.where(np.isnan(a.lo), np.nan, one))
+    if n < 0:
+        return recip(pown(a, -n))
+    if n == 2:
+        return sqr(a)
+    if n % 2 == 0:
+        mig, mag = _mig_mag(a)
+        return Interval._make(_pow_nonneg_bounds(mig, n)[0], _pow_nonneg_bounds(mag, n)[1])
+    # odd n: increasing on the reals; x**n = sign(x) * |x|**n
+    lo_abs_lo, lo_abs_hi = _pow_nonneg_bounds(np.abs(a.lo), n)
+    hi_abs_lo, hi_abs_hi = _pow_nonneg_bounds(np.abs(a.hi), n)
+    lo = np.where(a.lo < 0, -lo_abs_hi, lo_abs_lo)
+    hi = np.where(a.hi < 0, -hi_abs_lo, hi_abs_hi)
+    return Interval._make(lo, hi)
+
+
+def sqrt(a: Any) -> Interval:
+    """Square root on the domain ``[0, inf]`` (IEEE 1788 ``sqrt``); empty for ``a < 0``.
+
+    numpy's sqrt is correctly rounded; which side of the exact root the rounded root
+    ``r`` lies on is decided by squaring it with :func:`_square_bounds`: if ``r**2 <= x``
+    for certain then ``r <= sqrt(x)`` is already a lower bound (tight, and exact for
+    perfect squares), otherwise one ulp down is.
+    """
+    a = _as_interval(a)
+    with np.errstate(invalid="ignore"):
+        r_lo = np.sqrt(np.maximum(a.lo, 0.0))
+        r_hi = np.sqrt(np.maximum(a.hi, 0.0))
+    sq_hi_of_lo = _square_bounds(r_lo)[1]
+    sq_lo_of_hi = _square_bounds(r_hi)[0]
+    lo = np.where(sq_hi_of_lo <= a.lo, r_lo, np.maximum(_down(r_lo), 0.0))
+    hi = np.where(sq_lo_of_hi >= a.hi, r_hi, _up(r_hi))
+    lo = np.where(a.lo <= 0, 0.0, lo)
+    empty = ~(a.hi >= 0)  # also true for NaN (empty input)
+    return Interval._make(np.where(empty, np.nan, lo), np.where(empty, np.nan, hi))
+
+
+def exp(a: Any) -> Interval:
+    """Exponential (IEEE 1788 ``exp``), widened for numpy's libm error (module doc)."""
+    a = _as_interval(a)
+    with np.errstate(over="ignore", under="ignore"):
+        lo = np.maximum(_widen_down(np.exp(a.lo)), 0.0)
+        hi = _widen_up(np.exp(a.hi))
+    lo = np.where(a.lo == 0, 1.0, lo)  # exp(0) = 1 exactly
+    hi = np.where(a.hi == 0, 1.0, hi)
+    return Interval._make(np.where(np.isnan(a.lo), np.nan, lo), hi)
+
+
+def log(a: Any) -> Interval:
+    """Natural logarithm on the domain ``(0, inf]`` (IEEE 1788 ``log``); empty for ``a <= 0``."""
+    a = _as_interval(a)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lo = np.where(a.lo <= 0, -_INF, np.where(a.lo == 1, 0.0, _widen_down(np.log(a.lo))))
+        hi = np.where(a.hi == 1, 0.0, _widen_up(np.log(a.hi)))  # log(1) = 0 exactly
+    empty = ~(a.hi > 0)
+    return Interval._make(np.where(empty, np.nan, lo), np.where(empty, np.nan, hi))
+
+
+def fabs(a: Any) -> Interval:
+    """``|a|`` (exact)."""
+    a = _as_interval(a)
+    mig, mag = _mig_mag(a)
+    return Interval._make(mig, np.where(np.isnan(a.lo), np.nan, mag))
+
+
+def minimum(a: Any, b: Any) -> Interval:
+    """Elementwise ``min`` (IEEE 1788 ``min``, exact)."""
+    a, b = _operands(a, b)
+    return Interval._make(np.minimum(a.lo, b.lo), np.minimum(a.hi, b.hi))
+
+
+def maximum(a: Any, b: Any) -> Interval:
+    """Elementwise ``max`` (IEEE 1788 ``max``, exact)."""
+    a, b = _operands(a, b)
+    return Interval._make(np.maximum(a.lo, b.lo), np.maximum(a.hi, b.hi))
+
+
+def _equal(a: Any, b: Any) -> np.ndarray:
+    a, b = _operands(a, b)
+    return a.set_equal(b)
+
+
+def _not_equal(a: Any, b: Any) -> np.ndarray:
+    return ~_equal(a, b)
+
+
+def _refuse_order(a: Any, b: Any) -> None:  # pragma: no cover - raises
+    raise TypeError(
+        "interval order comparisons are ambiguous; compare bounds (a.hi < b.lo) "
+        "or use the predicates subset/interior/disjoint"
+    )
+
+
+_UFUNCS: dict[np.ufunc, Callable[..., Any]] = {
+    np.add: add,
+    np.subtract: sub,
+    np.multiply: mul,
+    np.true_divide: div,
+    np.negative: neg,
+    np.positive: pos,
+    np.reciprocal: recip,
+    np.square: sqr,
+    np.sqrt: sqrt,
+    np.exp: exp,
+    np.log: log,
+    np.absolute: fabs,
+    np.minimum: minimum,
+    np.maximum: maximum,
+    np.power: pown,
+    np.equal: _equal,
+    np.not_equal: _not_equal,
+}
+_REFUSED_UFUNCS: dict[np.ufunc, str] = {
+    u: "interval order comparisons are ambiguous; compare bounds (a.hi < b.lo) or use subset/interior/disjoint"
+    for u in (np.less, np.less_equal, np.greater, np.greater_equal)
+}
+
+
+# ---------------------------------------------------------------------------------
+# numpy functions (__array_function__)
+# ---------------------------------------------------------------------------------
+
+
+def _seq(xs: Iterable[Any]) -> list[Interval]:
+    return [_as_interval(x) for x in xs]
+
+
+def _stack(arrays: Iterable[Any], axis: int = 0) -> Interval:
+    xs = _seq(arrays)
+    return Interval._make(np.stack([x.lo for x in xs], axis), np.stack([x.hi for x in xs], axis))
+
+
+def _concatenate(arrays: Iterable[Any], axis: int = 0) -> Interval:
+    xs = _seq(arrays)
+    return Interval._make(np.concatenate([x.lo for x in xs], axis), np.concatenate([x.hi for x in xs], axis))
+
+
+def _sum(a: Interval, axis: int | None = None, keepdims: bool = False) -> Interval:
+    """Sum along an axis by a pairwise tree of outward-rounded additions."""
+    a = _as_interval(a)
+    if axis is None:
+        a, axis = a.reshape(-1), 0
+    lo, hi = np.moveaxis(a.lo, axis, 0), np.moveaxis(a.hi, axis, 0)
+    if lo.shape[0] == 0:
+        lo, hi = np.zeros(lo.shape[1:]), np.zeros(hi.shape[1:])
+    else:
+        while lo.shape[0] > 1:
+            n = lo.shape[0]
+            half = n // 2
+            with np.errstate(over="ignore"):
+                s_lo = _down(lo[:half] + lo[half : 2 * half])
+                s_hi = _up(hi[:half] + hi[half : 2 * half])
+            if n % 2:
+                s_lo = np.concatenate([s_lo, lo[-1:]])
+                s_hi = np.concatenate([s_hi, hi[-1:]])
+            lo, hi = s_lo, s_hi
+        lo, hi = lo[0], hi[0]
+    out = Interval._make(lo, hi)
+    if keepdims:
+        out = Interval._make(np.expand_dims(out.lo, axis), np.expand_dims(out.hi, axis))
+    return out
+
+
+def _shape_fn(name: str) -> Callable[..., Interval]:
+    fn = getattr(np, name)
+
+    def apply(a: Any, *args: Any, **kwargs: Any) -> Interval:
+        a = _as_interval(a)
+        return Interval._make(fn(a.lo, *args, **kwargs), fn(a.hi, *args, **kwargs))
+
+    return apply
+
+
+_FUNCTIONS: dict[Callable, Callable[..., Any]] = {
+    np.stack: _stack,
+    np.concatenate: _concatenate,
+    np.sum: _sum,
+    np.minimum: minimum,
+    np.maximum: maximum,
+    np.shape: lambda a: a.shape,
+    np.ndim: lambda a: a.ndim,
+    np.size: lambda a: a.size,
+}
+for _name in ("reshape", "broadcast_to", "squeeze", "expand_dims", "transpose", "moveaxis", "atleast_1d", "copy"):
+    _FUNCTIONS[getattr(np, _name)] = _shape_fn(_name)
+
+
+def hull(*xs: Any) -> Interval:
+    """The interval hull of the arguments, elementwise (empty arguments are ignored)."""
+    if not xs:
+        raise ValueError("hull() of nothing")
+    out = _as_interval(xs[0])
+    for x in xs[1:]:
+        out = out.hull(x)
+    return out
+
+
+def interval(lo: Any, hi: Any = None) -> Interval:
+    """Build an :class:`Interval`; decimal strings are enclosed exactly.
+
+    ``interval("320e-12")`` is the tightest enclosure of 320e-12;
+    ``interval(1, 2)`` is ``[1, 2]``; ``interval("[1, 2]")`` parses the bracket form.
+    """
+    if hi is None and isinstance(lo, str) and lo.strip().startswith("["):
+        body = lo.strip()[1:-1].strip()
+        if body.lower() == "empty":
+            return Interval.empty()
+        if body.lower() == "entire":
+            return Interval.entire()
+        parts = [s.strip() for s in body.split(",")]
+        if len(parts) == 1:
+            parts = parts * 2
+        if len(parts) != 2:
+            raise ValueError(f"cannot read interval {lo!r}")
+        return Interval(*(_inf_aware(s) for s in parts))
+    return Interval(lo, hi)
+
+
+def _inf_aware(s: str) -> Any:
+    t = s.lower().replace("infinity", "inf")
+    if t in ("inf", "+inf"):
+        return _INF
+    if t == "-inf":
+        return -_INF
+    return s
+
+
+# ---------------------------------------------------------------------------------
+# pyinterval interop
+# ---------------------------------------------------------------------------------
+
+
+def from_pyinterval(x: Any) -> Interval:
+    """Convert a pyinterval ``interval`` to a scalar :class:`Interval`.
+
+    pyinterval intervals are unions of components; the result is their *hull* (sound,
+    but it forgets the gap of a multi-component union such as ``1/[-1, 2]``). An empty
+    pyinterval interval gives the empty interval.
+    """
+    comps = list(x)
+    if not comps:
+        return Interval.empty()
+    lo = min(c.inf for c in comps)
+    hi = max(c.sup for c in comps)
+    return Interval._make(np.float64(lo), np.float64(hi))
+
+
+def to_pyinterval(x: Interval) -> Any:
+    """Convert a scalar :class:`Interval` to a pyinterval ``interval`` (same bounds).
+
+    An array converts to a numpy object array of pyinterval intervals.
+    """
+    from interval import interval as pyi  # optional dependency, imported on use
+
+    def one(lo: float, hi: float) -> Any:
+        return pyi() if np.isnan(lo) else pyi[float(lo), float(hi)]
+
+    if x.ndim == 0:
+        return one(float(x.lo), float(x.hi))
+    out = np.empty(x.shape, dtype=object)
+    for i in np.ndindex(x.shape):
+        out[i] = one(float(x.lo[i]), float(x.hi[i]))
+    return out
+
+
+# ---------------------------------------------------------------------------------
+# registration with the math layer
+# ---------------------------------------------------------------------------------
+
+numeric.register_kind(
+    Interval,
+    numeric.Kind(
+        "Interval", 10, sqrt, exp, log, fabs, lambda lo, hi: Interval._make(np.float64(lo), np.float64(hi)), True
+    ),
+)
+
+
+def _register_pyinterval() -> None:
+    try:
+        from interval import imath
+        from interval import interval as pyi
+    except ImportError:  # optional: the kernel does not need it
+        return
+
+    numeric.register_kind(
+        pyi,
+        numeric.Kind(
+            "pyinterval", 5, imath.sqrt, imath.exp, imath.log, abs, lambda lo, hi: pyi[lo, hi], True
+        ),
+    )
+
+
+_register_pyinterval()

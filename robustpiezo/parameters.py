@@ -1,0 +1,87 @@
+"""The registry of model parameters: name, SI unit, nominal value, default tolerance.
+
+Nominal values are decimal strings so that interval kinds can enclose them exactly
+(``320e-12`` is not a binary float). Sources: the paper's Table 1 and Sec. 4.2
+(``../shared/seed``), and the suggested defaults of ``MODEL-NOTES.md``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One named model input.
+
+    ``nominal`` is an exact decimal string in SI units. ``tolerance`` is the default
+    uncertainty: ``("rel", "0.10")`` for +-10 %, ``("abs", "2e-6")`` for +-2e-6 in the
+    parameter's unit, or ``None`` when the parameter is known exactly by default.
+    ``sign`` is +1 or -1 when the physics requires a strict sign, 0 otherwise.
+    """
+
+    name: str
+    unit: str
+    nominal: str
+    description: str
+    sign: int = 0
+    tolerance: tuple[str, str] | None = None
+
+    @property
+    def nominal_float(self) -> float:
+        return float(Fraction(self.nominal))
+
+
+_P = Parameter
+PARAMETERS: dict[str, Parameter] = {
+    p.name: p
+    for p in [
+        # geometry (paper Sec. 4.2 and MODEL-NOTES defaults)
+        _P("L", "m", "20e-3", "free length of the cantilever", +1, ("abs", "50e-6")),
+        _P("w", "m", "2e-3", "width of the cantilever", +1, ("abs", "20e-6")),
+        _P("hah", "m", "200e-6", "thickness of the upper PZT layer", +1, ("abs", "2e-6")),
+        _P("hal", "m", "200e-6", "thickness of the lower PZT layer", +1, ("abs", "2e-6")),
+        _P("hs", "m", "50e-6", "thickness of the PVDF sensing layer", +1, ("abs", "2e-6")),
+        # materials (paper Table 1)
+        _P("d31a", "m/V", "-320e-12", "transverse piezoelectric constant of PZT", -1, ("rel", "0.10")),
+        _P("s11a", "m^2/N", "16e-12", "compliance of PZT", +1, ("rel", "0.05")),
+        _P("rho_a", "kg/m^3", "7800", "density of PZT", +1),
+        _P("d31s", "m/V", "20e-12", "transverse piezoelectric constant of PVDF", +1, ("rel", "0.10")),
+        _P("s11s", "m^2/N", "3.65e-10", "compliance of PVDF", +1, ("rel", "0.10")),
+        _P("rho_s", "kg/m^3", "1780", "density of PVDF", +1),
+        # circuit (paper Sec. 4.2, from its ref. 30)
+        _P("C", "F", "4.7e-12", "feedback capacitor of the charge amplifier", +1, ("rel", "0.05")),
+        _P("Cp", "F", "8.2e-9", "equivalent capacitance of the PVDF layer", +1, ("rel", "0.10")),
+        _P("Rp", "ohm", "437e9", "internal leakage resistance of the PVDF layer", +1, ("rel", "0.20")),
+        _P("ibias", "A", "-1.7e-12", "bias current of the op-amp", 0, ("rel", "0.30")),
+        _P("rail", "V", "15", "op-amp output rail (output must stay in [-rail, rail])", +1),
+        # inputs (drive, time, load, true displacement)
+        _P("u", "V", "100", "drive voltage on both outer electrodes"),
+        _P("t", "s", "1", "time since the integrator reset"),
+        _P("F", "N", "0", "external tip force"),
+        _P("y", "m", "0", "true tip displacement (observer analysis)"),
+    ]
+}
+
+#: Commercial PVDF film thicknesses, a natural discrete design choice (m).
+PVDF_THICKNESSES: tuple[str, ...] = ("9e-6", "28e-6", "52e-6", "110e-6")
+
+
+def nominal(**overrides: Any) -> dict[str, Any]:
+    """Nominal parameter set as floats (SI units), with optional overrides by name."""
+    unknown = set(overrides) - set(PARAMETERS)
+    if unknown:
+        raise KeyError(f"unknown parameter(s) {sorted(unknown)}; known: {sorted(PARAMETERS)}")
+    values: dict[str, Any] = {name: spec.nominal_float for name, spec in PARAMETERS.items()}
+    values.update(overrides)
+    return values
+
+
+def check_names(p: Mapping[str, Any]) -> None:
+    """Raise ``KeyError`` naming any key of ``p`` that is not a registered parameter."""
+    unknown = set(p) - set(PARAMETERS)
+    if unknown:
+        raise KeyError(f"unknown parameter(s) {sorted(unknown)}; known: {sorted(PARAMETERS)}")
