@@ -53,6 +53,7 @@ _KINDS: dict[type, Kind] = {
     float: FLOAT,
     int: FLOAT,
     np.float64: FLOAT,
+    np.generic: FLOAT,  # other numpy scalars (float32, int64, ...), via isinstance
     np.ndarray: Kind("ndarray", 1, np.sqrt, np.exp, np.log, np.abs, _float_from_bounds),
 }
 
