@@ -58,6 +58,10 @@ PARAMETERS: dict[str, Parameter] = {
         _P("Rp", "ohm", "437e9", "internal leakage resistance of the PVDF layer", +1, ("rel", "0.20")),
         _P("ibias", "A", "-1.7e-12", "bias current of the op-amp", 0, ("rel", "0.30")),
         _P("rail", "V", "15", "op-amp output rail (output must stay in [-rail, rail])", +1),
+        _P("Rc", "ohm", "0", "series resistance of the sensor cable (paper Fig. 2-a)"),
+        _P("Cc", "F", "0", "shunt capacitance of the sensor cable (paper Fig. 2-a)"),
+        # dynamics (not given by the paper; a typical lightly damped PZT cantilever)
+        _P("zeta", "1", "0.02", "damping ratio of the first bending mode", +1, ("rel", "0.50")),
         # inputs (drive, time, load, true displacement)
         _P("u", "V", "100", "drive voltage on both outer electrodes"),
         _P("t", "s", "1", "time since the integrator reset"),

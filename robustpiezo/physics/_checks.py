@@ -1,0 +1,95 @@
+"""Input checks shared by the physics modules (validation, not formulas).
+
+The checks need the numeric range of a value of any kind: :func:`bounds` returns float
+arrays ``(lo, hi)`` such that the value lies in ``[lo, hi]`` (for a float, ``lo == hi``).
+For an interval the checks therefore use its bounds: an interval thickness whose lower
+bound is <= 0 is refused, exactly as a float thickness <= 0 is.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+
+from robustpiezo import numeric
+from robustpiezo.errors import InputError
+
+
+def bounds(x: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Float arrays ``(lo, hi)`` enclosing ``x`` (float, ndarray, interval, pyinterval, AD).
+
+    Uses ``numeric.bounds`` when the math layer provides it; otherwise the kinds'
+    public attributes: ``.lo``/``.hi`` (kernel ``Interval``), ``.components`` with
+    ``.inf``/``.sup`` (pyinterval), ``.value`` (AD numbers: the checks apply to the value).
+    """
+    hook = getattr(numeric, "bounds", None)
+    if hook is not None:
+        lo, hi = hook(x)
+        return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    if hasattr(x, "lo") and hasattr(x, "hi"):
+        return np.asarray(x.lo, dtype=float), np.asarray(x.hi, dtype=float)
+    if hasattr(x, "components") and hasattr(x, "extrema"):
+        comps = list(x)  # pyinterval: a tuple of components with .inf/.sup
+        if not comps:
+            return np.asarray(np.nan), np.asarray(np.nan)
+        return (
+            np.asarray(min(c.inf for c in comps), dtype=float),
+            np.asarray(max(c.sup for c in comps), dtype=float),
+        )
+    if hasattr(x, "value") and not isinstance(x, (float, int, np.ndarray)):
+        return bounds(x.value)
+    arr = np.asarray(x, dtype=float)
+    return arr, arr
+
+
+def _show(x: Any) -> str:
+    lo, hi = bounds(x)
+    if lo.size == 1 and np.all(lo == hi):
+        return repr(float(lo.reshape(-1)[0]))
+    if lo.size == 1:
+        return f"[{float(lo.reshape(-1)[0])!r}, {float(hi.reshape(-1)[0])!r}]"
+    return f"array in [{np.nanmin(lo)!r}, {np.nanmax(hi)!r}]"
+
+
+def require_positive(name: str, x: Any, unit: str) -> None:
+    """Refuse ``x`` unless every value it may take is > 0 (NaN is refused too)."""
+    lo, _ = bounds(x)
+    if not np.all(lo > 0):
+        raise InputError(name, _show(x), unit, "must be > 0 (every value, for an interval its lower bound)")
+
+
+def require_nonnegative(name: str, x: Any, unit: str) -> None:
+    """Refuse ``x`` unless every value it may take is >= 0 (NaN is refused too)."""
+    lo, _ = bounds(x)
+    if not np.all(lo >= 0):
+        raise InputError(name, _show(x), unit, "must be >= 0 (every value, for an interval its lower bound)")
+
+
+def require_finite(name: str, x: Any, unit: str) -> None:
+    """Refuse NaN or infinite values."""
+    lo, hi = bounds(x)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise InputError(name, _show(x), unit, "must be finite")
+
+
+def require_below(name: str, x: Any, limit_name: str, limit: Any, unit: str) -> None:
+    """Refuse ``x`` unless every value of ``x`` is < every value of ``limit``."""
+    _, hi = bounds(x)
+    lim_lo, _ = bounds(limit)
+    if not np.all(hi < lim_lo):
+        raise InputError(
+            name,
+            _show(x),
+            unit,
+            f"must be < {limit_name} = {_show(limit)} {unit}",
+        )
+
+
+def warn_if_above(message: str, x: Any, limit: float, category: type[Warning], stacklevel: int = 3) -> None:
+    """Warn (``category``) when the largest value ``|x|`` may take exceeds ``limit``."""
+    lo, hi = bounds(x)
+    worst = np.maximum(np.abs(lo), np.abs(hi))
+    if np.any(worst > limit):
+        warnings.warn(message.format(value=float(np.nanmax(worst))), category, stacklevel=stacklevel)
