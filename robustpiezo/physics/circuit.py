@@ -129,7 +129,13 @@ def amplifier_output(Q: Any, t: Any, C: Any, ibias: Any, A0: Any = None, Cin: An
 
 
 def output_voltage(
-    Qp: Any, t: Any, Rp: Any, Cp: Any, C: Any, ibias: Any, leakage: str = "first_order"  # noqa: N803
+    Qp: Any,
+    t: Any,
+    Rp: Any,
+    Cp: Any,
+    C: Any,
+    ibias: Any,
+    leakage: str = "first_order",  # noqa: N803
 ) -> Any:
     """``uo(t)`` (V) from the generated charge ``Qp`` (C, held since the reset), Eqs. 12-14.
 

@@ -120,9 +120,7 @@ class Stack:
         gives exactly 0 in floating point for its middle layer.
         """
         num = sum(
-            layer.material.E * layer.thickness * self.mid_offset(k, i)
-            for k, layer in enumerate(self.layers)
-            if k != i
+            layer.material.E * layer.thickness * self.mid_offset(k, i) for k, layer in enumerate(self.layers) if k != i
         )
         return -num / self.axial_stiffness_per_width()
 
@@ -166,9 +164,7 @@ class Cantilever:
         return self.width * self.stack.rigidity_per_width()
 
 
-def three_layer(
-    hal: Any, hs: Any, hah: Any, pzt: Material, pvdf: Material
-) -> Stack:
+def three_layer(hal: Any, hs: Any, hah: Any, pzt: Material, pvdf: Material) -> Stack:
     """The paper's stack (Fig. 1-b): lower PZT ``hal``, PVDF ``hs``, upper PZT ``hah`` (m).
 
     Both PZT layers share ``pzt`` and the same poling; the upper one sees ``+u`` along its

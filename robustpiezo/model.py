@@ -1,0 +1,211 @@
+"""The named model quantities: each a function of ONE parameter mapping.
+
+``QUANTITIES[name].func(p)`` computes the quantity from a mapping ``p`` whose keys are
+the names of :data:`robustpiezo.parameters.PARAMETERS` (geometry, materials, circuit
+and the inputs ``u`` (V), ``t`` (s), ``F`` (N), ``y`` (m)) and whose values are all of
+one kind: floats, numpy arrays (broadcast together), kernel ``Interval``s, pyinterval
+``interval``s or AD numbers. The result has the kind of the inputs. This registry is
+what the bound engine, the set-inversion engine and the CLI consume.
+
+Every quantity uses the consistent model of ``MODEL-NOTES.md`` (paper equation numbers
+in each description); sign conventions are those of :mod:`robustpiezo.physics.stack`
+(``y > 0`` towards the upper PZT for ``u > 0``) and :mod:`robustpiezo.physics.sensing`.
+
+The observer error
+------------------
+``"yhat_error"`` is ``yhat - y`` where the *real* system takes every value from ``p``
+and the *observer* (Eq. 15) was designed once on fixed nominal floats
+(``Rp0, Cp0, ibias0, C0, dp0``): by default :data:`OBSERVER_DESIGN`, the nominal
+parameters with the asymmetric ``hal = 150 um`` of MODEL-NOTES (the symmetric paper
+stack has ``dp = 0``, and no observer exists for it). Evaluate it on boxes around the
+same design (``parameters.nominal(**OBSERVER_DESIGN)`` as the centre), or build the
+quantity for another observer with :func:`make_yhat_error`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from robustpiezo import parameters
+from robustpiezo.physics import actuation, circuit, observer, sensing
+from robustpiezo.physics.stack import cantilever_from_parameters
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """A named model output: ``func(p) -> X`` in ``unit`` (SI)."""
+
+    name: str
+    unit: str
+    description: str
+    func: Callable[[Mapping[str, Any]], Any]
+
+    def __call__(self, p: Mapping[str, Any]) -> Any:
+        return self.func(p)
+
+
+#: The observer design point of ``"yhat_error"``: the nominal parameters with these overrides.
+OBSERVER_DESIGN: dict[str, float] = {"hal": 150e-6}
+
+
+def _beam(p: Mapping[str, Any]) -> Any:
+    return cantilever_from_parameters(p)
+
+
+def _y(p: Mapping[str, Any]) -> Any:
+    return actuation.tip_deflection(_beam(p), p["u"])
+
+
+def _qp(p: Mapping[str, Any]) -> Any:
+    return sensing.charge(_beam(p), p["u"], p["F"])
+
+
+def _leaked(p: Mapping[str, Any]) -> Any:
+    return circuit.leaked_charge_first_order(_qp(p), p["t"], p["Rp"], p["Cp"])
+
+
+def _uo(p: Mapping[str, Any]) -> Any:
+    return circuit.amplifier_output(_leaked(p), p["t"], p["C"], p["ibias"])
+
+
+def _observer_gain(p: Mapping[str, Any]) -> Any:
+    beam = _beam(p)
+    dp = sensing.dp_voltage(beam)
+    sensing.require_sensitive(dp, beam, p)
+    return 1 / dp
+
+
+def make_yhat_error(obs: observer.Observer, leakage: str = "first_order") -> Quantity:
+    """The quantity ``yhat - y`` (m) for the observer ``obs`` (fixed nominal values).
+
+    ``leakage`` is the real circuit's leakage law: ``"first_order"`` (Eq. 12, the
+    observer's own model) or ``"exact"`` (single pole: the model error of Eq. 12 shows).
+    """
+    return Quantity(
+        "yhat_error",
+        "m",
+        f"observer error yhat - y at y = p['y'], t = p['t'], F = p['F'] (Eq. 15; observer "
+        f"dp0 = {obs.dp!r} C/m, real leakage {leakage})",
+        lambda p: observer.observer_error(p, obs, leakage),
+    )
+
+
+def default_observer() -> observer.Observer:
+    """The observer designed on ``parameters.nominal(**OBSERVER_DESIGN)``."""
+    return observer.Observer.from_parameters(parameters.nominal(**OBSERVER_DESIGN))
+
+
+_DEFAULT_OBSERVER = default_observer()
+
+_Q = Quantity
+QUANTITIES: dict[str, Quantity] = {
+    q.name: q
+    for q in [
+        _Q("zb", "m", "neutral axis height above the bottom face (Eq. 5)", lambda p: _beam(p).stack.neutral_axis()),
+        _Q("D", "N m^2", "flexural rigidity (Eqs. 3-4)", lambda p: _beam(p).rigidity()),
+        _Q(
+            "m",
+            "N m/V",
+            "bending moment per volt (consistent form of Eq. 2)",
+            lambda p: actuation.moment_per_volt(_beam(p)),
+        ),
+        _Q("K", "m/V", "static gain y/u = m L^2/(2D) (Eq. 1 as corrected)", lambda p: actuation.static_gain(_beam(p))),
+        _Q("y", "m", "free tip deflection at u = p['u'] (Eq. 1 as corrected)", _y),
+        _Q(
+            "slope",
+            "rad",
+            "free tip slope m L u/D at u = p['u'] (the printed Eq. 1)",
+            lambda p: actuation.tip_slope(_beam(p), p["u"]),
+        ),
+        _Q("F_b", "N", "blocking force 3 D y/L^3 at u = p['u']", lambda p: actuation.blocking_force(_beam(p), p["u"])),
+        _Q(
+            "mu",
+            "kg/m",
+            "mass per length w (rho_a hah + rho_s hs + rho_a hal)",
+            lambda p: actuation.mass_per_length(_beam(p)),
+        ),
+        _Q(
+            "f_r",
+            "Hz",
+            "first resonance lambda1^2/(2 pi L^2) sqrt(D/mu) (Eq. 6, lambda1 enclosed)",
+            lambda p: actuation.first_resonance(_beam(p)),
+        ),
+        _Q(
+            "E_h",
+            "V/m",
+            "field along the poling in the upper PZT, u/hah (< 0 opposes the poling)",
+            lambda p: p["u"] / p["hah"],
+        ),
+        _Q(
+            "E_l",
+            "V/m",
+            "field along the poling in the lower PZT, -u/hal (compare with ~-1e6 V/m coercive)",
+            lambda p: -p["u"] / p["hal"],
+        ),
+        _Q(
+            "e_s",
+            "m",
+            "signed lever arm zs - zb of the PVDF mid-plane about the neutral axis",
+            lambda p: _beam(p).stack.offset_from_neutral_axis(1),
+        ),
+        _Q(
+            "dp",
+            "C/m",
+            "displacement-to-charge coefficient, voltage-driven (uniform curvature)",
+            lambda p: sensing.dp_voltage(_beam(p)),
+        ),
+        _Q(
+            "dp_F",
+            "C/m",
+            "displacement-to-charge coefficient under a tip force",
+            lambda p: sensing.dp_tip_force(_beam(p)),
+        ),
+        _Q(
+            "dp_q",
+            "C/m",
+            "displacement-to-charge coefficient under a uniform pressure (Eqs. 7-11 assumption)",
+            lambda p: sensing.dp_pressure(_beam(p)),
+        ),
+        _Q("observer_gain", "m/C", "1/dp (voltage-driven); SensorInsensitive if dp contains 0", _observer_gain),
+        _Q("Qp", "C", "PVDF charge dp_u y_u + dp_F y_F at u = p['u'], F = p['F']", _qp),
+        _Q("tau_p", "s", "leakage time constant Rp Cp", lambda p: circuit.leakage_time_constant(p["Rp"], p["Cp"])),
+        _Q("Q", "C", "charge reaching the amplifier at t = p['t'], first-order leakage (Eq. 12)", _leaked),
+        _Q("uo", "V", "charge amplifier output at u = p['u'], t = p['t'] (Eqs. 12-14)", _uo),
+        _Q(
+            "rail_margin",
+            "V",
+            "rail - |uo|: > 0 while the output stays inside the rails",
+            lambda p: circuit.rail_margin(_uo(p), p["rail"]),
+        ),
+        _Q(
+            "drift",
+            "V/s",
+            "output drift ibias/C from the bias current",
+            lambda p: circuit.drift_rate(p["C"], p["ibias"]),
+        ),
+        _Q(
+            "tau_c",
+            "s",
+            "cable charge-transfer time constant Rc (Cp + Cc)",
+            lambda p: circuit.cable_time_constant(p["Rc"], p["Cp"], p["Cc"]),
+        ),
+        make_yhat_error(_DEFAULT_OBSERVER),
+        _Q(
+            "yhat_error_exact",
+            "m",
+            "observer error yhat - y when the real leakage is the exact single pole (observer assumes Eq. 12)",
+            lambda p: observer.observer_error(p, _DEFAULT_OBSERVER, "exact"),
+        ),
+    ]
+}
+
+
+def evaluate(name: str, p: Mapping[str, Any]) -> Any:
+    """``QUANTITIES[name].func(p)``, with a ``KeyError`` listing the known names."""
+    try:
+        q = QUANTITIES[name]
+    except KeyError:
+        raise KeyError(f"unknown quantity {name!r}; known: {sorted(QUANTITIES)}") from None
+    return q.func(p)
