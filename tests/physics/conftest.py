@@ -20,9 +20,16 @@ def hand_three_layer(**overrides: str) -> dict[str, Fr]:
     Eq. 5 literally, Eqs. 3-4 as differences of cubes, MODEL-NOTES' closed-form moment.
     Independent of robustpiezo.physics (no shared code path).
     """
-    g = {k: exact(k, **overrides) for k in ("L", "w", "hah", "hal", "hs", "d31a", "s11a", "d31s", "s11s", "rho_a", "rho_s")}
+    g = {
+        k: exact(k, **overrides)
+        for k in ("L", "w", "hah", "hal", "hs", "d31a", "s11a", "d31s", "s11s", "rho_a", "rho_s")
+    }
     ea, es = 1 / g["s11a"], 1 / g["s11s"]
-    faces = [(ea, Fr(0), g["hal"]), (es, g["hal"], g["hal"] + g["hs"]), (ea, g["hal"] + g["hs"], g["hal"] + g["hs"] + g["hah"])]
+    faces = [
+        (ea, Fr(0), g["hal"]),
+        (es, g["hal"], g["hal"] + g["hs"]),
+        (ea, g["hal"] + g["hs"], g["hal"] + g["hs"] + g["hah"]),
+    ]
     zb = sum(e * (top**2 - bot**2) for e, bot, top in faces) / 2 / sum(e * (top - bot) for e, bot, top in faces)
     d = g["w"] / 3 * sum(e * ((top - zb) ** 3 - (bot - zb) ** 3) for e, bot, top in faces)
     m = g["w"] * abs(g["d31a"]) / g["s11a"] * (g["hal"] / 2 + g["hs"] + g["hah"] / 2)
