@@ -1,3 +1,4 @@
+# ruff: noqa: N806 - physics symbols (L, D, F) keep their paper names
 import warnings
 
 import numpy as np
