@@ -1,0 +1,385 @@
+"""Reproduce the paper's simulations (Fig. 3 a-f, Fig. 4 a-b, Sec. 4.2) with the consistent model.
+
+:func:`main` writes PNG figures and ``summary.json`` (named quantities, SI units) into a
+directory and returns the summary. Every file is written atomically (a temporary file
+in the same directory, then ``os.replace``). ``docs/REPRODUCTION.md`` compares the
+numbers with the paper's and explains each difference.
+
+The paper's sweeps, as far as its text states them (its figures are not in the
+extracted text): Fig. 3-a/b ``hah = hal`` from 50 to 250 um, ``u = 50 V``,
+``w = 1 mm``; Fig. 3-c/d ``y`` and ``f_r`` against ``L`` for ``hah = hal = 100`` and
+``200 um``, ``hs = 50 um``; Fig. 3-e/f against ``w``, with "L = 100 um" (a misprint:
+it would give nanometre deflections; 20 mm is used, the Sec. 4.2 length). Unstated
+values are taken from Sec. 4.2: ``L = 20 mm``, ``hs = 50 um``. Fig. 4 uses an
+asymmetric stack because the symmetric one gives ``dp = 0``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robustpiezo import parameters
+from robustpiezo.errors import DepolarizationWarning
+from robustpiezo.physics import actuation, circuit, sensing
+from robustpiezo.physics.stack import cantilever_from_parameters
+
+#: The paper's printed numbers that the summary is compared against (SI units).
+PAPER_VALUES: dict[str, float] = {
+    "y_100V": 80e-6,  # Sec. 4.2: "u = +-100 V ... yields y = +-80 um"
+    "uo_min": -0.401,  # Sec. 4.2: "uo ranges ... from -401 mV"
+    "uo_max": -0.310,  # "... to -310 mV"
+    "lambda1": 1.8751,  # Eq. 6
+}
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _save_figure(fig: Any, path: Path, dpi: int) -> None:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    _atomic_write_bytes(path, buf.getvalue())
+
+
+def _p(**kw: Any) -> dict[str, Any]:
+    return parameters.nominal(**kw)
+
+
+def _y(**kw: Any) -> Any:
+    p = _p(**kw)
+    return actuation.tip_deflection(cantilever_from_parameters(p), p["u"])
+
+
+def _fr(**kw: Any) -> Any:
+    return actuation.first_resonance(cantilever_from_parameters(_p(**kw)))
+
+
+def _dp(loading: str = "voltage", **kw: Any) -> Any:
+    return sensing.dp(cantilever_from_parameters(_p(**kw)), loading)
+
+
+def fig3_data(n: int) -> dict[str, Any]:
+    """Sweeps of Fig. 3 a-f (arrays in SI units)."""
+    t = np.linspace(50e-6, 250e-6, n)
+    length = np.linspace(5e-3, 50e-3, n)
+    width = np.linspace(0.5e-3, 5e-3, n)
+    hs_values = [9e-6, 28e-6, 50e-6, 110e-6]
+    pzt_values = [100e-6, 200e-6]
+    w_pzt_values = [100e-6, 150e-6, 200e-6]
+    base = {"u": 50.0, "w": 1e-3, "L": 20e-3, "hs": 50e-6}
+    return {
+        "a": {"x": t, "curves": {f"hs = {hs * 1e6:g} um": _y(**{**base, "hs": hs}, hal=t, hah=t) for hs in hs_values}},
+        "b": {"x": t, "curves": {f"hs = {hs * 1e6:g} um": _fr(**{**base, "hs": hs}, hal=t, hah=t) for hs in hs_values}},
+        "c": {
+            "x": length,
+            "curves": {f"hah = hal = {h * 1e6:g} um": _y(**{**base, "L": length}, hal=h, hah=h) for h in pzt_values},
+        },
+        "d": {
+            "x": length,
+            "curves": {f"hah = hal = {h * 1e6:g} um": _fr(**{**base, "L": length}, hal=h, hah=h) for h in pzt_values},
+        },
+        "e": {
+            "x": width,
+            "curves": {f"hah = hal = {h * 1e6:g} um": _y(**{**base, "w": width}, hal=h, hah=h) for h in w_pzt_values},
+        },
+        "f": {
+            "x": width,
+            "curves": {f"hah = hal = {h * 1e6:g} um": _fr(**{**base, "w": width}, hal=h, hah=h) for h in w_pzt_values},
+        },
+    }
+
+
+def fig4_data(n: int) -> dict[str, Any]:
+    """Sweeps of Fig. 4 a-b: dp (voltage-driven) against w and L, hah = 200 um, several hal."""
+    width = np.linspace(0.5e-3, 5e-3, n)
+    length = np.linspace(5e-3, 50e-3, n)
+    hals = [150e-6, 180e-6, 200e-6]
+    return {
+        "a": {"x": width, "curves": {f"hal = {h * 1e6:g} um": _dp(w=width, hal=h) * np.ones_like(width) for h in hals}},
+        "b": {
+            "x": length,
+            "curves": {f"hal = {h * 1e6:g} um": _dp(L=length, hal=h) * np.ones_like(length) for h in hals},
+        },
+    }
+
+
+def output_voltage_simulation(
+    hal: float, n: int, duration: float = 5.0, frequency: float = 1.0
+) -> dict[str, np.ndarray]:
+    """Sec. 4.2 with time explicit: ``u = 100 sin(2 pi f t)`` V from the integrator reset.
+
+    ``y(t)`` from the second-order model (``zeta`` nominal), ``Qp = dp_u y``, exact
+    single-pole leakage of the charge history, ``uo = (ibias t - Q)/C`` (Eqs. 13-14).
+    """
+    p = _p(hal=hal)
+    beam = cantilever_from_parameters(p)
+    t = np.linspace(0.0, duration, n)
+    u = 100.0 * np.sin(2 * math.pi * frequency * t)
+    y = actuation.simulate(actuation.SecondOrder.from_beam(beam, p["zeta"]), t, u)
+    qp = sensing.dp_voltage(beam) * y
+    q = circuit.leaked_charge_history(t, qp, p["Rp"], p["Cp"])
+    uo = circuit.amplifier_output(q, t, p["C"], p["ibias"])
+    return {"t": t, "u": u, "y": y, "uo": uo}
+
+
+def _plot_sweeps(
+    data: dict[str, Any], xlabel: str, ylabel: str, xscale: float, yscale: float, title: str, path: Path, dpi: int
+) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.0, 3.6))
+    for label, curve in data["curves"].items():
+        ax.plot(data["x"] * xscale, np.asarray(curve) * yscale, label=label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    _save_figure(fig, path, dpi)
+    plt.close(fig)
+
+
+def _plot_uo(sims: dict[str, dict[str, np.ndarray]], path: Path, dpi: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(6.0, 5.5), sharex=True)
+    for label, s in sims.items():
+        axes[0].plot(s["t"], s["y"] * 1e6, label=label)
+        axes[1].plot(s["t"], s["uo"], label=label)
+    axes[1].axhspan(
+        PAPER_VALUES["uo_min"], PAPER_VALUES["uo_max"], color="grey", alpha=0.3, label="paper: -401 ... -310 mV"
+    )
+    axes[1].axvline(1.0, color="k", lw=0.6, ls=":")
+    axes[0].set_ylabel("y (um)")
+    axes[1].set_ylabel("uo (V)")
+    axes[1].set_xlabel("t since integrator reset (s)")
+    axes[0].set_title("Sec. 4.2: u = 100 sin(2 pi 1Hz t) V, paper circuit", fontsize=10)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="lower left", framealpha=0.8)
+    _save_figure(fig, path, dpi)
+    plt.close(fig)
+
+
+def _monotone(values: Any, sign: int) -> bool:
+    d = np.diff(np.asarray(values, dtype=float))
+    return bool(np.all(sign * d > 0))
+
+
+def summary_values() -> dict[str, Any]:
+    """The named headline quantities (SI units) compared in docs/REPRODUCTION.md."""
+    sym, asym = _p(), _p(hal=180e-6)
+    b_sym, b_asym = cantilever_from_parameters(sym), cantilever_from_parameters(asym)
+    tau = sym["Rp"] * sym["Cp"]
+    y_sym = actuation.tip_deflection(b_sym, 100.0)
+    y_asym = actuation.tip_deflection(b_asym, 100.0)
+    dp_asym = sensing.dp_voltage(b_asym)
+    drift = circuit.drift_rate(sym["C"], sym["ibias"])
+
+    def uo_t1(dp: float, y: float) -> float:
+        return float(circuit.output_voltage(dp * y, circuit.PAPER_T, sym["Rp"], sym["Cp"], sym["C"], sym["ibias"]))
+
+    lam_lo, lam_hi = actuation.lambda1_bracket()
+    # the dp the paper's -401...-310 mV swing would need with its y = +-80 um (Eq. 14 at t = 1 s)
+    dp_needed = (
+        (PAPER_VALUES["uo_max"] - PAPER_VALUES["uo_min"]) / 2 * sym["C"] / (PAPER_VALUES["y_100V"] * (1 - 1 / tau))
+    )
+    # the paper's printed Eq. 9/11 and Eq. 2, labelled "as printed", on the symmetric stack
+    h = sym["hah"] + sym["hs"] + sym["hal"]
+    zb = b_sym.stack.neutral_axis()
+    m_s_printed = sym["w"] * sym["d31s"] / (2 * sym["s11s"]) * (6 * zb - 5 * sym["hah"] - 3 * sym["hs"] - sym["hal"])
+    m_printed = (
+        sym["w"]
+        / 2
+        * (
+            sym["d31a"] / sym["s11a"] * (4 * zb - 3 * sym["hah"] - 2 * sym["hs"] - sym["hal"])
+            + sym["d31s"] / sym["s11s"] * (2 * zb - 2 * sym["hah"] - sym["hs"])
+        )
+    )
+    return {
+        "units": "SI (m, V, C, Hz, N, s)",
+        "symmetric": {
+            "hah": sym["hah"],
+            "hal": sym["hal"],
+            "y_100V": float(y_sym),
+            "slope_100V": float(actuation.tip_slope(b_sym, 100.0)),
+            "blocking_force_100V": float(actuation.blocking_force(b_sym, 100.0)),
+            "D": float(b_sym.rigidity()),
+            "zb": float(zb),
+            "zb_over_h": float(zb / h),
+            "mu": float(actuation.mass_per_length(b_sym)),
+            "f_r": float(actuation.first_resonance(b_sym)),
+            "f_r_lambda_1.8751": float(actuation.first_resonance(b_sym, mode="paper")),
+            "f_r_as_printed_unsquared": float(actuation.first_resonance(b_sym, mode="paper") / 1.8751),
+            "dp": float(sensing.dp_voltage(b_sym)),
+            "uo_t1_at_+y": uo_t1(float(sensing.dp_voltage(b_sym)), float(y_sym)),
+            "uo_t1_at_-y": uo_t1(float(sensing.dp_voltage(b_sym)), -float(y_sym)),
+            "m_piezo_as_printed_eq2": float(m_printed),
+            "m_piezo_s_as_printed_eq9": float(m_s_printed),
+        },
+        "hal_180um": {
+            "y_100V": float(y_asym),
+            "f_r": float(actuation.first_resonance(b_asym)),
+            "dp_voltage": float(dp_asym),
+            "dp_tip_force": float(sensing.dp_tip_force(b_asym)),
+            "dp_pressure": float(sensing.dp_pressure(b_asym)),
+            "zs_minus_zb": float(b_asym.stack.offset_from_neutral_axis(1)),
+            "uo_t1_at_+y": uo_t1(float(dp_asym), float(y_asym)),
+            "uo_t1_at_-y": uo_t1(float(dp_asym), -float(y_asym)),
+        },
+        "circuit": {
+            "tau_p": float(tau),
+            "drift_ibias_over_C": float(drift),
+            "uo_t1_drift_only": float(drift * 1.0),
+            "time_to_rail_drift_only": float(sym["rail"] / abs(drift)),
+            "first_order_leakage_gap_t1_relative": 0.5 * (1.0 / tau) ** 2,
+            "dp_needed_for_paper_swing": float(dp_needed),
+        },
+        "lambda1": {"lo": lam_lo, "hi": lam_hi, "paper": PAPER_VALUES["lambda1"]},
+        "paper": PAPER_VALUES,
+    }
+
+
+def main(out_dir: Path, quick: bool = False) -> dict[str, Any]:
+    """Write the figures and ``summary.json`` into ``out_dir`` (created); return the summary.
+
+    ``quick=True`` uses few sweep points and a low resolution (for tests).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    n = 9 if quick else 81
+    n_time = 400 if quick else 5001
+    dpi = 50 if quick else 130
+    files: list[str] = []
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DepolarizationWarning)
+        f3 = fig3_data(n)
+    field_warnings = sorted({str(w.message) for w in caught if issubclass(w.category, DepolarizationWarning)})
+
+    um, mm, hz = 1e6, 1e3, 1.0
+    specs: list[tuple[str, dict[str, Any], str, str, float, float, str]] = [
+        (
+            "fig3a_y_vs_thickness.png",
+            f3["a"],
+            "hah = hal (um)",
+            "y (um)",
+            um,
+            um,
+            "Fig. 3-a: y at u = 50 V, w = 1 mm, L = 20 mm",
+        ),
+        (
+            "fig3b_fr_vs_thickness.png",
+            f3["b"],
+            "hah = hal (um)",
+            "f_r (Hz)",
+            um,
+            hz,
+            "Fig. 3-b: first resonance, L = 20 mm",
+        ),
+        ("fig3c_y_vs_length.png", f3["c"], "L (mm)", "y (um)", mm, um, "Fig. 3-c: y at u = 50 V, w = 1 mm, hs = 50 um"),
+        ("fig3d_fr_vs_length.png", f3["d"], "L (mm)", "f_r (Hz)", mm, hz, "Fig. 3-d: first resonance, hs = 50 um"),
+        ("fig3e_y_vs_width.png", f3["e"], "w (mm)", "y (um)", mm, um, "Fig. 3-e: y at u = 50 V, L = 20 mm"),
+        ("fig3f_fr_vs_width.png", f3["f"], "w (mm)", "f_r (Hz)", mm, hz, "Fig. 3-f: first resonance, L = 20 mm"),
+    ]
+    f4 = fig4_data(n)
+    specs += [
+        (
+            "fig4a_dp_vs_width.png",
+            f4["a"],
+            "w (mm)",
+            "dp (nC/m)",
+            mm,
+            1e9,
+            "Fig. 4-a: dp (own voltage), L = 20 mm, hah = 200 um",
+        ),
+        (
+            "fig4b_dp_vs_length.png",
+            f4["b"],
+            "L (mm)",
+            "dp (nC/m)",
+            mm,
+            1e9,
+            "Fig. 4-b: dp (own voltage), w = 2 mm, hah = 200 um",
+        ),
+    ]
+    for name, data, xl, yl, xs, ys, title in specs:
+        _plot_sweeps(data, xl, yl, xs, ys, title, out_dir / name, dpi)
+        files.append(name)
+
+    sims = {
+        "paper stack hah = hal = 200 um (dp = 0)": output_voltage_simulation(200e-6, n_time),
+        "hal = 180 um": output_voltage_simulation(180e-6, n_time),
+    }
+    _plot_uo(sims, out_dir / "sec42_output_voltage.png", dpi)
+    files.append("sec42_output_voltage.png")
+
+    def first_last(curve: Any) -> list[float]:
+        c = np.asarray(curve, dtype=float)
+        return [float(c[0]), float(c[-1])]
+
+    summary = summary_values()
+    sim_sym, sim_asym = sims.values()
+    summary["sec42_simulation"] = {
+        "uo_range_symmetric": [float(sim_sym["uo"].min()), float(sim_sym["uo"].max())],
+        "uo_range_hal_180um": [float(sim_asym["uo"].min()), float(sim_asym["uo"].max())],
+        "y_peak_hal_180um": float(np.abs(sim_asym["y"]).max()),
+        "duration": float(sim_sym["t"][-1]),
+    }
+    summary["fig3"] = {
+        "y_50V_thickness_endpoints_hs50": first_last(f3["a"]["curves"]["hs = 50 um"]),
+        "fr_thickness_endpoints_hs50": first_last(f3["b"]["curves"]["hs = 50 um"]),
+        "y_decreases_with_thickness": all(_monotone(c, -1) for c in f3["a"]["curves"].values()),
+        "fr_increases_with_thickness": all(_monotone(c, +1) for c in f3["b"]["curves"].values()),
+        "y_increases_with_length": all(_monotone(c, +1) for c in f3["c"]["curves"].values()),
+        "fr_decreases_with_length": all(_monotone(c, -1) for c in f3["d"]["curves"].values()),
+        "y_width_relative_spread": max(float(np.ptp(c) / np.mean(c)) for c in f3["e"]["curves"].values()),
+        "fr_width_relative_spread": max(float(np.ptp(c) / np.mean(c)) for c in f3["f"]["curves"].values()),
+        "hs_effect_on_y_at_200um": _hs_effect(f3["a"]),
+        "field_warnings": field_warnings,
+    }
+    a180 = np.asarray(f4["a"]["curves"]["hal = 180 um"])
+    b180 = np.abs(np.asarray(f4["b"]["curves"]["hal = 180 um"]))
+    summary["fig4"] = {
+        "dp_linear_in_w": bool(np.allclose(a180 / f4["a"]["x"], a180[0] / f4["a"]["x"][0], rtol=1e-12)),
+        "abs_dp_decreases_with_L": _monotone(b180, -1),
+        "dp_symmetric_max_abs": float(np.abs(np.asarray(f4["a"]["curves"]["hal = 200 um"])).max()),
+        "dp_hal_180_w_endpoints": first_last(a180),
+    }
+    summary["files"] = [*files, "summary.json"]
+    _atomic_write_bytes(out_dir / "summary.json", (json.dumps(summary, indent=2, sort_keys=True) + "\n").encode())
+    return summary
+
+
+def _hs_effect(data: dict[str, Any]) -> dict[str, float]:
+    """Relative change of y at the 200 um end of Fig. 3-a between the thinnest and thickest PVDF."""
+    x = data["x"]
+    k = int(np.argmin(np.abs(x - 200e-6)))
+    ys = {label: float(np.asarray(c)[k]) for label, c in data["curves"].items()}
+    lo, hi = ys["hs = 9 um"], ys["hs = 110 um"]
+    return {"y_hs9": lo, "y_hs110": hi, "relative_change": (hi - lo) / lo}
