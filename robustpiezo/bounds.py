@@ -1,0 +1,677 @@
+"""Guaranteed, tight enclosures of a model quantity over a box of parameters.
+
+``bound(f, box)`` returns an :class:`Enclosure`: an *outer* interval that provably
+contains ``f(p)`` for every ``p`` of the box, an *inner* interval of values that ``f``
+provably attains in the box, their width ratio (how close the guarantee is to the
+truth) and the parameters that drive the width. ``f`` is any function of one parameter
+mapping written with the math layer (e.g. ``model.QUANTITIES["y"].func``); it is
+evaluated on three kinds: interval duals (:mod:`robustpiezo.autodiff`, value and
+gradient enclosures), intervals, and floats (sampling, local search).
+
+Method (each step is a sound refinement of the natural interval evaluation):
+
+(a) *Monotonicity.* If the gradient enclosure of ``f`` over a box has
+    ``df/dx_j >= 0`` everywhere, the minimum over the box is attained on the face
+    ``x_j = lo_j`` and the maximum on ``x_j = hi_j`` (for fixed other coordinates
+    ``f`` is non-decreasing in ``x_j`` along the segment, which stays in the box). So
+    the box of the minimum problem collapses to that face without losing its minimum;
+    likewise for ``<= 0``. Applied to the whole box first, then to every sub-box.
+(b) *Mean-value (centred) form.* For ``c`` in a box ``X`` and ``G`` the gradient
+    enclosure over ``X`` (convex), ``f(x) = f(c) + grad f(xi).(x - c)`` with ``xi``
+    on the segment ``[c, x]`` inside ``X``, so ``f(X) subset f(c) + sum_j G_j (X_j - c_j)``
+    (``f(c)`` evaluated in interval arithmetic). The lower bound of a box is the max of
+    this form's and the natural evaluation's lower bounds (both are valid, hence so is
+    their max). The centre is Baumann's optimal one for the lower bound
+    (``c_j = (G_hi lo - G_lo hi)/(G_hi - G_lo)``), computed from the parent's
+    gradient; any point of the box is a valid centre, so using an older gradient only
+    affects tightness.
+(c) *Branch and bound.* Sub-boxes of the min (and, on ``-f``, of the max) problem are
+    kept with their lower bounds; the ones with the lowest bounds are bisected along the
+    dimension of largest ``mag(G_j) wid(X_j)`` (the width it contributes, "smear"),
+    a whole batch of sub-boxes in one vectorised call of ``f``. A sub-box whose lower
+    bound exceeds a value of ``f`` attained at some point (upper bound of its interval
+    point evaluation) cannot hold the minimum and is dropped. The minimum over the box
+    lies in some kept sub-box, so the least kept lower bound is <= the true minimum:
+    the outer bound stays guaranteed at every iteration, whenever the loop stops.
+
+Inner estimate: vertices of the undecided dimensions and random points of the reduced
+boxes (floats), then ``scipy.optimize.minimize`` (L-BFGS-B, exact float gradients by
+AD) from the best ones, then the branch-and-bound centres. Every candidate is
+re-evaluated in interval arithmetic at a point of the *real* box (sampling is done in
+the box shrunk by one float, which lies inside the exact decimal box that the float
+box encloses); for the minimum we keep the upper end of that point enclosure: the real
+value ``f(p)`` is below it, and ``f`` is continuous on the connected box, so every value
+between ``inner.lo`` and ``inner.hi`` is attained.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .autodiff import value_and_gradient
+from .intervals import Interval, interval
+
+__all__ = ["Enclosure", "as_box", "bound", "bound_many", "natural"]
+
+Function = Callable[[Mapping[str, Any]], Any]
+
+
+@dataclass(frozen=True)
+class Enclosure:
+    """The result of :func:`bound` (values in the unit of ``f``).
+
+    ``outer``: guaranteed enclosure of ``f`` over the box. ``inner``: values ``f``
+    attains in the box (``inner subset range subset outer``). ``ratio``:
+    ``wid(outer)/wid(inner) >= 1`` (1 is exact; ``inf`` if ``inner`` is a point and
+    ``outer`` is not). ``drivers``: ``(name, share)`` pairs, the first-order share of
+    the width ``mag(df/dx) wid(x)`` of each variable over the whole box, largest first.
+    ``argmin``/``argmax``: points of the box (floats) where ``inner``'s ends are attained.
+    ``monotone``: ``+1``/``-1`` where ``f`` is monotone in a variable over the whole box.
+    ``natural``: the plain interval evaluation over the box, for comparison.
+    """
+
+    outer: Interval
+    inner: Interval
+    ratio: float
+    drivers: tuple[tuple[str, float], ...]
+    argmin: dict[str, float]
+    argmax: dict[str, float]
+    monotone: dict[str, int]
+    natural: Interval
+    converged: bool
+    calls: int
+    boxes: int
+    elapsed: float
+    variables: tuple[str, ...] = field(default=())
+
+    @property
+    def lo(self) -> float:
+        return float(self.outer.lo)
+
+    @property
+    def hi(self) -> float:
+        return float(self.outer.hi)
+
+    def overestimation(self) -> float:
+        """``ratio - 1``: relative excess width of the guarantee over the attained range."""
+        return self.ratio - 1.0
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary."""
+        return {
+            "outer": [float(self.outer.lo), float(self.outer.hi)],
+            "inner": [float(self.inner.lo), float(self.inner.hi)],
+            "natural": [float(self.natural.lo), float(self.natural.hi)],
+            "ratio": self.ratio,
+            "converged": self.converged,
+            "drivers": [[n, s] for n, s in self.drivers],
+            "monotone": dict(self.monotone),
+            "argmin": dict(self.argmin),
+            "argmax": dict(self.argmax),
+            "calls": self.calls,
+            "boxes": self.boxes,
+            "elapsed_s": self.elapsed,
+        }
+
+
+# ---------------------------------------------------------------------------------
+# boxes
+# ---------------------------------------------------------------------------------
+
+
+def as_box(box: Mapping[str, Any] | Any) -> dict[str, Interval]:
+    """``name -> scalar Interval`` from a mapping of Intervals, numbers or decimal strings,
+    or from anything with ``to_box()`` (a :class:`~robustpiezo.uncertainty.ToleranceSet`).
+
+    Decimal strings are enclosed exactly; floats are taken as the binary numbers they are.
+    """
+    if hasattr(box, "to_box"):
+        box = box.to_box()
+    out: dict[str, Interval] = {}
+    for name, v in box.items():
+        iv = v if isinstance(v, Interval) else interval(v)
+        if iv.shape != ():
+            raise ValueError(f"{name}: bound() takes scalar intervals, got shape {iv.shape} (use bound_many)")
+        if bool(iv.is_empty()):
+            raise ValueError(f"{name}: empty interval in the box")
+        if not (np.isfinite(iv.lo) and np.isfinite(iv.hi)):
+            raise ValueError(f"{name} = {iv}: unbounded interval in the box (no finite enclosure to search)")
+        out[name] = iv
+    return out
+
+
+def _is_variable(iv: Interval) -> bool:
+    # An exact decimal enclosure (two adjacent floats) is a constant, not a variable:
+    # it is carried as an Interval through every evaluation (sound), never sampled.
+    lo, hi = float(iv.lo), float(iv.hi)
+    return hi > math.nextafter(math.nextafter(lo, math.inf), math.inf)
+
+
+def natural(f: Function, box: Mapping[str, Any]) -> Interval:
+    """The plain interval evaluation ``f(box)``: sound, usually wide."""
+    return f(as_box(box))
+
+
+# ---------------------------------------------------------------------------------
+# the engine
+# ---------------------------------------------------------------------------------
+
+
+class _Evaluator:
+    """Evaluates ``f`` on batches of boxes / points of the variables ``names``."""
+
+    def __init__(self, f: Function, constants: Mapping[str, Interval], names: Sequence[str]) -> None:
+        self.f = f
+        self.names = list(names)
+        self.constants = dict(constants)
+        self.float_constants = {k: float(v.mid()) for k, v in constants.items()}
+        self.calls = 0
+
+    def _interval_map(self, lo: np.ndarray, hi: np.ndarray) -> dict[str, Any]:
+        p: dict[str, Any] = dict(self.constants)
+        for j, name in enumerate(self.names):
+            p[name] = Interval._make(lo[:, j], hi[:, j])
+        return p
+
+    def ad(self, lo: np.ndarray, hi: np.ndarray) -> tuple[Interval, Interval]:
+        """Value ``(m,)`` and gradient ``(m, k)`` enclosures over ``m`` boxes."""
+        self.calls += 1
+        m = lo.shape[0]
+        value, grads = value_and_gradient(self.f, self._interval_map(lo, hi), self.names)
+        value = _as_batch(value, m)
+        if self.names:
+            g_lo = np.stack([np.broadcast_to(_as_batch(grads[n], m).lo, (m,)) for n in self.names], -1)
+            g_hi = np.stack([np.broadcast_to(_as_batch(grads[n], m).hi, (m,)) for n in self.names], -1)
+        else:
+            g_lo = g_hi = np.zeros((m, 0))
+        # An empty (NaN) enclosure means f is undefined somewhere in the box: no
+        # information, which is encoded soundly as the whole real line.
+        bad_v = np.isnan(value.lo) | np.isnan(value.hi)
+        bad_g = np.isnan(g_lo) | np.isnan(g_hi)
+        value = Interval._make(np.where(bad_v, -np.inf, value.lo), np.where(bad_v, np.inf, value.hi))
+        g = Interval._make(np.where(bad_g, -np.inf, g_lo), np.where(bad_g, np.inf, g_hi))
+        return value, g
+
+    def floats(self, x: np.ndarray) -> np.ndarray:
+        """``f`` at ``m`` points (rows of ``x``), in floating point (not guaranteed)."""
+        self.calls += 1
+        p: dict[str, Any] = dict(self.float_constants)
+        for j, name in enumerate(self.names):
+            p[name] = x[:, j]
+        with np.errstate(all="ignore"):
+            out = np.broadcast_to(np.asarray(self.f(p), dtype=np.float64), (x.shape[0],))
+        return np.where(np.isfinite(out), out, np.nan)
+
+    def float_value_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        self.calls += 1
+        p: dict[str, Any] = dict(self.float_constants)
+        for j, name in enumerate(self.names):
+            p[name] = float(x[j])
+        with np.errstate(all="ignore"):
+            v, g = value_and_gradient(self.f, p, self.names)
+        return float(v), np.array([float(g[n]) for n in self.names])
+
+
+def _as_batch(x: Any, m: int) -> Interval:
+    if not isinstance(x, Interval):
+        # a result that does not depend on the box at all (e.g. a float constant):
+        # exact binary value, enclosed by itself.
+        x = Interval(np.asarray(x, dtype=np.float64))
+    return Interval._make(np.broadcast_to(x.lo, (m,)), np.broadcast_to(x.hi, (m,)))
+
+
+def _collapse(lo: np.ndarray, hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Step (a) for a minimum: move each box to the face where ``f`` is least.
+
+    ``g`` encloses the gradient of the objective over the box (or over a superset).
+    """
+    up = g_lo >= 0  # non-decreasing: the minimum is on the lower face
+    down = (g_hi <= 0) & ~up  # non-increasing: upper face
+    return np.where(down, hi, lo), np.where(up, lo, hi)
+
+
+def _centres(lo: np.ndarray, hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray) -> np.ndarray:
+    """Baumann's lower-bound-optimal centre of the mean-value form (any point is valid)."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        c = (g_hi * lo - g_lo * hi) / (g_hi - g_lo)
+    mid = 0.5 * lo + 0.5 * hi
+    c = np.where(np.isfinite(c), c, mid)
+    c = np.where(g_lo >= 0, lo, np.where(g_hi <= 0, hi, c))
+    return np.clip(c, lo, hi)
+
+
+def _mean_value_lower(
+    fc: Interval, g_lo: np.ndarray, g_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray
+) -> np.ndarray:
+    """Lower end of ``f(c) + sum_j G_j (X_j - c_j)`` (all rounded outward by the kernel)."""
+    if lo.shape[1] == 0:
+        return fc.lo
+    g = Interval._make(g_lo, g_hi)
+    d = Interval._make(lo, hi) - c  # X - c, outward
+    terms = g * d
+    return (fc + np.sum(terms, axis=1)).lo
+
+
+@dataclass
+class _Problem:
+    lo: np.ndarray  # (k,) float box (encloses the real box)
+    hi: np.ndarray
+    lo_in: np.ndarray  # (k,) box shrunk by one float: inside the real box
+    hi_in: np.ndarray
+
+
+def bound(
+    f: Function,
+    box: Mapping[str, Any] | Any,
+    *,
+    wrt: Sequence[str] | None = None,
+    ratio_goal: float = 1.005,
+    max_time: float = 1.0,
+    max_iter: int = 400,
+    batch: int = 48,
+    samples: int = 128,
+    local: bool = True,
+    seed: int = 0,
+) -> Enclosure:
+    """Guaranteed enclosure of ``f`` over ``box`` (outer) with an inner estimate.
+
+    ``box``: ``name -> Interval`` (or numbers, decimal strings, a ToleranceSet) for
+    every parameter ``f`` reads; ``wrt``: the variables (default: every entry wider
+    than an exact-decimal enclosure; the others are carried as constant intervals).
+    Stops when ``wid(outer)/wid(inner) <= ratio_goal``, after ``max_time`` seconds
+    (wall clock, checked between batches) or ``max_iter`` batches; the outer bound is
+    guaranteed whenever it stops (``converged`` says whether the goal was met).
+    ``batch`` sub-boxes per side are bisected per iteration; ``samples`` random points
+    per side seed the inner estimate; ``local`` runs ``scipy.optimize`` from the best.
+    """
+    return bound_many(
+        f,
+        [box],
+        wrt=wrt,
+        ratio_goal=ratio_goal,
+        max_time=max_time,
+        max_iter=max_iter,
+        batch=batch,
+        samples=samples,
+        local=local,
+        seed=seed,
+    )[0]
+
+
+def bound_many(
+    f: Function,
+    boxes: Sequence[Mapping[str, Any] | Any],
+    *,
+    wrt: Sequence[str] | None = None,
+    ratio_goal: float = 1.005,
+    max_time: float = 1.0,
+    max_iter: int = 400,
+    batch: int = 48,
+    samples: int = 128,
+    local: bool = True,
+    seed: int = 0,
+) -> list[Enclosure]:
+    """:func:`bound` for several boxes sharing the same parameter names, in shared batches.
+
+    Each box is its own problem (its own enclosure); the sub-boxes of all problems are
+    evaluated together, one call of ``f`` per iteration. ``max_time`` is the total.
+    """
+    start = time.perf_counter()
+    if not boxes:
+        return []
+    bxs = [as_box(b) for b in boxes]
+    keys = set(bxs[0])
+    for b in bxs[1:]:
+        if set(b) != keys:
+            raise ValueError(f"boxes name different parameters: {sorted(keys ^ set(b))}")
+    if wrt is None:
+        names = [
+            n
+            for n in bxs[0]
+            if any(_is_variable(b[n]) for b in bxs)
+            or any(not bool(b[n].set_equal(bxs[0][n])) for b in bxs[1:])
+        ]
+    else:
+        names = list(wrt)
+        unknown = [n for n in names if n not in keys]
+        if unknown:
+            raise KeyError(f"wrt names {unknown} are not in the box; box has {sorted(keys)}")
+    constants = {n: v for n, v in bxs[0].items() if n not in names}
+    ev = _Evaluator(f, constants, names)
+    k = len(names)
+    n_prob = len(bxs)
+    lo0 = np.array([[float(b[n].lo) for n in names] for b in bxs]).reshape(n_prob, k)
+    hi0 = np.array([[float(b[n].hi) for n in names] for b in bxs]).reshape(n_prob, k)
+    lo_in = np.where(lo0 < hi0, np.nextafter(lo0, np.inf), lo0)
+    hi_in = np.where(lo0 < hi0, np.nextafter(hi0, -np.inf), hi0)
+    bad = lo_in > hi_in  # a box two floats wide: take its midpoint, inside the real box
+    lo_in = np.where(bad, 0.5 * lo0 + 0.5 * hi0, lo_in)
+    hi_in = np.where(bad, lo_in, hi_in)
+    rng = np.random.default_rng(seed)
+
+    # ---- whole-box evaluation: natural enclosure, drivers, global monotonicity -----
+    v0, g0 = ev.ad(lo0, hi0)
+    n_task = 2 * n_prob
+    task_prob = np.repeat(np.arange(n_prob), 2)
+    task_sign = np.tile([1.0, -1.0], n_prob)  # objective s*f: +1 min problem, -1 max problem
+    task_sign[:, None]
+
+    def signed(v: Interval, g: Interval, s: np.ndarray) -> tuple[Interval, np.ndarray, np.ndarray]:
+        # s*f and s*grad f, exact (negation)
+        v_lo = np.where(s > 0, v.lo, -v.hi)
+        v_hi = np.where(s > 0, v.hi, -v.lo)
+        sc = s[:, None]
+        return Interval._make(v_lo, v_hi), np.where(sc > 0, g.lo, -g.hi), np.where(sc > 0, g.hi, -g.lo)
+
+    # initial boxes of the 2P tasks, collapsed by monotonicity until stable
+    t_lo, t_hi = lo0[task_prob].copy(), hi0[task_prob].copy()
+    tv, tg_lo, tg_hi = signed(v0[task_prob], g0[task_prob], task_sign)
+    for _ in range(k + 1):
+        new_lo, new_hi = _collapse(t_lo, t_hi, tg_lo, tg_hi)
+        if np.array_equal(new_lo, t_lo) and np.array_equal(new_hi, t_hi):
+            break
+        t_lo, t_hi = new_lo, new_hi
+        v, g = ev.ad(t_lo, t_hi)
+        tv, tg_lo, tg_hi = signed(v, g, task_sign)
+
+    # ---- inner estimate: vertices + random points (floats), local search -----------
+    best_ub = np.full(n_task, np.inf)  # least upper bound of s*f at an attained point
+    best_x = np.zeros((n_task, k))
+    cand_x: list[np.ndarray] = []
+    cand_t: list[np.ndarray] = []
+    for t in range(n_task):
+        pts = _sample(t_lo[t], t_hi[t], lo_in[task_prob[t]], hi_in[task_prob[t]], samples, rng)
+        cand_x.append(pts)
+        cand_t.append(np.full(len(pts), t))
+    px, pt = np.concatenate(cand_x), np.concatenate(cand_t)
+    fvals = ev.floats(px) * task_sign[pt]
+    starts = []
+    for t in range(n_task):
+        sel = np.flatnonzero(pt == t)
+        vals = fvals[sel]
+        if np.all(np.isnan(vals)):
+            continue
+        i = sel[int(np.nanargmin(vals))]
+        starts.append((t, px[i]))
+    extra_x: list[np.ndarray] = [px]
+    extra_t: list[np.ndarray] = [pt]
+    if local:
+        for t, x0 in starts:
+            x_opt = _local_search(ev, x0, t_lo[t], t_hi[t], lo_in[task_prob[t]], hi_in[task_prob[t]], task_sign[t])
+            if x_opt is not None:
+                extra_x.append(x_opt[None, :])
+                extra_t.append(np.array([t]))
+    # keep the best few candidates per task for the rigorous re-evaluation
+    px, pt = np.concatenate(extra_x), np.concatenate(extra_t)
+    fv = ev.floats(px) * task_sign[pt] if len(px) else np.zeros(0)
+    keep = []
+    for t in range(n_task):
+        sel = np.flatnonzero(pt == t)
+        if sel.size:
+            order = np.argsort(np.where(np.isnan(fv[sel]), np.inf, fv[sel]))
+            keep.extend(sel[order[:4]].tolist())
+    pending_x, pending_t = px[keep], pt[keep]
+
+    # ---- branch and bound ------------------------------------------------------------
+    pool_lo, pool_hi = t_lo, t_hi
+    pool_task = np.arange(n_task)
+    pool_lb = tv.lo.copy()
+    pool_glo, pool_ghi = tg_lo, tg_hi
+    pool_fresh = np.zeros(n_task, dtype=bool)  # gradient computed on this very box
+    processed = n_task
+    iters = 0
+    prob_done = np.zeros(n_prob, dtype=bool)
+
+    def task_stats() -> tuple[np.ndarray, np.ndarray]:
+        lb_min = np.full(n_task, np.inf)
+        np.minimum.at(lb_min, pool_task, pool_lb)
+        return lb_min, best_ub
+
+    while True:
+        # evaluate pending children boxes and points in ONE call
+        iters += 1
+        lb_task, _ = task_stats()
+        # ratios per problem
+        outer_lo = lb_task[0::2]
+        outer_hi = -lb_task[1::2]
+        inner_lo = best_ub[0::2]
+        inner_hi = -best_ub[1::2]
+        w_in = inner_hi - inner_lo
+        w_out = outer_hi - outer_lo
+        ratio = np.where(w_in > 0, w_out / np.where(w_in > 0, w_in, 1.0), np.where(w_out <= 0, 1.0, np.inf))
+        prob_done = ratio <= ratio_goal
+        if pending_x.shape[0] == 0:
+            elapsed = time.perf_counter() - start
+            if prob_done.all() or elapsed > max_time or iters > max_iter:
+                break
+        # choose boxes to split: per unfinished task, those with lb < ub - tol
+        tol = np.where(np.isfinite(w_in) & (w_in > 0), (ratio_goal - 1.0) * w_in / 2.0, 0.0)
+        tol_task = np.repeat(tol, 2)
+        width = pool_hi - pool_lo
+        splittable = width.max(axis=1) > 0 if k else np.zeros(len(pool_lb), dtype=bool)
+        want = (
+            ~prob_done[task_prob[pool_task]]
+            & (pool_lb < best_ub[pool_task] - tol_task[pool_task])
+            & splittable
+        )
+        chosen = _choose(np.flatnonzero(want), pool_task, pool_lb, batch)
+        if chosen.size == 0 and pending_x.shape[0] == 0:
+            break
+        elapsed = time.perf_counter() - start
+        if elapsed > max_time or iters > max_iter:
+            chosen = chosen[:0]
+            if pending_x.shape[0] == 0:
+                break
+        # split the chosen boxes
+        c_lo, c_hi = pool_lo[chosen], pool_hi[chosen]
+        c_glo, c_ghi = pool_glo[chosen], pool_ghi[chosen]
+        c_task = pool_task[chosen]
+        c_lo, c_hi = _collapse(c_lo, c_hi, c_glo, c_ghi)  # (a) on the parent, with its gradient
+        mag = np.maximum(np.abs(c_glo), np.abs(c_ghi))
+        smear = np.where(c_hi > c_lo, np.where(np.isfinite(mag), mag, 1e300) * (c_hi - c_lo), -1.0)
+        dim = np.argmax(smear, axis=1) if k else np.zeros(len(chosen), dtype=int)
+        can = smear[np.arange(len(chosen)), dim] > 0 if k else np.zeros(len(chosen), dtype=bool)
+        left_lo, left_hi, right_lo, right_hi = c_lo.copy(), c_hi.copy(), c_lo.copy(), c_hi.copy()
+        rows = np.arange(len(chosen))
+        cut = 0.5 * c_lo[rows, dim] + 0.5 * c_hi[rows, dim]
+        cut = np.clip(cut, c_lo[rows, dim], c_hi[rows, dim])
+        left_hi[rows, dim] = np.where(can, cut, left_hi[rows, dim])
+        right_lo[rows, dim] = np.where(can, cut, right_lo[rows, dim])
+        # children: both halves where split, the (collapsed) parent alone otherwise
+        ch_lo = np.concatenate([left_lo, right_lo[can]])
+        ch_hi = np.concatenate([left_hi, right_hi[can]])
+        ch_task = np.concatenate([c_task, c_task[can]])
+        ch_glo = np.concatenate([c_glo, c_glo[can]])
+        ch_ghi = np.concatenate([c_ghi, c_ghi[can]])
+        # (a) again on each child with the parent's gradient (valid on a subset)
+        ch_lo, ch_hi = _collapse(ch_lo, ch_hi, ch_glo, ch_ghi)
+        centre = _centres(ch_lo, ch_hi, ch_glo, ch_ghi)
+        inside = _inside(centre, lo_in[task_prob[ch_task]], hi_in[task_prob[ch_task]])
+        n_ch = ch_lo.shape[0]
+        n_pt = pending_x.shape[0]
+        all_lo = np.concatenate([ch_lo, centre, pending_x]) if k else np.zeros((n_ch * 2 + n_pt, 0))
+        all_hi = np.concatenate([ch_hi, centre, pending_x]) if k else np.zeros((n_ch * 2 + n_pt, 0))
+        all_task = np.concatenate([ch_task, ch_task, pending_t]).astype(int)
+        v, g = ev.ad(all_lo, all_hi)
+        sv, sg_lo, sg_hi = signed(v, g, task_sign[all_task])
+        processed += n_ch
+        # points: attained values of s*f are below the upper ends of their enclosures
+        pt_ub = sv.hi[n_ch:]
+        pt_task = all_task[n_ch:]
+        pt_x = all_lo[n_ch:]
+        pt_ok = np.concatenate([inside, np.ones(n_pt, dtype=bool)])
+        for t in np.unique(pt_task[pt_ok]):
+            sel = np.flatnonzero(pt_ok & (pt_task == t))
+            i = sel[int(np.argmin(pt_ub[sel]))]
+            if pt_ub[i] < best_ub[t]:
+                best_ub[t] = pt_ub[i]
+                best_x[t] = pt_x[i]
+        # children lower bounds: max(natural, mean-value form), step (b)
+        fc = sv[n_ch : 2 * n_ch]
+        lb_nat = sv.lo[:n_ch]
+        lb_mv = _mean_value_lower(fc, sg_lo[:n_ch], sg_hi[:n_ch], ch_lo, ch_hi, centre)
+        lb = np.fmax(lb_nat, np.where(np.isnan(lb_mv), -np.inf, lb_mv))
+        # update the pool: drop the parents, add the children
+        keep_mask = np.ones(len(pool_lb), dtype=bool)
+        keep_mask[chosen] = False
+        pool_lo = np.concatenate([pool_lo[keep_mask], ch_lo])
+        pool_hi = np.concatenate([pool_hi[keep_mask], ch_hi])
+        pool_task = np.concatenate([pool_task[keep_mask], ch_task])
+        pool_lb = np.concatenate([pool_lb[keep_mask], lb])
+        pool_glo = np.concatenate([pool_glo[keep_mask], sg_lo[:n_ch]])
+        pool_ghi = np.concatenate([pool_ghi[keep_mask], sg_hi[:n_ch]])
+        pool_fresh = np.concatenate([pool_fresh[keep_mask], np.ones(n_ch, dtype=bool)])
+        # prune: a box whose lower bound exceeds an attained value cannot hold the optimum
+        alive = ~(pool_lb > best_ub[pool_task])
+        pool_lo, pool_hi, pool_task, pool_lb = pool_lo[alive], pool_hi[alive], pool_task[alive], pool_lb[alive]
+        pool_glo, pool_ghi, pool_fresh = pool_glo[alive], pool_ghi[alive], pool_fresh[alive]
+        pending_x, pending_t = np.zeros((0, k)), np.zeros(0, dtype=int)
+
+    # ---- results ------------------------------------------------------------------------
+    lb_task, _ = task_stats()
+    elapsed = time.perf_counter() - start
+    results = []
+    for p in range(n_prob):
+        t_min, t_max = 2 * p, 2 * p + 1
+        nat = Interval._make(v0.lo[p], v0.hi[p])
+        # the natural enclosure is valid too: intersecting two valid enclosures is valid
+        o_lo = max(float(lb_task[t_min]), float(nat.lo))
+        o_hi = min(float(-lb_task[t_max]), float(nat.hi))
+        i_lo, i_hi = float(best_ub[t_min]), float(-best_ub[t_max])
+        if i_lo > i_hi or not (math.isfinite(i_lo) and math.isfinite(i_hi)):
+            # thinner than rounding (or nothing attained): report a point of the enclosure
+            i_lo = i_hi = min(max(i_lo if math.isfinite(i_lo) else o_lo, o_lo), o_hi)
+        if i_lo < o_lo or i_hi > o_hi:
+            # An attained value outside the guaranteed enclosure would prove a bug in the
+            # kernel, the AD rules or this engine: fail loudly rather than return it.
+            raise RuntimeError(
+                f"internal soundness check failed: attained [{i_lo!r}, {i_hi!r}] not inside "
+                f"the enclosure [{o_lo!r}, {o_hi!r}]; please report"
+            )
+        w_in, w_out = i_hi - i_lo, o_hi - o_lo
+        ratio = w_out / w_in if w_in > 0 else (1.0 if w_out == 0 else math.inf)
+        contrib = []
+        for j in range(k):
+            m = max(abs(float(g0.lo[p, j])), abs(float(g0.hi[p, j])))
+            w = float(hi0[p, j] - lo0[p, j])
+            contrib.append(m * w if w > 0 else 0.0)
+        total = sum(c for c in contrib if math.isfinite(c))
+        drivers = tuple(
+            sorted(
+                ((n, (c / total if total > 0 and math.isfinite(c) else (1.0 if not math.isfinite(c) else 0.0)))
+                 for n, c in zip(names, contrib, strict=False)),
+                key=lambda item: -item[1],
+            )
+        )
+        mono = {}
+        for j, n in enumerate(names):
+            if g0.lo[p, j] >= 0 and hi0[p, j] > lo0[p, j]:
+                mono[n] = 1
+            elif g0.hi[p, j] <= 0 and hi0[p, j] > lo0[p, j]:
+                mono[n] = -1
+        results.append(
+            Enclosure(
+                outer=Interval._make(np.float64(o_lo), np.float64(o_hi)),
+                inner=Interval._make(np.float64(i_lo), np.float64(i_hi)),
+                ratio=ratio,
+                drivers=drivers,
+                argmin={n: float(best_x[t_min, j]) for j, n in enumerate(names)},
+                argmax={n: float(best_x[t_max, j]) for j, n in enumerate(names)},
+                monotone=mono,
+                natural=nat,
+                converged=bool(ratio <= ratio_goal),
+                calls=ev.calls,
+                boxes=processed,
+                elapsed=elapsed,
+                variables=tuple(names),
+            )
+        )
+    return results
+
+
+def _inside(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    if x.shape[1] == 0:
+        return np.ones(x.shape[0], dtype=bool)
+    return np.all((x >= lo) & (x <= hi), axis=1)
+
+
+def _choose(cands: np.ndarray, task: np.ndarray, lb: np.ndarray, batch: int) -> np.ndarray:
+    """Up to ``batch`` candidates per task, those with the lowest lower bounds."""
+    if cands.size == 0:
+        return cands
+    order = np.lexsort((lb[cands], task[cands]))
+    c = cands[order]
+    t = task[c]
+    # rank within each task
+    first = np.r_[0, np.flatnonzero(t[1:] != t[:-1]) + 1]
+    starts = np.repeat(first, np.diff(np.r_[first, len(t)]))
+    rank = np.arange(len(t)) - starts
+    return c[rank < batch]
+
+
+def _sample(
+    lo: np.ndarray, hi: np.ndarray, lo_in: np.ndarray, hi_in: np.ndarray, n: int, rng: np.random.Generator
+) -> np.ndarray:
+    """Centre, vertices of the undecided dimensions and random points of ``[lo, hi]``,
+    moved inside the real box ``[lo_in, hi_in]``."""
+    k = lo.shape[0]
+    a, b = np.clip(lo, lo_in, hi_in), np.clip(hi, lo_in, hi_in)
+    free = np.flatnonzero(b > a)
+    pts = [0.5 * a + 0.5 * b, a.copy(), b.copy()]
+    if free.size:
+        if free.size <= 8:
+            bits = (np.arange(2 ** free.size)[:, None] >> np.arange(free.size)) & 1
+        else:
+            bits = rng.integers(0, 2, size=(256, free.size))
+        vert = np.tile(a, (bits.shape[0], 1))
+        vert[:, free] = np.where(bits == 1, b[free], a[free])
+        pts.append(vert)
+        u = rng.random((n, k))
+        pts.append(a + u * (b - a))
+    out = np.vstack([np.atleast_2d(p) for p in pts])
+    return np.clip(out, a, b)
+
+
+def _local_search(
+    ev: _Evaluator,
+    x0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    lo_in: np.ndarray,
+    hi_in: np.ndarray,
+    sign: float,
+) -> np.ndarray | None:
+    """L-BFGS-B on ``sign*f`` over the free dimensions, scaled to the unit cube."""
+    from scipy.optimize import minimize
+
+    a, b = np.clip(lo, lo_in, hi_in), np.clip(hi, lo_in, hi_in)
+    free = np.flatnonzero(b > a)
+    if free.size == 0:
+        return None
+    span = b[free] - a[free]
+    f0, g0 = ev.float_value_and_gradient(x0)
+    scale = float(np.sum(np.abs(g0[free]) * span)) or (abs(f0) or 1.0)
+
+    def fun(z: np.ndarray) -> tuple[float, np.ndarray]:
+        x = x0.copy()
+        x[free] = np.clip(a[free] + z * span, a[free], b[free])
+        v, g = ev.float_value_and_gradient(x)
+        if not math.isfinite(v):
+            return math.inf, np.zeros_like(z)
+        return sign * (v - f0) / scale, sign * g[free] * span / scale
+
+    z0 = (x0[free] - a[free]) / span
+    try:
+        res = minimize(fun, np.clip(z0, 0, 1), jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * free.size,
+                       options={"maxiter": 30, "maxfun": 40})
+    except (ValueError, ArithmeticError):  # pragma: no cover - a failed local search loses nothing
+        return None
+    x = x0.copy()
+    x[free] = np.clip(a[free] + res.x * span, a[free], b[free])
+    return x
