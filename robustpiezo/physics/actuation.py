@@ -1,3 +1,4 @@
+# ruff: noqa: N803, N806 - physics symbols (Rp, Cp, C, Qp, F, D) keep their paper names
 """Actuation: moment per volt, tip deflection (Eq. 1), slope, blocking force, resonance (Eq. 6).
 
 Conventions of :mod:`robustpiezo.physics.stack`: ``y > 0`` towards ``+z`` (the upper
@@ -179,7 +180,7 @@ def tip_slope(beam: Cantilever, u: Any) -> Any:
     return moment_per_volt(beam) * beam.length * u / beam.rigidity()
 
 
-def tip_force_deflection(beam: Cantilever, F: Any) -> Any:  # noqa: N803 - physics symbol
+def tip_force_deflection(beam: Cantilever, F: Any) -> Any:
     """Tip deflection ``y_F = F L^3 / (3 D)`` (m) under a tip force ``F`` (N, along +z)."""
     return F * beam.length**3 / (3 * beam.rigidity())
 
@@ -205,7 +206,7 @@ def first_resonance(beam: Cantilever, mode: str = "exact") -> Any:
     times too small; the Euler-Bernoulli value uses ``lambda1^2``. ``mode`` selects the
     eigenvalue (:func:`lambda1`): ``"exact"`` (rigorous enclosure) or ``"paper"`` (1.8751).
     """
-    D = beam.rigidity()  # noqa: N806
+    D = beam.rigidity()
     mu = mass_per_length(beam)
     lam = lambda1(beam.length, D, mu, mode=mode)
     pi = numeric.constant("pi", beam.length, D, mu)

@@ -1,3 +1,4 @@
+# ruff: noqa: N803 - physics symbols (Rp, Cp, C, Qp, F, D) keep their paper names
 """The sensing circuit: PVDF leakage (Eq. 12) and the charge amplifier (Eqs. 13-14), time explicit.
 
 As printed, Eqs. 12-15 mix units; they are the quasi-static leakage/drift model
@@ -37,14 +38,14 @@ from robustpiezo.physics._checks import bounds, require_below, require_nonnegati
 PAPER_T = 1
 
 
-def leakage_time_constant(Rp: Any, Cp: Any) -> Any:  # noqa: N803
+def leakage_time_constant(Rp: Any, Cp: Any) -> Any:
     """``tau_p = Rp*Cp`` (s) from the PVDF leakage resistance ``Rp`` (ohm) and capacitance ``Cp`` (F)."""
     require_positive("Rp", Rp, "ohm")
     require_positive("Cp", Cp, "F")
     return Rp * Cp
 
 
-def leaked_charge_first_order(Qp: Any, t: Any, Rp: Any, Cp: Any) -> Any:  # noqa: N803
+def leaked_charge_first_order(Qp: Any, t: Any, Rp: Any, Cp: Any) -> Any:
     """Charge reaching the amplifier, first-order leakage, Eq. 12 with ``t`` explicit (C).
 
     ``Q(t) = Qp (1 - t/(Rp Cp))``; ``Qp`` in C (held since the reset), ``t`` in s with
@@ -57,14 +58,14 @@ def leaked_charge_first_order(Qp: Any, t: Any, Rp: Any, Cp: Any) -> Any:  # noqa
     return Qp * (1 - t / tau)
 
 
-def leaked_charge_step(Qp: Any, t: Any, Rp: Any, Cp: Any) -> Any:  # noqa: N803
+def leaked_charge_step(Qp: Any, t: Any, Rp: Any, Cp: Any) -> Any:
     """Exact single-pole leakage of a charge step ``Qp`` (C) applied at ``t = 0``: ``Qp exp(-t/tau_p)`` (C)."""
     tau = leakage_time_constant(Rp, Cp)
     require_nonnegative("t", t, "s")
     return Qp * numeric.exp(-t / tau)
 
 
-def leakage_gap_bound(Qp: Any, t: Any, Rp: Any, Cp: Any) -> Any:  # noqa: N803
+def leakage_gap_bound(Qp: Any, t: Any, Rp: Any, Cp: Any) -> Any:
     """Bound (C) on ``|Qp exp(-t/tau) - Qp (1 - t/tau)|`` for ``t >= 0``: ``|Qp| (t/tau)^2 / 2``.
 
     From ``0 <= exp(-x) - (1 - x) <= x^2/2`` for ``x >= 0`` (alternating Taylor series).
@@ -74,7 +75,7 @@ def leakage_gap_bound(Qp: Any, t: Any, Rp: Any, Cp: Any) -> Any:  # noqa: N803
     return numeric.abs(Qp) * (t / tau) ** 2 / 2
 
 
-def leaked_charge_history(t: np.ndarray, Qp: np.ndarray, Rp: float, Cp: float) -> np.ndarray:  # noqa: N803
+def leaked_charge_history(t: np.ndarray, Qp: np.ndarray, Rp: float, Cp: float) -> np.ndarray:
     """Exact single-pole leakage of an arbitrary charge history (floats, C).
 
     ``Q(t) = integral_0^t exp(-(t-s)/tau_p) dQp(s)`` with ``Qp`` sampled at the increasing
@@ -97,7 +98,7 @@ def leaked_charge_history(t: np.ndarray, Qp: np.ndarray, Rp: float, Cp: float) -
     return out
 
 
-def effective_feedback_capacitance(C: Any, A0: Any = None, Cin: Any = 0) -> Any:  # noqa: N803
+def effective_feedback_capacitance(C: Any, A0: Any = None, Cin: Any = 0) -> Any:
     """Feedback capacitance seen by the charge (F): ``C`` (ideal op-amp, ``A0=None``), or
     ``C + (C + Cin)/A0`` for an open-loop gain ``A0`` (-) and an input capacitance
     ``Cin = Cp + Cc`` (F; PVDF plus cable)."""
@@ -108,14 +109,14 @@ def effective_feedback_capacitance(C: Any, A0: Any = None, Cin: Any = 0) -> Any:
     return C + (C + Cin) / A0
 
 
-def cable_time_constant(Rc: Any, Cp: Any, Cc: Any) -> Any:  # noqa: N803
+def cable_time_constant(Rc: Any, Cp: Any, Cc: Any) -> Any:
     """Charge-transfer time constant ``Rc (Cp + Cc)`` (s) of the cable (``Rc`` ohm, ``Cp, Cc`` F)."""
     require_nonnegative("Rc", Rc, "ohm")
     require_nonnegative("Cc", Cc, "F")
     return Rc * (Cp + Cc)
 
 
-def amplifier_output(Q: Any, t: Any, C: Any, ibias: Any, A0: Any = None, Cin: Any = 0) -> Any:  # noqa: N803
+def amplifier_output(Q: Any, t: Any, C: Any, ibias: Any, A0: Any = None, Cin: Any = 0) -> Any:
     """Charge-amplifier output ``uo(t) = (ibias t - Q(t)) / C`` (V), Eqs. 13-14.
 
     ``Q`` the charge reaching the amplifier (C), ``t`` the time since the reset (s, >= 0),
@@ -135,7 +136,7 @@ def output_voltage(
     Cp: Any,
     C: Any,
     ibias: Any,
-    leakage: str = "first_order",  # noqa: N803
+    leakage: str = "first_order",
 ) -> Any:
     """``uo(t)`` (V) from the generated charge ``Qp`` (C, held since the reset), Eqs. 12-14.
 
@@ -152,7 +153,7 @@ def output_voltage(
     return amplifier_output(q, t, C, ibias)
 
 
-def drift_rate(C: Any, ibias: Any) -> Any:  # noqa: N803
+def drift_rate(C: Any, ibias: Any) -> Any:
     """Output drift ``duo/dt = ibias / C`` (V/s) caused by the bias current alone."""
     require_positive("C", C, "F")
     return ibias / C

@@ -1,3 +1,4 @@
+# ruff: noqa: N803 - physics symbols (Rp, Cp, C, Qp, F, D) keep their paper names
 """The displacement observer ``yhat(t)`` (Eq. 15), time explicit.
 
 Inverting Eqs. 12-14 (first-order leakage) with the observer's own parameter values:
@@ -65,7 +66,7 @@ class Observer:
         return self.tau / (self.dp * (self.tau - t)) * (self.ibias * t - self.C * uo)
 
 
-def true_output(p: Mapping[str, Any], y: Any, t: Any, F: Any = 0, leakage: str = "first_order") -> Any:  # noqa: N803
+def true_output(p: Mapping[str, Any], y: Any, t: Any, F: Any = 0, leakage: str = "first_order") -> Any:
     """The real ``uo(t)`` (V) when the tip is at ``y`` (m) at time ``t`` (s) with a tip force ``F`` (N).
 
     Parameters from ``p``. The force part of the deflection ``y_F = F L^3/(3D)`` is sensed

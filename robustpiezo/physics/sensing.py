@@ -1,3 +1,4 @@
+# ruff: noqa: N803 - physics symbols (Rp, Cp, C, Qp, F, D) keep their paper names
 """Sensing: the PVDF charge ``Qp`` and the displacement-to-charge coefficient ``dp`` (Eqs. 7-11).
 
 Sign convention (stated once, tested): under the curvature ``kappa(x) = v''(x)`` the
@@ -81,7 +82,7 @@ def dp_pressure(beam: Cantilever) -> Any:
     return dp(beam, "pressure")
 
 
-def charge(beam: Cantilever, u: Any, F: Any = 0) -> Any:  # noqa: N803
+def charge(beam: Cantilever, u: Any, F: Any = 0) -> Any:
     """Sensor charge ``Qp = dp_u*y_u + dp_F*y_F`` (C) under drive ``u`` (V) and tip force ``F`` (N).
 
     ``y_u = m L^2 u / (2D)`` (Eq. 1) and ``y_F = F L^3 / (3D)``; superposition of the two
