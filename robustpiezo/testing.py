@@ -1037,3 +1037,20 @@ def _pyinterval_check(
     pw, kw = phi - plo, e[1] - e[0]
     if pw > 0 and math.isfinite(pw) and math.isfinite(kw):
         res.width_ratios.append(kw / pw)
+
+
+def campaign_boxes() -> dict[str, dict[str, Interval]]:
+    """The outer boxes of the soundness campaign (SI units):
+
+    - ``"paper"``: :func:`tolerance_box` (the paper's symmetric stack, ``hal = hah``:
+      ``dp`` straddles 0, so observer quantities are refused there, as they must be);
+    - ``"observer"``: the same with the asymmetric ``hal = 150 um +- 2 um`` of the
+      observer design (``robustpiezo.model.OBSERVER_DESIGN``);
+    - ``"physical"``: the whole :data:`PHYSICAL_RANGES` (huge boxes, many scales).
+    """
+    physical = {k: _enclose(Fraction(a), Fraction(b)) for k, (a, b) in PHYSICAL_RANGES.items()}
+    return {
+        "paper": tolerance_box(),
+        "observer": tolerance_box(overrides={"hal": (Fraction("148e-6"), Fraction("152e-6"))}),
+        "physical": tolerance_box(overrides=physical),
+    }
