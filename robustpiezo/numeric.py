@@ -153,8 +153,11 @@ def constant(value: str | int | Fraction | Decimal | float, *like: Any) -> Any:
     ``constant("pi", x)`` is pi as a float when ``x`` is a float and a two-float
     enclosure of pi when ``x`` is an interval.
     """
+    kind = dominant_kind(*like)
     if isinstance(value, str) and value in _NAMED:
         lo, hi = _NAMED[value]
     else:
+        if not kind.is_interval and not isinstance(value, float):
+            return float(Fraction(value))  # correctly rounded: the float nearest
         lo, hi = exact_bounds(value)
-    return dominant_kind(*like).from_bounds(lo, hi)
+    return kind.from_bounds(lo, hi)

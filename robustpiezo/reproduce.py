@@ -383,3 +383,22 @@ def _hs_effect(data: dict[str, Any]) -> dict[str, float]:
     ys = {label: float(np.asarray(c)[k]) for label, c in data["curves"].items()}
     lo, hi = ys["hs = 9 um"], ys["hs = 110 um"]
     return {"y_hs9": lo, "y_hs110": hi, "relative_change": (hi - lo) / lo}
+
+
+def add_arguments(parser: Any) -> None:
+    """Arguments of ``robustpiezo paper``."""
+    parser.add_argument("--out", type=Path, default=Path("out/paper"), help="output directory (default out/paper)")
+    parser.add_argument("--quick", action="store_true", help="few sweep points, low resolution")
+
+
+def run(args: Any) -> int:
+    """``robustpiezo paper --out DIR``: write the figures and summary.json, print headline numbers."""
+    s = main(args.out, quick=args.quick)
+    sym = s["sec42_simulation"]
+    print(f"wrote {len(s['files'])} files to {args.out}: {', '.join(s['files'])}")
+    print(f"  y(100 V), hah = hal = 200 um : {_y(u=100.0) * 1e6:.2f} um   (paper prints 80 um)")
+    print(f"  f_r, same stack              : {float(_fr()):.1f} Hz")
+    print(f"  dp, hal = 180 um             : {float(_dp(hal=180e-6)):.4g} C/m   (symmetric stack: 0)")
+    lo, hi = sym["uo_range_symmetric"]
+    print(f"  uo range, symmetric, t = 0..{sym['duration']:g} s : [{lo * 1e3:.1f}, {hi * 1e3:.1f}] mV")
+    return 0
