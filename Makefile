@@ -25,6 +25,7 @@ $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
 demo: $(VENV)/.installed-demo
 	$(BIN)/robustpiezo --version
 	$(BIN)/robustpiezo demo
+	$(BIN)/robustpiezo paper --out out/paper
 
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest
