@@ -1,0 +1,1255 @@
+"""Robust set inversion: a vectorised, level-synchronous paving engine (SIVIA with quantifiers).
+
+Problem
+-------
+Design variables ``x`` in a box ``X`` (continuous ranges, or finite sets of choices such
+as the commercial PVDF thicknesses), constraints ``g_k(x, p) in [lo_k, hi_k]`` and
+uncertain parameters ``p`` in a box ``P``. The engine paves the *robust* feasible set
+
+    S = {x in X : g_k(x, p) in [lo_k, hi_k] for every k and every p in P}
+
+into boxes that are
+
+* ``inside``: every constraint holds for the whole box and the whole ``P`` (guaranteed);
+* ``outside``: for some constraint there is a point ``p*`` of ``P`` at which the
+  constraint fails *everywhere* in the box, so no design of the box is robust;
+* ``boundary``: undecided at the resolution ``eps`` (per variable, in its own unit), or
+  not yet processed when the run stopped early.
+
+Quantifiers (why robustpiezo decides the parameter band that plain SIVIA cannot)
+------------------------------------------------------------------------------
+Plain SIVIA with ``P`` as interval constants calls a box outside only when the constraint
+fails for *every* ``p``; the designs that fail for *some* ``p`` are never decided and get
+bisected down to ``eps``. Here the outside test evaluates the constraint at one point
+``p*`` of ``P`` (the worst corner where ``g`` is monotone in ``p_j``, the midpoint
+otherwise). Monotonicity comes from enclosures of the partial derivatives over the
+box times ``P`` (``robustpiezo.autodiff.value_and_gradient`` when that module exists, a
+private forward-mode fallback otherwise, or a constraint's own ``gradient`` hook). When
+``dg/dp_j`` has one sign on ``X x P``, ``min_P g(x, p)`` is attained at the ``p_j`` end
+for every ``x`` of the box, so evaluating there removes the dependency problem of ``P``
+entirely; when ``dg/dx_i`` has one sign the range over the box is attained on a face,
+which is evaluated instead of the box (monotonicity test of the bound engine).
+
+For every constraint and every box this gives four enclosures (two for one-sided
+constraints), evaluated for the whole level in ONE call of the constraint:
+
+* ``E_min``: ``g`` on (x-face minimising g) x (P-face minimising g): its lower bound is a
+  lower bound of ``g`` on box x ``P``  -> inside test against ``lo_k``;
+* ``E_fail_lo``: ``g`` on (x-face maximising g) x ``{p*_min}``: if its upper bound is
+  ``< lo_k``, the point ``p*_min`` violates the constraint on the whole box -> outside;
+* ``E_max`` and ``E_fail_hi`` symmetrically for ``hi_k``.
+
+Points ``p*`` are taken inside ``inner`` bounds of ``P`` (floats proved to lie in the true
+tolerance box) so that "some p violates" is a statement about a real parameter value.
+Non-monotone parameters whose interval blocks the inside test are bisected (``P``
+sub-boxes, ``param_splits``): a box is inside when it is inside for every sub-box.
+
+Engine
+------
+Boxes are float64 arrays ``lo, hi`` of shape ``(n, d)``; each level is classified in
+chunks of at most ``chunk`` boxes (one kernel call each, ``Interval`` arrays of shape
+``(n,)`` per variable), decided boxes are streamed to compact arrays and only the
+frontier is kept, the undecided boxes are bisected along their widest variable relative
+to its ``eps`` (level-synchronous). Long runs show a progress line on stderr and stop
+early on ``max_seconds``/``max_boxes``/Ctrl-C: the unfinished frontier is reported as
+boundary, never dropped (``Paving.complete`` is then False). Large levels can be
+classified on several processes (fork; ``workers``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import numeric
+from .intervals import Interval
+
+__all__ = [
+    "BOUNDARY",
+    "INSIDE",
+    "OUTSIDE",
+    "Constraint",
+    "Paving",
+    "Problem",
+    "Uncertain",
+    "Variable",
+    "available_memory",
+    "estimate_boxes",
+    "pave",
+]
+
+INSIDE, OUTSIDE, BOUNDARY = 1, -1, 0
+
+
+# ----------------------------------------------------------------------------- data
+@dataclass(frozen=True)
+class Variable:
+    """One design variable.
+
+    ``lo, hi``: the range in SI ``unit``; ``eps``: the resolution in the same unit (a box
+    narrower than ``eps`` in every variable is not bisected further). ``choices``: a finite
+    set of values instead of a range (then ``lo, hi, eps`` are ignored and derived).
+    ``display_unit``/``display_scale``: how plots and tables show the variable
+    (value_in_display = value / display_scale, e.g. ``"mm", 1e-3``).
+    """
+
+    name: str
+    lo: float
+    hi: float
+    eps: float
+    unit: str = ""
+    display_unit: str | None = None
+    display_scale: float = 1.0
+    choices: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.choices is not None:
+            if len(self.choices) == 0:
+                raise ValueError(f"variable {self.name}: empty set of choices")
+            vals = [float(c) for c in self.choices]
+            if any(not math.isfinite(v) for v in vals):
+                raise ValueError(f"variable {self.name}: non-finite choice in {self.choices!r} {self.unit}")
+            object.__setattr__(self, "choices", tuple(sorted(set(vals))))
+            object.__setattr__(self, "lo", min(vals))
+            object.__setattr__(self, "hi", max(vals))
+            object.__setattr__(self, "eps", math.inf)
+            return
+        lo, hi, eps = float(self.lo), float(self.hi), float(self.eps)
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise ValueError(f"variable {self.name}: range [{lo!r}, {hi!r}] {self.unit} is not finite")
+        if not lo < hi:
+            raise ValueError(f"variable {self.name}: empty or inverted range [{lo!r}, {hi!r}] {self.unit}")
+        if not (eps > 0 and math.isfinite(eps)):
+            raise ValueError(f"variable {self.name}: eps = {eps!r} {self.unit} must be > 0 and finite")
+        if eps > hi - lo:
+            raise ValueError(
+                f"variable {self.name}: eps = {eps!r} {self.unit} is larger than the range width {hi - lo!r}"
+            )
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "hi", hi)
+        object.__setattr__(self, "eps", eps)
+
+    @property
+    def discrete(self) -> bool:
+        return self.choices is not None
+
+    @property
+    def label(self) -> str:
+        unit = self.display_unit if self.display_unit is not None else self.unit
+        return f"{self.name} [{unit}]" if unit else self.name
+
+
+@dataclass(frozen=True)
+class Uncertain:
+    """An uncertain parameter ``p`` in ``[lo, hi]`` (SI unit), quantified "for every p".
+
+    ``lo, hi`` enclose the true range (outer, used by the inside test). ``inner_lo,
+    inner_hi`` are floats proved to lie in the true range (used to pick the points ``p*``
+    of the outside test); they default to ``lo, hi`` when those are the exact range.
+    ``nominal``: the nominal value (an enclosure), used by the nominal paving.
+    """
+
+    name: str
+    lo: float
+    hi: float
+    inner_lo: float | None = None
+    inner_hi: float | None = None
+    nominal: Any = None
+    unit: str = ""
+
+    def __post_init__(self) -> None:
+        lo, hi = float(self.lo), float(self.hi)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+            raise ValueError(f"uncertain parameter {self.name}: bad range [{lo!r}, {hi!r}] {self.unit}")
+        ilo = lo if self.inner_lo is None else float(self.inner_lo)
+        ihi = hi if self.inner_hi is None else float(self.inner_hi)
+        if ilo > ihi:  # a 1-ulp range whose inner rounding crosses: use the midpoint
+            ilo = ihi = 0.5 * lo + 0.5 * hi
+        if not (lo <= ilo <= ihi <= hi):
+            raise ValueError(f"uncertain parameter {self.name}: inner [{ilo!r}, {ihi!r}] not inside [{lo!r}, {hi!r}]")
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "hi", hi)
+        object.__setattr__(self, "inner_lo", ilo)
+        object.__setattr__(self, "inner_hi", ihi)
+        if self.nominal is None:
+            object.__setattr__(self, "nominal", Interval(lo + 0.5 * (hi - lo)))
+
+
+GradientFn = Callable[[Mapping[str, Any], Sequence[str]], tuple[Any, dict[str, Any]]]
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """``lo <= func(p) <= hi`` for every uncertain parameter and every ``forall`` input.
+
+    ``func`` takes ONE mapping (design variables, uncertain parameters, fixed values and
+    this constraint's ``given``/``forall`` inputs, all by name) and is written once for
+    every number kind (it is called with ``Interval`` arrays of shape ``(n,)``).
+    ``given``: fixed inputs of this constraint (e.g. ``{"u": 100}``), floats or
+    ``Interval`` enclosures. ``forall``: extra universally quantified inputs, e.g. the
+    stroke ``{"y": (-ymax, ymax)}`` or the horizon ``{"t": (0, T)}``, as ``Uncertain``
+    or ``(lo, hi)`` pairs. ``gradient``: optional ``(mapping, wrt) -> (value, partials)``
+    hook with the contract of ``robustpiezo.autodiff.value_and_gradient`` for this
+    function; ``use_gradient=False`` disables monotonicity for this constraint. ``unit``
+    and ``scale`` describe the quantity (``scale`` normalises margins).
+    """
+
+    name: str
+    func: Callable[[Mapping[str, Any]], Any]
+    lo: float = -math.inf
+    hi: float = math.inf
+    unit: str = ""
+    given: Mapping[str, Any] = field(default_factory=dict)
+    forall: Mapping[str, Any] = field(default_factory=dict)
+    gradient: GradientFn | None = None
+    use_gradient: bool = True
+    scale: float | None = None
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        lo, hi = float(self.lo), float(self.hi)
+        if math.isnan(lo) or math.isnan(hi) or lo > hi or (lo == -math.inf and hi == math.inf):
+            raise ValueError(f"constraint {self.name}: target [{lo!r}, {hi!r}] {self.unit} is empty or void")
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "hi", hi)
+        fa = {}
+        for k, v in self.forall.items():
+            fa[k] = v if isinstance(v, Uncertain) else Uncertain(k, *(float(b) for b in v))
+        object.__setattr__(self, "forall", fa)
+        if self.scale is None:
+            finite = [abs(b) for b in (lo, hi) if math.isfinite(b) and b != 0]
+            object.__setattr__(self, "scale", max(finite) if finite else 1.0)
+
+    @property
+    def text(self) -> str:
+        if self.hi == math.inf:
+            return f"{self.name} >= {self.lo:g} {self.unit}".rstrip()
+        if self.lo == -math.inf:
+            return f"{self.name} <= {self.hi:g} {self.unit}".rstrip()
+        return f"{self.name} in [{self.lo:g}, {self.hi:g}] {self.unit}".rstrip()
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A robust design query: variables, constraints, uncertain box, fixed values.
+
+    ``fixed`` maps the remaining parameters to floats or ``Interval`` enclosures (not
+    quantified: an enclosure of one known value). ``param_splits`` bisects the listed
+    uncertain parameters into that many pieces when their interval blocks a decision.
+    """
+
+    variables: tuple[Variable, ...]
+    constraints: tuple[Constraint, ...]
+    uncertain: tuple[Uncertain, ...] = ()
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+    param_splits: Mapping[str, int] = field(default_factory=dict)
+    name: str = "design query"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "variables", tuple(self.variables))
+        object.__setattr__(self, "constraints", tuple(self.constraints))
+        object.__setattr__(self, "uncertain", tuple(self.uncertain))
+        if not self.variables:
+            raise ValueError("problem: no design variable")
+        if not self.constraints:
+            raise ValueError("problem: no constraint")
+        names = [v.name for v in self.variables]
+        if len(set(names)) != len(names):
+            raise ValueError(f"problem: duplicate variable names {names}")
+        clash = set(names) & ({u.name for u in self.uncertain} | set(self.fixed))
+        if clash:
+            raise ValueError(f"problem: {sorted(clash)} are both design variables and parameters")
+        for k, n in self.param_splits.items():
+            if k not in {u.name for u in self.uncertain}:
+                raise ValueError(f"param_splits: {k!r} is not an uncertain parameter")
+            if int(n) < 1:
+                raise ValueError(f"param_splits[{k}] = {n!r} must be >= 1")
+
+    def nominal(self) -> Problem:
+        """The same query with every uncertain parameter fixed at its nominal value."""
+        fixed = dict(self.fixed)
+        fixed.update({u.name: u.nominal for u in self.uncertain})
+        return Problem(self.variables, self.constraints, (), fixed, {}, self.name + " (nominal)")
+
+
+# ------------------------------------------------------------------ gradient provider
+def _gradient_provider() -> GradientFn:
+    """``robustpiezo.autodiff.value_and_gradient`` if that module exists, else the fallback."""
+    try:
+        from .autodiff import value_and_gradient  # type: ignore[attr-defined]
+    except ImportError:
+        return _fallback_value_and_gradient
+    return value_and_gradient
+
+
+class _Dual:
+    """Private forward-mode AD number: value ``v`` (Interval ``(n,)``) and gradient ``g``
+    (Interval ``(k, n)``). A fallback with the contract of ``robustpiezo.autodiff``, used
+    only while that module is absent. Every derivative rule is the exact chain rule,
+    evaluated in interval arithmetic, so ``g`` encloses the true partials over the box.
+    """
+
+    __slots__ = ("g", "v")
+    __array_ufunc__ = None  # make Interval/ndarray operators defer to us
+
+    def __init__(self, v: Interval, g: Interval) -> None:
+        self.v = v
+        self.g = g
+
+    @staticmethod
+    def _split(o: Any) -> tuple[Any, Any]:
+        return (o.v, o.g) if isinstance(o, _Dual) else (o, None)
+
+    def __add__(self, o: Any) -> _Dual:
+        ov, og = self._split(o)
+        return _Dual(self.v + ov, self.g if og is None else self.g + og)
+
+    __radd__ = __add__
+
+    def __sub__(self, o: Any) -> _Dual:
+        ov, og = self._split(o)
+        return _Dual(self.v - ov, self.g if og is None else self.g - og)
+
+    def __rsub__(self, o: Any) -> _Dual:
+        return _Dual(o - self.v, -self.g)
+
+    def __neg__(self) -> _Dual:
+        return _Dual(-self.v, -self.g)
+
+    def __pos__(self) -> _Dual:
+        return self
+
+    def __mul__(self, o: Any) -> _Dual:
+        ov, og = self._split(o)
+        g = self.g * ov
+        if og is not None:
+            g = g + og * self.v
+        return _Dual(self.v * ov, g)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o: Any) -> _Dual:
+        ov, og = self._split(o)
+        q = self.v / ov
+        if og is None:
+            return _Dual(q, self.g / ov)
+        return _Dual(q, (self.g - og * q) / ov)
+
+    def __rtruediv__(self, o: Any) -> _Dual:
+        q = o / self.v
+        return _Dual(q, -(self.g * q) / self.v)
+
+    def __pow__(self, n: Any) -> _Dual:
+        if not isinstance(n, (int, np.integer)) or isinstance(n, bool):
+            raise TypeError(f"_Dual ** {n!r}: only integer exponents")
+        n = int(n)
+        if n == 0:
+            return _Dual(self.v**0, self.g * 0.0)
+        return _Dual(self.v**n, self.g * (n * self.v ** (n - 1)))
+
+    def sqrt(self) -> _Dual:
+        s = np.sqrt(self.v)
+        return _Dual(s, self.g / (2.0 * s))
+
+    def exp(self) -> _Dual:
+        e = np.exp(self.v)
+        return _Dual(e, self.g * e)
+
+    def log(self) -> _Dual:
+        return _Dual(np.log(self.v), self.g / self.v)
+
+    def abs(self) -> _Dual:
+        # d|v|/dv = sign(v), which lies in [-1, 1] where v straddles 0
+        slo = np.where(self.v.lo > 0, 1.0, np.where(self.v.hi < 0, -1.0, -1.0))
+        shi = np.where(self.v.hi < 0, -1.0, np.where(self.v.lo > 0, 1.0, 1.0))
+        return _Dual(np.abs(self.v), self.g * Interval(slo, shi))
+
+
+numeric.register_kind(
+    _Dual,
+    numeric.Kind(
+        "paving-dual",
+        19,
+        _Dual.sqrt,
+        _Dual.exp,
+        _Dual.log,
+        _Dual.abs,
+        lambda lo, hi: Interval(lo, hi),
+        is_interval=True,
+    ),
+)
+
+
+def _fallback_value_and_gradient(
+    f: Callable[[Mapping[str, Any]], Any], box: Mapping[str, Any], wrt: Sequence[str]
+) -> tuple[Any, dict[str, Any]]:
+    """Value and partial-derivative enclosures of ``f`` over ``box`` (forward mode)."""
+    n = max((np.shape(v.lo)[0] for v in box.values() if isinstance(v, Interval) and np.ndim(v.lo) == 1), default=1)
+    k = len(wrt)
+    args: dict[str, Any] = dict(box)
+    for j, name in enumerate(wrt):
+        v = box[name]
+        v = v if isinstance(v, Interval) else Interval(v)
+        v = Interval(np.broadcast_to(v.lo, (n,)), np.broadcast_to(v.hi, (n,)))
+        seed = np.zeros((k, n))
+        seed[j] = 1.0
+        args[name] = _Dual(v, Interval(seed))
+    out = f(args)
+    if not isinstance(out, _Dual):  # f does not depend on wrt
+        return out, {name: Interval(np.zeros(n)) for name in wrt}
+    return out.v, {name: out.g[j] for j, name in enumerate(wrt)}
+
+
+# ---------------------------------------------------------------------- classification
+def _as_bounds(x: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(x, Interval):
+        return np.broadcast_to(x.lo, (n,)), np.broadcast_to(x.hi, (n,))
+    a = np.broadcast_to(np.asarray(x, dtype=np.float64), (n,))
+    return a, a
+
+
+def _sign(g: Any, n: int) -> np.ndarray:
+    """+1 where the enclosure is >= 0, -1 where <= 0, 0 where it straddles or is unknown."""
+    lo, hi = _as_bounds(g, n)
+    with np.errstate(invalid="ignore"):
+        return np.where(lo >= 0, 1, np.where(hi <= 0, -1, 0)).astype(np.int8)
+
+
+@dataclass
+class _Prepared:
+    """A constraint ready for batch classification (flattened quantifier structure)."""
+
+    c: Constraint
+    var_names: list[str]
+    cont: list[int]  # indices of continuous variables
+    unc: list[Uncertain]  # problem's uncertain parameters plus the constraint's forall inputs
+    pieces: list[tuple[np.ndarray, np.ndarray]]  # sub-boxes of the uncertain box (lo, hi arrays)
+    inner: tuple[np.ndarray, np.ndarray]
+    fixed: dict[str, Any]
+    grad: GradientFn | None
+
+
+def _prepare(problem: Problem, use_gradient: bool) -> list[_Prepared]:
+    provider = _gradient_provider() if use_gradient else None
+    out = []
+    for c in problem.constraints:
+        unc = list(problem.uncertain) + [u for u in c.forall.values()]
+        lo = np.array([u.lo for u in unc])
+        hi = np.array([u.hi for u in unc])
+        # P sub-boxes: cartesian product of the requested splits (sound: they cover P)
+        pieces = [(lo, hi)]
+        for j, u in enumerate(unc):
+            m = int(problem.param_splits.get(u.name, 1)) if j < len(problem.uncertain) else 1
+            if m <= 1 or u.lo == u.hi:
+                continue
+            cuts = np.linspace(u.lo, u.hi, m + 1)
+            cuts[0], cuts[-1] = u.lo, u.hi
+            new = []
+            for plo, phi in pieces:
+                for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+                    nlo, nhi = plo.copy(), phi.copy()
+                    nlo[j], nhi[j] = a, b
+                    new.append((nlo, nhi))
+            pieces = new
+        inner = (np.array([u.inner_lo for u in unc]), np.array([u.inner_hi for u in unc]))
+        fixed = dict(problem.fixed)
+        fixed.update(c.given)
+        g = None
+        if use_gradient and c.use_gradient:
+            g = c.gradient if c.gradient is not None else provider
+        cont = [i for i, v in enumerate(problem.variables) if not v.discrete]
+        out.append(_Prepared(c, [v.name for v in problem.variables], cont, unc, pieces, inner, fixed, g))
+    return out
+
+
+def _centre(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """A float inside each ``[lo, hi]`` (the rounded midpoint, clipped into the interval)."""
+    return np.clip(0.5 * lo + 0.5 * hi, lo, hi)
+
+
+def _centred(gc: Interval, flo: np.ndarray, fhi: np.ndarray, c: np.ndarray, grads: list[Any]) -> Interval:
+    """Mean-value form ``g(c) + sum_i G_i ([flo_i, fhi_i] - c_i)`` (kernel arithmetic, outward).
+
+    Sound when ``G_i`` encloses ``dg/dz_i`` on a convex set containing the face and
+    ``c``: then ``g(z) - g(c) = sum_i dg/dz_i(xi) (z_i - c_i)`` with ``xi`` on the segment.
+    """
+    acc = gc
+    for i, g in enumerate(grads):
+        if g is None:
+            continue
+        nz = flo[:, i] < fhi[:, i]
+        if not nz.any():
+            continue
+        dz = Interval._make(flo[:, i], fhi[:, i]) - c[:, i]
+        acc = acc + g * dz
+    return acc
+
+
+#: levels after which inherited derivative enclosures are recomputed on the smaller box
+#: when some sign is still unknown (every level while an x-sign is unknown)
+_REFRESH = 3
+
+
+def _classify_constraint(
+    pc: _Prepared, lo: np.ndarray, hi: np.ndarray, cache: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """Per box: (inside, outside, margin, evaluations, derivative cache) for one constraint.
+
+    ``cache[q] = (glo, ghi, age)``: enclosures of the partial derivatives (columns: the
+    variables, then the uncertain parameters) on a box CONTAINING the current one (the
+    parent's box, inherited on bisection; NaN = unknown) times P-piece ``q``. They stay
+    valid on every sub-box, so the signs established on a parent are reused and the AD
+    is recomputed only where a sign is still unknown. Every enclosure below is of ``g``
+    on a subset of ``box x piece`` where those derivative enclosures hold, so the inside
+    test (lower bound over the minimising face >= lo) and the outside test (upper bound
+    over the box at one real point p* < lo) are sound.
+    """
+    n, d = lo.shape
+    c = pc.c
+    mu = len(pc.unc)
+    inside = np.ones(n, dtype=bool)
+    outside = np.zeros(n, dtype=bool)
+    margin = np.full(n, np.inf)
+    evals = 0
+    ilo, ihi = pc.inner
+    new_cache = []
+    for q, (plo, phi) in enumerate(pc.pieces):
+        wide = [j for j in range(mu) if plo[j] < phi[j]]
+        cols = list(pc.cont) + [d + j for j in wide]  # derivative columns that matter
+        glo, ghi, age = cache[q]
+        glo, ghi, age = glo.copy(), ghi.copy(), age + 1
+        # 1. (re)compute derivative enclosures where a sign is unknown
+        nat_lo = np.full(n, -np.inf)
+        nat_hi = np.full(n, np.inf)
+        if pc.grad is not None and cols:
+            known = (glo[:, cols] >= 0) | (ghi[:, cols] <= 0)
+            xknown = known[:, : len(pc.cont)].all(axis=1)
+            need = ~known.all(axis=1) & ((age >= _REFRESH) | ~xknown)
+            idx = np.flatnonzero(need)
+            if idx.size:
+                box = dict(pc.fixed)
+                for i, name in enumerate(pc.var_names):
+                    box[name] = Interval._make(lo[idx, i], hi[idx, i])
+                for j, u in enumerate(pc.unc):
+                    box[u.name] = Interval._make(np.full(idx.size, plo[j]), np.full(idx.size, phi[j]))
+                wrt = [pc.var_names[i] for i in pc.cont] + [pc.unc[j].name for j in wide]
+                try:
+                    val, grads = pc.grad(c.func, box, wrt)
+                except (ArithmeticError, ValueError):
+                    val, grads = None, {}
+                evals += idx.size
+                if val is not None:
+                    vl, vh = _as_bounds(val, idx.size)
+                    ok = ~(np.isnan(vl) | np.isnan(vh))
+                    nat_lo[idx[ok]] = vl[ok]
+                    nat_hi[idx[ok]] = vh[ok]
+                for col, name in zip(cols, wrt, strict=True):
+                    if name not in grads:
+                        continue
+                    gl, gh = _as_bounds(grads[name], idx.size)
+                    ok = ~(np.isnan(gl) | np.isnan(gh))
+                    # intersect with the inherited enclosure (both hold on this box)
+                    old_l, old_h = glo[idx, col], ghi[idx, col]
+                    nl = np.where(ok, np.fmax(gl, old_l), old_l)
+                    nh = np.where(ok, np.fmin(gh, old_h), old_h)
+                    glo[idx, col], ghi[idx, col] = nl, nh
+                age[idx] = 0
+        new_cache.append((glo, ghi, age))
+        have = ~(np.isnan(glo) | np.isnan(ghi))
+        with np.errstate(invalid="ignore"):
+            sign_all = np.where(have & (glo >= 0), 1, np.where(have & (ghi <= 0), -1, 0)).astype(np.int8)
+            mid_sign = np.where(have, np.sign(0.5 * np.nan_to_num(glo) + 0.5 * np.nan_to_num(ghi)), 0.0)
+        sx = np.zeros((n, d), dtype=np.int8)
+        sx[:, pc.cont] = sign_all[:, pc.cont]
+        sp = np.zeros((n, mu), dtype=np.int8)
+        hint = np.zeros((n, mu))
+        for j in wide:
+            sp[:, j] = sign_all[:, d + j]
+            hint[:, j] = mid_sign[:, d + j]
+        gall = [Interval._make(np.where(have[:, k], glo[:, k], -np.inf), np.where(have[:, k], ghi[:, k], np.inf))
+                for k in range(d + mu)]
+        # 2. the faces, the points p* and the centres of wide faces, in one call.
+        # p* for the outside tests: the worst corner of (piece meet inner box) where g is
+        # monotone in p_j (the sign of the derivative's midpoint steers the choice where
+        # it is not guaranteed: any p* of P is sound). The inner bounds lie in the true
+        # box, so p* is a real parameter value; it also lies in the piece, where the
+        # x-derivative signs (hence the x-faces) hold. `meets` disables the outside tests
+        # for a piece that misses the inner box.
+        lo_ok, hi_ok = np.maximum(ilo, plo), np.minimum(ihi, phi)
+        meets = bool(np.all(lo_ok <= hi_ok))
+        pmid = _centre(lo_ok, hi_ok) if meets else _centre(plo, phi)
+        p_lo_face = (np.where(sp > 0, plo, np.where(sp < 0, phi, plo)), np.where(sp > 0, plo, np.where(sp < 0, phi, phi)))
+        p_hi_face = (np.where(sp > 0, phi, np.where(sp < 0, plo, plo)), np.where(sp > 0, phi, np.where(sp < 0, plo, phi)))
+        sgn = np.where(sp != 0, sp, hint)
+        star_min = np.where(sgn > 0, lo_ok, np.where(sgn < 0, hi_ok, pmid))
+        star_max = np.where(sgn > 0, hi_ok, np.where(sgn < 0, lo_ok, pmid))
+        x_min_face = (np.where(sx < 0, hi, lo), np.where(sx > 0, lo, hi))
+        x_max_face = (np.where(sx > 0, hi, lo), np.where(sx < 0, lo, hi))
+        faces = []  # [bound face, p* face] per finite side
+        if math.isfinite(c.lo):
+            faces += [(x_min_face, p_lo_face), (x_max_face, (star_min, star_min))]
+        if math.isfinite(c.hi):
+            faces += [(x_max_face, p_hi_face), (x_min_face, (star_max, star_max))]
+        rows = []  # (face index, row indices, xlo, xhi, plo, phi, is_centre)
+        for k, (xf, pf) in enumerate(faces):
+            pfl, pfh = np.broadcast_to(pf[0], (n, mu)), np.broadcast_to(pf[1], (n, mu))
+            rows.append((k, None, xf[0], xf[1], pfl, pfh, False))
+            # a face with a wide coordinate also gets its centre, for the mean-value form
+            wide_row = (xf[0] < xf[1]).any(axis=1) | (pfl < pfh).any(axis=1)
+            ridx = np.flatnonzero(wide_row)
+            if ridx.size:
+                cx, cp = _centre(xf[0][ridx], xf[1][ridx]), _centre(pfl[ridx], pfh[ridx])
+                rows.append((k, ridx, cx, cx, cp, cp, True))
+        xl = np.concatenate([r[2] for r in rows])
+        xh = np.concatenate([r[3] for r in rows])
+        pl = np.concatenate([r[4] for r in rows])
+        ph = np.concatenate([r[5] for r in rows])
+        m = xl.shape[0]
+        args = dict(pc.fixed)
+        for i, name in enumerate(pc.var_names):
+            args[name] = Interval._make(xl[:, i], xh[:, i])
+        for j, u in enumerate(pc.unc):
+            args[u.name] = Interval._make(pl[:, j], ph[:, j])
+        try:
+            r_lo, r_hi = _as_bounds(c.func(args), m)
+            r_lo, r_hi = r_lo.copy(), r_hi.copy()
+        except (ArithmeticError, ValueError):
+            # an undefined quantity on part of the batch: nothing decided for this piece
+            r_lo, r_hi = np.full(m, -np.inf), np.full(m, np.inf)
+        evals += m
+        # empty enclosure (NaN): the quantity is undefined somewhere -> undecided
+        bad = np.isnan(r_lo) | np.isnan(r_hi)
+        r_lo[bad], r_hi[bad] = -np.inf, np.inf
+        enc = [[np.full(n, -np.inf), np.full(n, np.inf)] for _ in faces]
+        off = 0
+        for k, ridx, cxl, _cxh, cpl, _cph, is_centre in rows:
+            size = n if ridx is None else ridx.size
+            blo, bhi = r_lo[off:off + size], r_hi[off:off + size]
+            off += size
+            if not is_centre:
+                enc[k][0] = np.maximum(enc[k][0], blo)
+                enc[k][1] = np.minimum(enc[k][1], bhi)
+                continue
+            (xf, pf) = faces[k]
+            zlo = np.concatenate([xf[0][ridx], np.broadcast_to(pf[0], (n, mu))[ridx]], axis=1)
+            zhi = np.concatenate([xf[1][ridx], np.broadcast_to(pf[1], (n, mu))[ridx]], axis=1)
+            zc = np.concatenate([cxl, cpl], axis=1)
+            cf = _centred(Interval._make(blo, bhi), zlo, zhi, zc, [g[ridx] for g in gall])
+            with np.errstate(invalid="ignore"):
+                enc[k][0][ridx] = np.fmax(enc[k][0][ridx], cf.lo)
+                enc[k][1][ridx] = np.fmin(enc[k][1][ridx], cf.hi)
+        low = np.full(n, -np.inf)
+        up = np.full(n, np.inf)
+        out_piece = np.zeros(n, dtype=bool)
+        k = 0
+        if math.isfinite(c.lo):
+            low = np.maximum(enc[k][0], nat_lo)
+            if meets:
+                out_piece |= enc[k + 1][1] < c.lo
+            k += 2
+        if math.isfinite(c.hi):
+            up = np.minimum(enc[k][1], nat_hi)
+            if meets:
+                out_piece |= enc[k + 1][0] > c.hi
+        # natural enclosure over box x P-piece entirely outside the target: fails for
+        # every p of the piece, hence for some p of P when the piece meets the true box
+        if meets:
+            out_piece |= (nat_hi < c.lo) | (nat_lo > c.hi)
+        ok = (low >= c.lo) & (up <= c.hi)
+        inside &= ok
+        outside |= out_piece
+        slack_lo = low - c.lo if math.isfinite(c.lo) else np.full(n, np.inf)
+        slack_hi = c.hi - up if math.isfinite(c.hi) else np.full(n, np.inf)
+        margin = np.minimum(margin, np.minimum(slack_lo, slack_hi) / c.scale)
+    return inside & ~outside, outside, margin, evals, new_cache
+
+
+@dataclass
+class _State:
+    """Per-box state carried with the frontier and inherited on bisection.
+
+    ``done[:, k]``: constraint ``k`` already holds on a box containing this one (so on
+    this one: it is not evaluated again); ``margin``: the smallest margin of the done
+    constraints; ``cache[k][q]``: derivative enclosures (see :func:`_classify_constraint`).
+    """
+
+    done: np.ndarray
+    margin: np.ndarray
+    cache: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]]
+
+    @staticmethod
+    def fresh(prepared: list[_Prepared], n: int, d: int) -> _State:
+        cache = []
+        for pc in prepared:
+            w = d + len(pc.unc)
+            cache.append([(np.full((n, w), np.nan), np.full((n, w), np.nan), np.full(n, 10**6)) for _ in pc.pieces])
+        return _State(np.zeros((n, len(prepared)), dtype=bool), np.full(n, np.inf), cache)
+
+    def take(self, idx: np.ndarray) -> _State:
+        return _State(self.done[idx], self.margin[idx],
+                      [[(a[idx], b[idx], c[idx]) for (a, b, c) in ck] for ck in self.cache])
+
+    @staticmethod
+    def concat(parts: list[_State]) -> _State:
+        return _State(
+            np.concatenate([p.done for p in parts]),
+            np.concatenate([p.margin for p in parts]),
+            [[tuple(np.concatenate([p.cache[k][q][t] for p in parts]) for t in range(3))  # type: ignore[misc]
+              for q in range(len(parts[0].cache[k]))] for k in range(len(parts[0].cache))],
+        )
+
+
+def _classify(
+    prepared: list[_Prepared], lo: np.ndarray, hi: np.ndarray, state: _State
+) -> tuple[np.ndarray, np.ndarray, int, _State]:
+    """Status (INSIDE/OUTSIDE/BOUNDARY), margin and updated state of each box of a batch."""
+    n = lo.shape[0]
+    outside = np.zeros(n, dtype=bool)
+    done = state.done.copy()
+    margin = state.margin.copy()
+    cache = [list(ck) for ck in state.cache]
+    evals = 0
+    for k, pc in enumerate(prepared):
+        idx = np.flatnonzero(~outside & ~done[:, k])
+        if idx.size == 0:
+            continue
+        sub = [(a[idx], b[idx], c[idx]) for (a, b, c) in cache[k]]
+        ins, out, mg, ev, sub = _classify_constraint(pc, lo[idx], hi[idx], sub)
+        evals += ev
+        for q, (a, b, c) in enumerate(sub):
+            A, B, C = (x.copy() for x in cache[k][q])
+            A[idx], B[idx], C[idx] = a, b, c
+            cache[k][q] = (A, B, C)
+        done[idx, k] = ins
+        outside[idx] |= out
+        margin[idx[ins]] = np.minimum(margin[idx[ins]], mg[ins])
+    inside = done.all(axis=1) & ~outside
+    status = np.where(outside, OUTSIDE, np.where(inside, INSIDE, BOUNDARY)).astype(np.int8)
+    return status, margin, evals, _State(done, margin, cache)
+
+
+# worker state for multiprocessing (set before fork, inherited by the children)
+_WORKER: list[_Prepared] | None = None
+
+
+def _work(args: tuple[np.ndarray, np.ndarray, _State]) -> tuple[np.ndarray, np.ndarray, int, _State]:
+    assert _WORKER is not None
+    return _classify(_WORKER, *args)
+
+
+# ---------------------------------------------------------------------- memory checks
+def available_memory() -> int:
+    """Bytes of memory available to this process (MemAvailable, or a 2 GB guess)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 2 * 1024**3
+
+
+def estimate_boxes(variables: Sequence[Variable], n_constraints: int = 1) -> float:
+    """Estimated number of boundary boxes at resolution ``eps`` (before any work).
+
+    A constraint's boundary is a hypersurface; at the final level it crosses about
+    ``sum_i prod_{j != i} n_j`` cells of the ``eps`` grid (``n_j = range_j/eps_j``
+    cells per continuous variable), times the number of discrete combinations, times a
+    safety factor 4 per constraint (curvature, several crossings).
+    """
+    cells = [max(1.0, (v.hi - v.lo) / v.eps) for v in variables if not v.discrete]
+    combos = math.prod(len(v.choices) for v in variables if v.discrete)
+    if not cells:
+        return float(combos)
+    total = math.prod(cells)
+    surface = sum(total / c for c in cells) if len(cells) > 1 else 1.0
+    return 4.0 * max(1, n_constraints) * surface * combos
+
+
+def _check_memory(problem: Problem, chunk: int, max_memory: int | None) -> float:
+    est = estimate_boxes(problem.variables, len(problem.constraints))
+    d = len(problem.variables)
+    # frontier (lo, hi) + its children + streamed decided boxes: ~ 6 * 16 d bytes per box
+    per_box = 6 * 16 * d + 16
+    budget = max_memory if max_memory is not None else available_memory() // 2
+    need = est * per_box
+    if need > budget:
+        worst = max((v for v in problem.variables if not v.discrete), key=lambda v: (v.hi - v.lo) / v.eps)
+        raise MemoryError(
+            f"{problem.name}: about {est:.3g} boundary boxes at this eps need ~{need / 2**30:.2f} GB, "
+            f"more than the {budget / 2**30:.2f} GB allowed; raise eps (finest: variable {worst.name}, "
+            f"eps = {worst.eps!r} {worst.unit})"
+        )
+    return est
+
+
+# ----------------------------------------------------------------------- the result
+_EMPTY = np.zeros((0, 0, 2))
+
+
+@dataclass
+class Paving:
+    """The result of :func:`pave`: boxes by status, volumes, nominal set, provenance.
+
+    Box arrays have shape ``(n, d, 2)``: ``boxes[i, j] = [lo, hi]`` of variable ``j`` in
+    SI units. Volumes are products of the continuous variables' widths (SI units, e.g.
+    m^2 for two lengths), summed over the discrete choices. ``nominal_inside`` and
+    ``nominal_boundary`` pave the same query with every uncertain parameter at its
+    nominal value (designs in ``nominal_inside`` but not in ``inside`` work only for
+    lucky parts). ``complete`` is False after an early stop (the unfinished boxes are
+    in ``boundary``); ``stop_reason`` says why.
+    """
+
+    variables: tuple[Variable, ...]
+    constraints: tuple[str, ...]
+    inside: np.ndarray
+    boundary: np.ndarray
+    outside: np.ndarray
+    inside_margin: np.ndarray
+    nominal_inside: np.ndarray | None = None
+    nominal_boundary: np.ndarray | None = None
+    complete: bool = True
+    stop_reason: str = "resolution eps reached"
+    levels: int = 0
+    evaluations: int = 0
+    elapsed: float = 0.0
+    uncertain: tuple[str, ...] = ()
+    name: str = "design query"
+
+    # -- volumes --------------------------------------------------------------
+    def _cont(self) -> list[int]:
+        return [i for i, v in enumerate(self.variables) if not v.discrete]
+
+    def volume(self, boxes: np.ndarray | None) -> float:
+        if boxes is None or boxes.shape[0] == 0:
+            return 0.0
+        w = boxes[:, self._cont(), 1] - boxes[:, self._cont(), 0]
+        return float(np.sum(np.prod(w, axis=1)))
+
+    @property
+    def inside_volume(self) -> float:
+        return self.volume(self.inside)
+
+    @property
+    def boundary_volume(self) -> float:
+        return self.volume(self.boundary)
+
+    @property
+    def outside_volume(self) -> float:
+        return self.volume(self.outside)
+
+    @property
+    def nominal_inside_volume(self) -> float:
+        return self.volume(self.nominal_inside)
+
+    @property
+    def nominal_boundary_volume(self) -> float:
+        return self.volume(self.nominal_boundary)
+
+    @property
+    def total_volume(self) -> float:
+        return self.inside_volume + self.boundary_volume + self.outside_volume
+
+    @property
+    def counts(self) -> dict[str, int]:
+        return {"inside": len(self.inside), "boundary": len(self.boundary), "outside": len(self.outside)}
+
+    # -- queries --------------------------------------------------------------
+    def best_inside_box(self) -> dict[str, tuple[float, float]] | None:
+        """The inside box with the largest guaranteed margin (ties: the largest box).
+
+        The margin of a box is the smallest, over the constraints, of the guaranteed
+        slack ``(g_min - lo)/scale`` or ``(hi - g_max)/scale`` (``scale`` = the size of the
+        constraint's threshold), so 0.1 means every constraint holds with 10 % to spare
+        over the whole box and the whole uncertain box. None when no box is inside.
+        """
+        if len(self.inside) == 0:
+            return None
+        vol = np.prod(self.inside[:, self._cont(), 1] - self.inside[:, self._cont(), 0], axis=1)
+        order = np.lexsort((-vol, -self.inside_margin))
+        b = self.inside[order[0]]
+        return {v.name: (float(b[i, 0]), float(b[i, 1])) for i, v in enumerate(self.variables)}
+
+    def contains_status(self, x: Mapping[str, float]) -> int:
+        """INSIDE / OUTSIDE / BOUNDARY of a point (first box found; boundary wins ties)."""
+        pt = np.array([float(x[v.name]) for v in self.variables])
+        for arr, st in ((self.boundary, BOUNDARY), (self.inside, INSIDE), (self.outside, OUTSIDE)):
+            if len(arr) and np.any(np.all((arr[:, :, 0] <= pt) & (pt <= arr[:, :, 1]), axis=1)):
+                return st
+        raise ValueError(f"point {dict(x)} lies outside the design box")
+
+    def summary(self) -> dict[str, Any]:
+        """Plain-data summary (volumes in SI, counts, provenance)."""
+        s = {
+            "name": self.name,
+            "variables": [
+                {"name": v.name, "unit": v.unit, "lo": v.lo, "hi": v.hi, "eps": v.eps if not v.discrete else None,
+                 "choices": list(v.choices) if v.choices else None}
+                for v in self.variables
+            ],
+            "constraints": list(self.constraints),
+            "uncertain": list(self.uncertain),
+            "counts": self.counts,
+            "inside_volume": self.inside_volume,
+            "boundary_volume": self.boundary_volume,
+            "outside_volume": self.outside_volume,
+            "nominal_inside_volume": self.nominal_inside_volume if self.nominal_inside is not None else None,
+            "complete": self.complete,
+            "stop_reason": self.stop_reason,
+            "levels": self.levels,
+            "evaluations": self.evaluations,
+            "elapsed_s": self.elapsed,
+            "best_inside_box": self.best_inside_box(),
+        }
+        return s
+
+    # -- export ---------------------------------------------------------------
+    def to_json(self, path: str | os.PathLike[str] | None = None, boxes: bool = True) -> str:
+        """JSON text of the summary (and the boxes, SI units); written atomically to ``path``."""
+        data = self.summary()
+        data["variables"] = [{k: (None if isinstance(x, float) and not math.isfinite(x) else x)
+                              for k, x in v.items()} for v in data["variables"]]
+        if boxes:
+            for key in ("inside", "boundary", "outside", "nominal_inside", "nominal_boundary"):
+                arr = getattr(self, key)
+                data[key] = None if arr is None else arr.tolist()
+            data["inside_margin"] = [m if math.isfinite(m) else None for m in self.inside_margin.tolist()]
+        text = json.dumps(data, indent=1 if not boxes else None, allow_nan=False)
+        if path is not None:
+            _atomic_write(path, text.encode())
+        return text
+
+    def save_npz(self, path: str | os.PathLike[str]) -> None:
+        """All box arrays and the summary (as JSON text) in one ``.npz``, written atomically."""
+        arrays = {k: getattr(self, k) for k in ("inside", "boundary", "outside", "inside_margin")}
+        for k in ("nominal_inside", "nominal_boundary"):
+            if getattr(self, k) is not None:
+                arrays[k] = getattr(self, k)
+        arrays["summary_json"] = np.array(self.to_json(boxes=False))
+        d = os.path.dirname(os.path.abspath(path)) or "."
+        fd, tmp = tempfile.mkstemp(dir=d, suffix=".npz.tmp")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez_compressed(fh, **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+
+    # -- plot -----------------------------------------------------------------
+    def plot(
+        self,
+        path: str | os.PathLike[str] | None = None,
+        x: str | None = None,
+        y: str | None = None,
+        ax: Any = None,
+        title: str | None = None,
+        show_nominal: bool = True,
+    ) -> Any:
+        """Project the paving onto variables ``x``, ``y`` (default: the first two continuous).
+
+        Colours: inside green, boundary yellow, outside light grey; the nominal feasible
+        set's outline is drawn in blue dashes when known. Axes are in the variables'
+        display units. For ``d > 2`` boxes of different statuses overlap in projection;
+        they are drawn outside, boundary, inside (inside on top: "some design above this
+        point is guaranteed"). Saved atomically to ``path`` (PNG/PDF/SVG) when given.
+        """
+        import matplotlib
+
+        if ax is None:
+            matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+        from matplotlib.collections import PolyCollection
+
+        names = [v.name for v in self.variables]
+        cont = [v.name for v in self.variables if not v.discrete] + [v.name for v in self.variables if v.discrete]
+        x = x or cont[0]
+        y = y or (cont[1] if len(cont) > 1 else cont[0])
+        for nm in (x, y):
+            if nm not in names:
+                raise ValueError(f"plot: unknown variable {nm!r}; known: {names}")
+        ix, iy = names.index(x), names.index(y)
+        vx, vy = self.variables[ix], self.variables[iy]
+        own = ax is None
+        if own:
+            fig, ax = plt.subplots(figsize=(7, 5))
+        else:
+            fig = ax.figure
+
+        def polys(arr: np.ndarray) -> np.ndarray:
+            a0, a1 = arr[:, ix, 0] / vx.display_scale, arr[:, ix, 1] / vx.display_scale
+            b0, b1 = arr[:, iy, 0] / vy.display_scale, arr[:, iy, 1] / vy.display_scale
+            if vx.discrete:  # give a discrete value a visible width
+                a0, a1 = a0 - 0.4 * _gap(vx), a1 + 0.4 * _gap(vx)
+            if vy.discrete:
+                b0, b1 = b0 - 0.4 * _gap(vy), b1 + 0.4 * _gap(vy)
+            return np.stack([np.stack([a0, b0], -1), np.stack([a1, b0], -1),
+                             np.stack([a1, b1], -1), np.stack([a0, b1], -1)], 1)
+
+        styles = [("outside", "#d9d9d9", "outside"), ("boundary", "#f2c14e", "boundary"), ("inside", "#3a9d5d", "inside")]
+        for key, colour, label in styles:
+            arr = getattr(self, key)
+            if len(arr):
+                ax.add_collection(PolyCollection(polys(arr), facecolors=colour, edgecolors="none", label=label))
+        if show_nominal and self.nominal_inside is not None and len(self.nominal_inside):
+            ax.add_collection(PolyCollection(polys(self.nominal_inside), facecolors="none", edgecolors="#1f5fbf",
+                                             linewidths=0.3, linestyles="--", label="inside (nominal p)"))
+        ax.set_xlim(vx.lo / vx.display_scale, vx.hi / vx.display_scale)
+        ax.set_ylim(vy.lo / vy.display_scale, vy.hi / vy.display_scale)
+        if vx.discrete:
+            ax.set_xlim(vx.lo / vx.display_scale - _gap(vx), vx.hi / vx.display_scale + _gap(vx))
+        if vy.discrete:
+            ax.set_ylim(vy.lo / vy.display_scale - _gap(vy), vy.hi / vy.display_scale + _gap(vy))
+        ax.set_xlabel(vx.label)
+        ax.set_ylabel(vy.label)
+        ax.set_title(title or self.name)
+        ax.legend(loc="best", fontsize=8)
+        if path is not None:
+            d = os.path.dirname(os.path.abspath(path)) or "."
+            ext = os.path.splitext(str(path))[1] or ".png"
+            fd, tmp = tempfile.mkstemp(dir=d, suffix=ext)
+            os.close(fd)
+            try:
+                fig.savefig(tmp, dpi=130, bbox_inches="tight", format=ext.lstrip("."))
+                os.replace(tmp, path)
+            except BaseException:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
+                raise
+            if own:
+                plt.close(fig)
+        return ax
+
+
+def _gap(v: Variable) -> float:
+    if not v.choices or len(v.choices) < 2:
+        return max(abs(v.lo), 1e-300) * 0.1 / v.display_scale
+    return float(np.min(np.diff(v.choices))) / v.display_scale
+
+
+def _atomic_write(path: str | os.PathLike[str], data: bytes) -> None:
+    d = os.path.dirname(os.path.abspath(path)) or "."
+    fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+# ------------------------------------------------------------------------ the engine
+def _initial_boxes(variables: Sequence[Variable]) -> tuple[np.ndarray, np.ndarray]:
+    axes_lo, axes_hi = [], []
+    for v in variables:
+        if v.discrete:
+            axes_lo.append(np.array(v.choices))
+            axes_hi.append(np.array(v.choices))
+        else:
+            axes_lo.append(np.array([v.lo]))
+            axes_hi.append(np.array([v.hi]))
+    grids_lo = np.meshgrid(*axes_lo, indexing="ij")
+    grids_hi = np.meshgrid(*axes_hi, indexing="ij")
+    lo = np.stack([g.ravel() for g in grids_lo], axis=1)
+    hi = np.stack([g.ravel() for g in grids_hi], axis=1)
+    return lo, hi
+
+
+def _run(
+    problem: Problem,
+    *,
+    use_gradient: bool,
+    chunk: int,
+    workers: int,
+    parallel_threshold: int,
+    max_seconds: float | None,
+    max_boxes: int | None,
+    progress: bool,
+    should_stop: Callable[[], bool] | None,
+    label: str,
+) -> dict[str, Any]:
+    global _WORKER
+    t0 = time.perf_counter()
+    prepared = _prepare(problem, use_gradient)
+    eps = np.array([v.eps for v in problem.variables])
+    lo, hi = _initial_boxes(problem.variables)
+    state = _State.fresh(prepared, lo.shape[0], lo.shape[1])
+    out: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
+    level = 0
+    evals = 0
+    processed = 0
+    reason = "resolution eps reached"
+    complete = True
+    pool = None
+    try:
+        while lo.shape[0]:
+            stop = None
+            if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
+                stop = f"time limit {max_seconds} s"
+            elif max_boxes is not None and processed + lo.shape[0] > max_boxes:
+                stop = f"box limit {max_boxes}"
+            elif should_stop is not None and should_stop():
+                stop = "stopped by caller"
+            if stop:
+                reason, complete = stop, False
+                out["boundary"].append(np.stack([lo, hi], -1))
+                break
+            n = lo.shape[0]
+            try:
+                if workers > 1 and n >= parallel_threshold:
+                    if pool is None:
+                        import multiprocessing as mp
+
+                        _WORKER = prepared
+                        pool = mp.get_context("fork").Pool(workers)
+                    step = -(-n // (workers * max(1, -(-n // (workers * chunk)))))
+                    jobs = [(lo[i:i + step], hi[i:i + step], state.take(np.arange(i, min(n, i + step))))
+                            for i in range(0, n, step)]
+                    res = pool.map(_work, jobs)
+                else:
+                    res = [_classify(prepared, lo[i:i + chunk], hi[i:i + chunk],
+                                     state.take(np.arange(i, min(n, i + chunk))) if n > chunk else state)
+                           for i in range(0, n, chunk)]
+                status = np.concatenate([r[0] for r in res])
+                margin = np.concatenate([r[1] for r in res])
+                evals += sum(r[2] for r in res)
+                state = res[0][3] if len(res) == 1 else _State.concat([r[3] for r in res])
+            except KeyboardInterrupt:
+                reason, complete = "interrupted (Ctrl-C)", False
+                out["boundary"].append(np.stack([lo, hi], -1))
+                break
+            processed += n
+            ins = status == INSIDE
+            outs = status == OUTSIDE
+            if ins.any():
+                out["inside"].append(np.stack([lo[ins], hi[ins]], -1))
+                out["margin"].append(margin[ins])
+            if outs.any():
+                out["outside"].append(np.stack([lo[outs], hi[outs]], -1))
+            und = status == BOUNDARY
+            w = hi - lo
+            rel = np.where(np.isfinite(eps), w / eps, 0.0)
+            small = np.all(rel <= 1.0, axis=1)
+            fin = und & small
+            if fin.any():
+                out["boundary"].append(np.stack([lo[fin], hi[fin]], -1))
+            split = und & ~small
+            lo_s, hi_s = lo[split], hi[split]
+            j = np.argmax(rel[split], axis=1)
+            rows = np.arange(lo_s.shape[0])
+            a, b = lo_s[rows, j], hi_s[rows, j]
+            mid = np.clip(0.5 * a + 0.5 * b, a, b)  # any float in [a, b]: the halves cover it
+            lo1, hi1 = lo_s, hi_s.copy()
+            hi1[rows, j] = mid
+            lo2, hi2 = lo_s.copy(), hi_s
+            lo2[rows, j] = mid
+            lo = np.concatenate([lo1, lo2])
+            hi = np.concatenate([hi1, hi2])
+            kept = state.take(np.flatnonzero(split))
+            state = _State.concat([kept, kept])  # both halves inherit the parent's state
+            level += 1
+            if progress:
+                ni = sum(len(a) for a in out["inside"])
+                nb = sum(len(a) for a in out["boundary"])
+                no = sum(len(a) for a in out["outside"])
+                print(
+                    f"\r{label}: level {level:3d}  frontier {lo.shape[0]:8d}  inside {ni:8d}  "
+                    f"boundary {nb:8d}  outside {no:8d}  {time.perf_counter() - t0:6.1f} s",
+                    end="", file=sys.stderr, flush=True,
+                )
+    finally:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+            _WORKER = None
+        if progress:
+            print(file=sys.stderr)
+    d = len(problem.variables)
+
+    def cat(key: str) -> np.ndarray:
+        return np.concatenate(out[key]) if out[key] else np.zeros((0, d, 2))
+
+    return {
+        "inside": cat("inside"),
+        "boundary": cat("boundary"),
+        "outside": cat("outside"),
+        "margin": np.concatenate(out["margin"]) if out["margin"] else np.zeros(0),
+        "complete": complete,
+        "reason": reason,
+        "levels": level,
+        "evals": evals,
+    }
+
+
+def pave(
+    problem: Problem,
+    *,
+    nominal: bool = True,
+    use_gradient: bool = True,
+    chunk: int = 65536,
+    workers: int | None = 1,
+    parallel_threshold: int = 200_000,
+    max_seconds: float | None = None,
+    max_boxes: int | None = None,
+    progress: bool = False,
+    should_stop: Callable[[], bool] | None = None,
+    max_memory: int | None = None,
+) -> Paving:
+    """Pave the robust feasible set of ``problem`` (see the module docstring).
+
+    ``nominal``: also pave with the uncertain parameters at their nominal values.
+    ``use_gradient``: derivative enclosures for monotonicity (faces and worst corners).
+    ``chunk``: boxes per kernel call (bounds the transient memory). ``workers``: processes
+    for levels of at least ``parallel_threshold`` boxes (``None``: all cores).
+    ``max_seconds``/``max_boxes``/``should_stop``: early stop (shared by both pavings;
+    unfinished boxes become boundary). ``max_memory`` (bytes): refuse, before any work,
+    a query whose estimated box count (:func:`estimate_boxes`) would not fit (default:
+    half the available memory).
+    """
+    if chunk < 1:
+        raise ValueError(f"chunk = {chunk!r} must be >= 1")
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    _check_memory(problem, chunk, max_memory)
+    t0 = time.perf_counter()
+    kw = dict(use_gradient=use_gradient, chunk=chunk, workers=workers, parallel_threshold=parallel_threshold,
+              max_boxes=max_boxes, progress=progress, should_stop=should_stop)
+    r = _run(problem, max_seconds=max_seconds, label="robust", **kw)
+    nom = None
+    if nominal and problem.uncertain:
+        left = None if max_seconds is None else max(0.0, max_seconds - (time.perf_counter() - t0))
+        nom = _run(problem.nominal(), max_seconds=left, label="nominal", **kw)
+    elif nominal:
+        nom = r
+    complete = r["complete"] and (nom is None or nom["complete"])
+    reason = r["reason"] if not r["complete"] else (nom["reason"] if nom is not None else r["reason"])
+    return Paving(
+        variables=problem.variables,
+        constraints=tuple(c.text for c in problem.constraints),
+        inside=r["inside"],
+        boundary=r["boundary"],
+        outside=r["outside"],
+        inside_margin=r["margin"],
+        nominal_inside=None if nom is None else nom["inside"],
+        nominal_boundary=None if nom is None else nom["boundary"],
+        complete=complete,
+        stop_reason=reason,
+        levels=r["levels"],
+        evaluations=r["evals"] + (0 if nom is None or nom is r else nom["evals"]),
+        elapsed=time.perf_counter() - t0,
+        uncertain=tuple(u.name for u in problem.uncertain),
+        name=problem.name,
+    )
