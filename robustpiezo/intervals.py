@@ -43,10 +43,10 @@ from . import numeric
 
 __all__ = [
     "Interval",
-    "interval",
-    "hull",
     "extended_div",
     "from_pyinterval",
+    "hull",
+    "interval",
     "to_pyinterval",
 ]
 
@@ -102,8 +102,14 @@ def _widen_up(r: np.ndarray) -> np.ndarray:
 
 
 _SPLITTER = 134217729.0  # 2**27 + 1, Veltkamp's splitting constant for binary64
-_SAFE_LO = 2.0**-960  # above it no partial product of Dekker's method underflows
-_SAFE_HI = 2.0**995  # below it the splitting of an operand cannot overflow
+# Dekker's product a*a = p + err is exact when nothing underflows or overflows:
+# Boldo (2006, "Pitfalls of a full floating-point proof", Veltkamp/Dekker) requires
+# e_a + e_a >= e_min + p - 1 = -970, i.e. a >= 2**-485; we take 2**-480 (a*a >= 2**-960,
+# and al*al, the smallest partial product, stays above the subnormal range as the
+# error term it carries is then exact). Above 2**510 a*a could overflow (2**1020 is
+# the limit kept with margin; the split 2**27 * a stays finite).
+_SAFE_LO = 2.0**-480
+_SAFE_HI = 2.0**510
 
 
 def _square_bounds(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -193,7 +199,7 @@ class Interval(NDArrayOperatorsMixin):
     or ``hi = -inf``, shapes that do not broadcast, non-numeric types.
     """
 
-    __slots__ = ("lo", "hi")
+    __slots__ = ("hi", "lo")
     __array_priority__ = 20
 
     lo: np.ndarray
@@ -403,10 +409,11 @@ class Interval(NDArrayOperatorsMixin):
     def contains(self, x: Any) -> np.ndarray:
         """Whether the real ``x`` (float, array, or exact decimal) is in each interval.
 
-        An exact decimal ``x`` is contained when its whole enclosure is.
+        An exact decimal ``x`` is contained when its whole enclosure is. Infinities are
+        not real numbers and are contained in no interval (IEEE 1788 ``isMember``).
         """
         lo, hi = _bounds_of(x, "x")
-        return (self.lo <= lo) & (hi <= self.hi)
+        return (self.lo <= lo) & (hi <= self.hi) & np.isfinite(lo) & np.isfinite(hi)
 
     def subset(self, other: Any) -> np.ndarray:
         """Whether each interval is a subset of ``other`` (empty is a subset of all)."""
@@ -500,18 +507,273 @@ def _operands(a: Any, b: Any) -> tuple[Interval, Interval]:
     return _as_interval(a), _as_interval(b)
 
 
+# ---------------------------------------------------------------------------------
+# blockwise evaluation of + - * / (speed without losing soundness)
+# ---------------------------------------------------------------------------------
+# A plain numpy expression on 10**6 elements streams every temporary through main
+# memory. The binary operations below instead run over blocks of ``_BLOCK`` elements
+# with preallocated scratch buffers, so temporaries stay in cache and only the
+# operands and the two result arrays touch main memory. The arithmetic per element is
+# the same as the whole-array formulas; blocking changes speed, never results.
+
+_BLOCK = 16384
+_I64 = np.int64
+
+
+def _flat(x: np.ndarray, shape: tuple[int, ...], size: int) -> np.ndarray:
+    """``x`` as a 1-d array of ``size`` elements in C order, or as a 0-d scalar array."""
+    if x.size == 1 and size != 1:
+        return x.reshape(())
+    if x.shape == shape:
+        return np.ravel(x)  # a view when x is C-contiguous
+    return np.ascontiguousarray(np.broadcast_to(x, shape)).ravel()
+
+
+def _blockwise(kernel: Callable[..., None], n_scratch: int, *operands: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``kernel(out_lo, out_hi, m, scratch, *blocks)`` over blocks of the broadcast shape."""
+    shape = np.broadcast_shapes(*(x.shape for x in operands))
+    size = int(np.prod(shape, dtype=np.int64))
+    lo, hi = np.empty(size), np.empty(size)
+    if size:
+        flat = [_flat(x, shape, size) for x in operands]
+        step = min(_BLOCK, size)
+        scratch = np.empty((n_scratch, 2 * step))
+        with np.errstate(all="ignore"):
+            for s in range(0, size, step):
+                e = min(s + step, size)
+                blocks = [x if x.ndim == 0 else x[s:e] for x in flat]
+                kernel(lo[s:e], hi[s:e], e - s, scratch, *blocks)
+    return lo.reshape(shape), hi.reshape(shape)
+
+
+def _round_out(
+    c: np.ndarray, m: int, out_lo: np.ndarray, out_hi: np.ndarray, tmp: np.ndarray, exact_zero_lo: bool = False
+) -> bool:
+    """``out_lo = pred(c[:m])``, ``out_hi = succ(c[m:2m])``: one float outward.
+
+    Why this is sound: each ``c`` is a correctly rounded (to nearest) result, so the
+    exact value lies strictly between pred(c) and succ(c); stepping one float outward is
+    a guaranteed bound (the same as ``np.nextafter``, but vectorised integer arithmetic
+    instead of a libm call per element). Binary64 is sign-magnitude, so for a finite
+    nonzero ``c`` the neighbouring floats have the neighbouring bit patterns: with
+    ``i`` the int64 view of ``c`` and ``s = (i >> 63) | 1`` (+1 for ``c >= +0``, -1
+    for ``c <= -0``), ``pred(c) = i - s`` and ``succ(c) = i + s``; ``pred(+inf) =
+    MAX`` and ``succ(-inf) = -MAX`` (the exact value of an overflowed result is finite)
+    follow from the same formula. The cases where the formula is wrong are exactly
+    ``pred(+0)``, ``pred(-inf)``, ``succ(-0)``, ``succ(+inf)``: there it yields a NaN
+    bit pattern (the integer wraps into the NaN range), as it does for NaN input
+    (empty intervals: all NaNs here are quiet NaNs from ``np.nan`` or an invalid
+    operation, and +-1 keeps them NaN). Every NaN result is then recomputed with
+    ``np.nextafter``, so specials and empties get the reference value.
+
+    ``exact_zero_lo`` (sums and differences): a lower bound that rounded to ``+0`` stays
+    0, because in round-to-nearest binary64 with gradual underflow ``fl(x + y) == 0``
+    only when ``x + y == 0`` exactly (a sum that small is representable, hence exact).
+    This costs nothing: ``pred(+0)`` is on the NaN path anyway. (An upper bound ``+0``
+    becomes the smallest subnormal: sound, one ulp wide.)
+
+    Returns whether the NaN path was taken (the block had zeros, infinities or empties),
+    so that callers can apply exact sign information in that rare case only.
+    """
+    ci, ti = c[: 2 * m].view(_I64), tmp[: 2 * m].view(_I64)
+    np.right_shift(ci, 63, out=ti)
+    np.bitwise_or(ti, 1, out=ti)
+    np.subtract(ci[:m], ti[:m], out=out_lo.view(_I64))
+    np.add(ci[m:], ti[m:], out=out_hi.view(_I64))
+    # A sum is NaN iff some element is NaN (or +inf meets -inf: a harmless false alarm).
+    special = False
+    if np.isnan(np.add.reduce(out_lo)):
+        special = True
+        bad = np.isnan(out_lo)
+        src = c[:m][bad]
+        fixed = np.nextafter(src, -_INF)
+        if exact_zero_lo:
+            fixed[src == 0] = 0.0
+        out_lo[bad] = fixed
+    if np.isnan(np.add.reduce(out_hi)):
+        special = True
+        bad = np.isnan(out_hi)
+        out_hi[bad] = np.nextafter(c[m : 2 * m][bad], _INF)
+    return special
+
+
+def _clamp_by_sign(out_lo: np.ndarray, out_hi: np.ndarray, nonneg: np.ndarray, nonpos: np.ndarray) -> None:
+    """Where every exact result is >= 0 (<= 0), 0 is also a lower (upper) bound.
+
+    The max (min) of two lower (upper) bounds is one, so this keeps soundness and makes
+    results with an exact zero operand exact (``[0, 0] * [-inf, inf] == [0, 0]``).
+    NaN (empty) stays NaN: ``np.maximum`` propagates it.
+    """
+    np.maximum(out_lo, 0.0, out=out_lo, where=nonneg)
+    np.minimum(out_hi, 0.0, out=out_hi, where=nonpos)
+
+
+def _add_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
+    c = scr[0]
+    np.add(a_lo, b_lo, out=c[:m])
+    np.add(a_hi, b_hi, out=c[m : 2 * m])
+    _round_out(c, m, out_lo, out_hi, scr[1], exact_zero_lo=True)
+
+
+def _sub_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
+    c = scr[0]
+    np.subtract(a_lo, b_hi, out=c[:m])
+    np.subtract(a_hi, b_lo, out=c[m : 2 * m])
+    _round_out(c, m, out_lo, out_hi, scr[1], exact_zero_lo=True)
+
+
+def _mul_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
+    c, p0, p1 = scr[0], scr[1][:m], scr[2][:m]
+    lo, hi = c[:m], c[m : 2 * m]
+    # the four bound products, each correctly rounded; min/max are exact
+    np.multiply(a_lo, b_lo, out=lo)
+    np.multiply(a_lo, b_hi, out=p0)
+    np.maximum(lo, p0, out=hi)
+    np.minimum(lo, p0, out=lo)
+    np.multiply(a_hi, b_lo, out=p0)
+    np.multiply(a_hi, b_hi, out=p1)
+    np.minimum(lo, p0, out=lo)
+    np.maximum(hi, p0, out=hi)
+    np.minimum(lo, p1, out=lo)
+    np.maximum(hi, p1, out=hi)
+    if np.isnan(np.add.reduce(lo)):  # 0*inf or an empty operand (rare): exact case analysis
+        lo[:], hi[:] = _mul_special(a_lo, a_hi, b_lo, b_hi, m)
+    if _round_out(c, m, out_lo, out_hi, scr[1]):
+        # a zero, an infinity or an empty in this block: use the exact signs of the
+        # products (x*y >= 0 for all x in a, y in b iff both >= 0, both <= 0, or one is [0,0])
+        a_zero = (a_lo == 0) & (a_hi == 0)
+        b_zero = (b_lo == 0) & (b_hi == 0)
+        nonneg = ((a_lo >= 0) & (b_lo >= 0)) | ((a_hi <= 0) & (b_hi <= 0)) | a_zero | b_zero
+        nonpos = ((a_lo >= 0) & (b_hi <= 0)) | ((a_hi <= 0) & (b_lo >= 0)) | a_zero | b_zero
+        _clamp_by_sign(out_lo, out_hi, np.broadcast_to(nonneg, (m,)), np.broadcast_to(nonpos, (m,)))
+
+
+def _mul_special(a_lo, a_hi, b_lo, b_hi, m):
+    """Rounded-to-nearest extreme products where some product is ``0 * inf`` or NaN.
+
+    ``0 * inf`` products count as 0: IEEE 1788 multiplies sets of reals, and an
+    infinite bound is not a member, so a factor 0 times any real of the other operand
+    is 0 (``[0, 0] * [-inf, inf] == [0, 0]``). An empty operand gives empty.
+    """
+    p = [np.broadcast_to(x * y, (m,)) for x, y in ((a_lo, b_lo), (a_lo, b_hi), (a_hi, b_lo), (a_hi, b_hi))]
+    p = [np.where(np.isnan(q), 0.0, q) for q in p]
+    lo, hi = _min4(p), _max4(p)
+    empty = np.broadcast_to(np.isnan(a_lo) | np.isnan(b_lo), (m,))
+    return np.where(empty, np.nan, lo), np.where(empty, np.nan, hi)
+
+
+def _div_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
+    c, p0, p1 = scr[0], scr[1][:m], scr[2][:m]
+    lo, hi = c[:m], c[m : 2 * m]
+    if (b_lo > 0.0).all():
+        # b > 0 throughout the block (the common case; NaN of an empty b compares
+        # False): x/y is increasing in x and, for the sign of x, monotone in y, so the
+        # extremes are lo = a_lo / (b_hi if a_lo >= 0 else b_lo) and
+        # hi = a_hi / (b_lo if a_hi >= 0 else b_hi): two divisions instead of four, no
+        # inf/inf (an infinite bound of a is divided by the finite b_lo), NaN only for
+        # an empty a.
+        np.copyto(p0, b_lo)
+        np.copyto(p0, b_hi, where=a_lo >= 0)
+        np.divide(a_lo, p0, out=lo)
+        np.copyto(p0, b_hi)
+        np.copyto(p0, b_lo, where=a_hi >= 0)
+        np.divide(a_hi, p0, out=hi)
+    else:
+        # 0 in b or an empty b needs the IEEE 1788 case table: b_lo*b_hi > 0 for every
+        # element only if no b contains 0 and none is empty (NaN compares False; an
+        # underflowed product is a harmless false alarm).
+        np.multiply(b_lo, b_hi, out=p0)
+        if not (p0 > 0.0).all():
+            out_lo[:], out_hi[:] = _div_general(a_lo, a_hi, b_lo, b_hi, m)
+            return
+        _div_four(a_lo, a_hi, b_lo, b_hi, m, lo, hi, p0, p1)
+    if _round_out(c, m, out_lo, out_hi, scr[1]):
+        # exact signs of the quotients (0 is not in b here): x/y >= 0 iff a >= 0 and
+        # b > 0, or a <= 0 and b < 0; this makes [0, 0] / b exactly [0, 0]
+        nonneg = ((a_lo >= 0) & (b_lo > 0)) | ((a_hi <= 0) & (b_hi < 0))
+        nonpos = ((a_lo >= 0) & (b_hi < 0)) | ((a_hi <= 0) & (b_lo > 0))
+        _clamp_by_sign(out_lo, out_hi, np.broadcast_to(nonneg, (m,)), np.broadcast_to(nonpos, (m,)))
+
+
+def _div_four(a_lo, a_hi, b_lo, b_hi, m, lo, hi, p0, p1) -> None:
+    """Nearest-rounded extremes of the four bound quotients into ``lo``, ``hi`` (0 not in b)."""
+    np.divide(a_lo, b_lo, out=lo)
+    np.divide(a_lo, b_hi, out=p0)
+    np.maximum(lo, p0, out=hi)
+    np.minimum(lo, p0, out=lo)
+    np.divide(a_hi, b_lo, out=p0)
+    np.divide(a_hi, b_hi, out=p1)
+    np.minimum(lo, p0, out=lo)
+    np.maximum(hi, p0, out=hi)
+    np.minimum(lo, p1, out=lo)
+    np.maximum(hi, p1, out=hi)
+    if np.isnan(np.add.reduce(lo)):  # inf/inf or an empty a (rare)
+        lo[:], hi[:] = _div_nonzero(a_lo, a_hi, b_lo, b_hi, m)
+
+
+def _div_nonzero(a_lo, a_hi, b_lo, b_hi, m):
+    """Nearest-rounded extreme quotients for ``0 not in b``, ignoring NaN quotients.
+
+    ``inf/inf`` quotients are ignored: when both a bound of ``a`` and of ``b`` are
+    infinite, the quotients ``a_lo/b_hi`` or ``a_hi/b_lo`` already give the extremes
+    (0 and +-inf). An empty ``a`` or ``b`` (all quotients NaN) stays NaN.
+    """
+    q = [np.broadcast_to(x / y, (m,)) for x, y in ((a_lo, b_lo), (a_lo, b_hi), (a_hi, b_lo), (a_hi, b_hi))]
+    lo = np.fmin(np.fmin(q[0], q[1]), np.fmin(q[2], q[3]))
+    hi = np.fmax(np.fmax(q[0], q[1]), np.fmax(q[2], q[3]))
+    return lo, hi
+
+
+def _div_general(a_lo, a_hi, b_lo, b_hi, m):
+    """Rounded bounds of ``a / b`` for any operands, following IEEE 1788 (hull form).
+
+    For ``0 in b`` the table of IEEE 1788 (and Hickey et al. 2001) applies; every
+    quotient that becomes a bound is rounded outward with ``nextafter``.
+    """
+    a_lo, a_hi, b_lo, b_hi = (np.broadcast_to(x, (m,)) for x in (a_lo, a_hi, b_lo, b_hi))
+    lo, hi = _div_nonzero(a_lo, a_hi, b_lo, b_hi, m)
+    lo, hi = _down(lo), _up(hi)
+    z = (b_lo <= 0) & (b_hi >= 0)
+    if z.any():
+        b_zero = (b_lo == 0) & (b_hi == 0)
+        neg_a = a_hi < 0
+        pos_a = a_lo > 0
+        b_left = (b_hi == 0) & (b_lo < 0)  # [c, 0]
+        b_right = (b_lo == 0) & (b_hi > 0)  # [0, d]
+        # default for 0 in b: [-inf, inf] (a contains 0, or 0 interior to b)
+        new_lo = np.full(m, -_INF)
+        new_hi = np.full(m, _INF)
+        # a < 0: [c,0] -> [a_hi/c, inf];  [0,d] -> [-inf, a_hi/d]
+        new_lo = np.where(neg_a & b_left, _down(a_hi / b_lo), new_lo)
+        new_hi = np.where(neg_a & b_right, _up(a_hi / b_hi), new_hi)
+        # a > 0: [c,0] -> [-inf, a_lo/c];  [0,d] -> [a_lo/d, inf]
+        new_hi = np.where(pos_a & b_left, _up(a_lo / b_lo), new_hi)
+        new_lo = np.where(pos_a & b_right, _down(a_lo / b_hi), new_lo)
+        # a = [0, 0]: 0/y = 0 for every nonzero y in b (b != [0, 0])
+        a_zero = (a_lo == 0) & (a_hi == 0)
+        new_lo = np.where(a_zero, 0.0, new_lo)
+        new_hi = np.where(a_zero, 0.0, new_hi)
+        # b = [0, 0] has no nonzero member: empty; an empty a stays empty
+        gone = b_zero | np.isnan(a_lo)
+        new_lo = np.where(gone, np.nan, new_lo)
+        new_hi = np.where(gone, np.nan, new_hi)
+        lo = np.where(z, new_lo, lo)
+        hi = np.where(z, new_hi, hi)
+    # a = [0, 0] and 0 not in b (b not empty): the quotients are exact zeros
+    a_zero = (a_lo == 0) & (a_hi == 0) & ~z & ~np.isnan(b_lo)
+    return np.where(a_zero, 0.0, lo), np.where(a_zero, 0.0, hi)
+
+
 def add(a: Any, b: Any) -> Interval:
     """``a + b`` (IEEE 1788 ``add``)."""
     a, b = _operands(a, b)
-    with np.errstate(over="ignore"):
-        return Interval._make(_down(a.lo + b.lo), _up(a.hi + b.hi))
+    return Interval._make(*_blockwise(_add_kernel, 2, a.lo, a.hi, b.lo, b.hi))
 
 
 def sub(a: Any, b: Any) -> Interval:
     """``a - b`` (IEEE 1788 ``sub``)."""
     a, b = _operands(a, b)
-    with np.errstate(over="ignore"):
-        return Interval._make(_down(a.lo - b.hi), _up(a.hi - b.lo))
+    return Interval._make(*_blockwise(_sub_kernel, 2, a.lo, a.hi, b.lo, b.hi))
 
 
 def neg(a: Interval) -> Interval:
@@ -534,86 +796,22 @@ def _max4(p: Sequence[np.ndarray]) -> np.ndarray:
 def mul(a: Any, b: Any) -> Interval:
     """``a * b`` (IEEE 1788 ``mul``): extremes of the four bound products, outward.
 
-    Each exact bound product lies within one ulp of its rounded value and ``nextafter``
-    is monotone, so stepping the smallest (largest) rounded product down (up) bounds the
-    smallest (largest) exact product. ``0 * inf`` products are 0 (the limit that IEEE
-    1788 prescribes, since a bound of ``inf`` is not attained).
+    Each exact bound product lies within one ulp of its rounded value and rounding to
+    nearest is monotone, so stepping the smallest (largest) rounded product one float
+    down (up) bounds the smallest (largest) exact product. ``0 * inf`` products are 0
+    (see :func:`_mul_special`).
     """
     a, b = _operands(a, b)
-    with np.errstate(invalid="ignore", over="ignore", under="ignore"):
-        p = (a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi)
-        lo, hi = _min4(p), _max4(p)
-        bad = np.isnan(lo) | np.isnan(hi)
-        if bad.any():
-            # NaN came from 0*inf (replace by 0) or from an empty operand (stays empty)
-            p = tuple(np.where(np.isnan(q), 0.0, q) for q in p)
-            lo, hi = _min4(p), _max4(p)
-            empty = np.isnan(a.lo) | np.isnan(b.lo)
-            lo = np.where(empty, np.nan, lo)
-            hi = np.where(empty, np.nan, hi)
-        lo, hi = np.broadcast_arrays(lo, hi)
-        return Interval._make(_down(lo), _up(hi))
-
-
-def _div_nonzero(a: Interval, b: Interval) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of ``a / b`` for ``b`` not containing 0 (quotients rounded outward).
-
-    ``inf/inf`` quotients are ignored: when both a bound of ``a`` and of ``b`` are
-    infinite, the quotients ``a_lo/b_hi`` or ``a_hi/b_lo`` already give the extremes
-    (0 and +-inf).
-    """
-    with np.errstate(invalid="ignore", over="ignore", under="ignore", divide="ignore"):
-        q = (a.lo / b.lo, a.lo / b.hi, a.hi / b.lo, a.hi / b.hi)
-        lo, hi = _min4(q), _max4(q)
-        bad = np.isnan(lo) | np.isnan(hi)
-        if bad.any():
-            lo = np.fmin(np.fmin(q[0], q[1]), np.fmin(q[2], q[3]))
-            hi = np.fmax(np.fmax(q[0], q[1]), np.fmax(q[2], q[3]))
-    return _down(lo), _up(hi)
+    return Interval._make(*_blockwise(_mul_kernel, 3, a.lo, a.hi, b.lo, b.hi))
 
 
 def div(a: Any, b: Any) -> Interval:
     """``a / b`` (IEEE 1788 ``div``); the hull of the result when ``0 in b``.
 
-    ``b == [0, 0]`` gives the empty interval.
+    ``b == [0, 0]`` gives the empty interval; ``[0, 0] / b`` is ``[0, 0]`` otherwise.
     """
     a, b = _operands(a, b)
-    shape = np.broadcast_shapes(a.shape, b.shape)
-    lo, hi = (np.broadcast_to(x, shape) for x in _div_nonzero(a, b))
-    b_lo, b_hi = np.broadcast_to(b.lo, shape), np.broadcast_to(b.hi, shape)
-    zero_in_b = (b_lo <= 0) & (b_hi >= 0)
-    if not zero_in_b.any():
-        return Interval._make(lo, hi)
-    lo, hi = lo.copy(), hi.copy()
-    a_lo, a_hi = np.broadcast_to(a.lo, shape), np.broadcast_to(a.hi, shape)
-    # Table of IEEE 1788 (and Hickey et al. 2001) for 0 in b, hull form
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
-        z = zero_in_b
-        b_zero = z & (b_lo == 0) & (b_hi == 0)
-        a_has0 = (a_lo <= 0) & (a_hi >= 0)
-        neg_a = a_hi < 0
-        pos_a = a_lo > 0
-        b_left = z & (b_hi == 0) & (b_lo < 0)  # [c, 0]
-        b_right = z & (b_lo == 0) & (b_hi > 0)  # [0, d]
-        b_both = z & (b_lo < 0) & (b_hi > 0)
-        new_lo = np.full(shape, -_INF)
-        new_hi = np.full(shape, _INF)
-        # a < 0
-        m = neg_a & b_left
-        new_lo = np.where(m, _down(a_hi / b_lo), new_lo)
-        m = neg_a & b_right
-        new_hi = np.where(m, _up(a_hi / b_hi), new_hi)
-        # a > 0
-        m = pos_a & b_left
-        new_hi = np.where(m, _up(a_lo / b_lo), new_hi)
-        m = pos_a & b_right
-        new_lo = np.where(m, _down(a_lo / b_hi), new_lo)
-        del b_both, a_has0  # those cases give [-inf, inf]: the default above
-        new_lo = np.where(b_zero | np.isnan(a_lo), np.nan, new_lo)
-        new_hi = np.where(b_zero | np.isnan(a_lo), np.nan, new_hi)
-    lo[z] = new_lo[z]
-    hi[z] = new_hi[z]
-    return Interval._make(lo, hi)
+    return Interval._make(*_blockwise(_div_kernel, 3, a.lo, a.hi, b.lo, b.hi))
 
 
 def extended_div(a: Any, b: Any) -> tuple[Interval, Interval]:
@@ -651,7 +849,7 @@ def sqr(a: Any) -> Interval:
     """``a**2`` with the dependency handled (``sqr([-1, 2]) == [0, 4]``), tight."""
     a = _as_interval(a)
     mig, mag = _mig_mag(a)
-    lo = _square_bounds(mig)[0]
+    lo = np.maximum(_square_bounds(mig)[0], 0.0)  # a square is >= 0 (NaN of empty stays)
     hi = _square_bounds(mag)[1]
     return Interval._make(lo, hi)
 
@@ -713,11 +911,24 @@ def sqrt(a: Any) -> Interval:
     return Interval._make(np.where(empty, np.nan, lo), np.where(empty, np.nan, hi))
 
 
+# The float just above ln(MAX) = 709.782712893383996843...: exp of any x >= it exceeds
+# MAX (checked with mpmath in tests/test_intervals_rounding.py), so MAX is a valid
+# lower bound there even if libm's result is inf.
+_LN_MAX_UP = float.fromhex("0x1.62e42fefa39fp+9")
+
+
 def exp(a: Any) -> Interval:
-    """Exponential (IEEE 1788 ``exp``), widened for numpy's libm error (module doc)."""
+    """Exponential (IEEE 1788 ``exp``), widened for numpy's libm error (module doc).
+
+    Where ``np.exp(lo)`` overflows but ``lo < _LN_MAX_UP``, the exact value may lie a few
+    ulps below MAX (libm is not correctly rounded), so the lower bound is MAX widened
+    like any other result.
+    """
     a = _as_interval(a)
     with np.errstate(over="ignore", under="ignore"):
-        lo = np.maximum(_widen_down(np.exp(a.lo)), 0.0)
+        r_lo = np.exp(a.lo)
+        lo = np.maximum(_widen_down(r_lo), 0.0)
+        lo = np.where(np.isposinf(r_lo) & ~(a.lo >= _LN_MAX_UP), _widen_down(np.float64(_MAX)), lo)
         hi = _widen_up(np.exp(a.hi))
     lo = np.where(a.lo == 0, 1.0, lo)  # exp(0) = 1 exactly
     hi = np.where(a.hi == 0, 1.0, hi)
