@@ -316,11 +316,14 @@ def bound_many(
     samples: int = 128,
     local: bool = True,
     seed: int = 0,
+    decide: tuple[float, float] | None = None,
 ) -> list[Enclosure]:
     """:func:`bound` for several boxes sharing the same parameter names, in shared batches.
 
     Each box is its own problem (its own enclosure); the sub-boxes of all problems are
     evaluated together, one call of ``f`` per iteration. ``max_time`` is the total.
+    ``decide=(a, b)``: a problem also stops as soon as its outer enclosure is proved
+    inside ``[a, b]`` or its inner one is proved to leave it (set inversion tests).
     """
     start = time.perf_counter()
     if not boxes:
@@ -399,6 +402,14 @@ def bound_many(
             continue
         i = sel[int(np.nanargmin(vals))]
         starts.append((t, px[i]))
+    # vertex descent from the best sampled points: most model quantities are monotone
+    # in each coordinate on the reduced box, so their extremes sit at vertices
+    if starts:
+        vx = _vertex_descent(ev, np.array([x for _, x in starts]), np.array([t for t, _ in starts]),
+                             t_lo, t_hi, lo_in[task_prob], hi_in[task_prob], task_sign)
+        px = np.concatenate([px, vx])
+        pt = np.concatenate([pt, np.array([t for t, _ in starts])])
+        starts = [(t, vx[i]) for i, (t, _) in enumerate(starts)]
     extra_x: list[np.ndarray] = [px]
     extra_t: list[np.ndarray] = [pt]
     if local:
@@ -446,6 +457,9 @@ def bound_many(
         w_out = outer_hi - outer_lo
         ratio = np.where(w_in > 0, w_out / np.where(w_in > 0, w_in, 1.0), np.where(w_out <= 0, 1.0, np.inf))
         prob_done = ratio <= ratio_goal
+        if decide is not None:
+            prob_done |= (outer_lo >= decide[0]) & (outer_hi <= decide[1])
+            prob_done |= (inner_lo < decide[0]) | (inner_hi > decide[1])
         if pending_x.shape[0] == 0:
             elapsed = time.perf_counter() - start
             if prob_done.all() or elapsed > max_time or iters > max_iter:
@@ -636,6 +650,46 @@ def _sample(
         pts.append(a + u * (b - a))
     out = np.vstack([np.atleast_2d(p) for p in pts])
     return np.clip(out, a, b)
+
+
+def _vertex_descent(
+    ev: _Evaluator,
+    x: np.ndarray,
+    tasks: np.ndarray,
+    t_lo: np.ndarray,
+    t_hi: np.ndarray,
+    lo_in: np.ndarray,
+    hi_in: np.ndarray,
+    sign: np.ndarray,
+    rounds: int = 12,
+) -> np.ndarray:
+    """Greedy descent of ``sign*f`` over the vertices of each task's reduced box.
+
+    Each round tries every single-coordinate move to the opposite end (all tasks and
+    coordinates in one float call) and keeps the best improving one per task.
+    """
+    m, k = x.shape
+    a = np.clip(t_lo[tasks], lo_in[tasks], hi_in[tasks])
+    b = np.clip(t_hi[tasks], lo_in[tasks], hi_in[tasks])
+    s = sign[tasks]
+    # start from the vertex nearest to the starting point
+    cur = np.where(x - a <= b - x, a, b)
+    cur_v = ev.floats(cur) * s
+    for _ in range(rounds):
+        cand = np.repeat(cur[:, None, :], k, axis=1)  # (m, k, k)
+        idx = np.arange(k)
+        flip = np.where(cand[:, idx, idx] == a, b, a)
+        cand[:, idx, idx] = flip
+        vals = (ev.floats(cand.reshape(m * k, k)) * np.repeat(s, k)).reshape(m, k)
+        vals = np.where(np.isnan(vals) | (b <= a), np.inf, vals)
+        j = np.argmin(vals, axis=1)
+        best = vals[np.arange(m), j]
+        better = best < cur_v
+        if not better.any():
+            break
+        cur[better] = cand[np.flatnonzero(better), j[better]]
+        cur_v = np.where(better, best, cur_v)
+    return cur
 
 
 def _local_search(

@@ -1,0 +1,568 @@
+"""Observer error under tolerances: how wrong ``yhat`` can be, guaranteed, and for how long.
+
+The observer (Eq. 15, :class:`robustpiezo.physics.observer.Observer`) is built once
+from the *nominal* values of a :class:`~robustpiezo.uncertainty.ToleranceSet`
+(``Rp0, Cp0, ibias0, C0`` and ``dp0`` from the nominal beam); the real system has its
+parameters anywhere in the tolerance box. With ``y`` (m) the true tip displacement in
+``[-ymax, ymax]`` and ``t`` (s) the time since the integrator reset in ``[0, T]``:
+
+- :meth:`ObserverAnalysis.error` - guaranteed enclosure (and inner estimate) of
+  ``e = yhat - y`` (m) over the whole box, parameters, ``y`` and ``t`` together;
+  relative to full scale, ``e / ymax``;
+- :meth:`ObserverAnalysis.envelope` - the same over consecutive slabs of ``t``;
+- :meth:`ObserverAnalysis.horizon` - the guaranteed horizon ``T*``: the largest ``T``
+  with ``|e| <= spec`` for every parameter of the box and every ``t in [0, T]``, by
+  interval set inversion in ``t`` (slabs proved inside the spec, a slab holding a point
+  proved outside it, bisection in between);
+- :meth:`ObserverAnalysis.force_bias` - the extra error when a tip force ``F`` acts
+  (the observer is calibrated on free motion, ``dp_u``, but a force bends the beam with
+  ``dp_F = 3/4 dp_u``: ``-25 %`` of the force-induced deflection at nominal);
+- :meth:`ObserverAnalysis.leakage_gap` - the error of the first-order leakage model
+  (Eq. 12, used by the observer) against the exact single-pole leakage
+  (``Qp exp(-t/tau_p)`` for a charge held since the reset).
+
+When the guaranteed enclosure of ``dp`` over the box contains 0 the observer gain is
+unbounded: :class:`~robustpiezo.errors.SensorInsensitive` is raised, naming ``dp``
+and the stack (for the nominal design, by the physics' ``Observer``).
+
+Defaults (``MODEL-NOTES``): the default tolerances with ``hal = 150 um``,
+``ymax = 300 um``, ``T = 10 s``, ``spec = 150 um``, ``F = 5 mN``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .bounds import Enclosure, bound, bound_many
+from .errors import InputError, SensorInsensitive
+from .intervals import Interval, interval
+from .uncertainty import ToleranceSet, exact_number, load_toml
+
+__all__ = [
+    "HEADLINE",
+    "Horizon",
+    "ObserverAnalysis",
+    "ObserverReport",
+    "ObserverSettings",
+    "add_arguments",
+    "run",
+]
+
+#: Headline quantities of the table: (name in model.QUANTITIES, display unit, scale to it).
+HEADLINE: tuple[tuple[str, str, float], ...] = (
+    ("y", "um", 1e6),
+    ("f_r", "Hz", 1.0),
+    ("F_b", "mN", 1e3),
+    ("dp", "nC/m", 1e9),
+    ("uo", "V", 1.0),
+    ("yhat_error", "um", 1e6),
+)
+
+
+@dataclass(frozen=True)
+class ObserverSettings:
+    """The analysis window: ``ymax`` (m), ``T`` (s), ``spec`` (m), tip force ``F`` (N),
+    ``horizon_max`` (s, the search limit of ``T*``), ``slabs`` (envelope resolution),
+    ``t_tol`` (s, resolution of ``T*``). Values are exact rationals (decimal input)."""
+
+    ymax: Fraction = Fraction(300, 10**6)
+    T: Fraction = Fraction(10)
+    spec: Fraction = Fraction(150, 10**6)
+    F: Fraction = Fraction(5, 1000)
+    horizon_max: Fraction = Fraction(600)
+    slabs: int = 24
+    t_tol: Fraction = Fraction(1, 10)
+
+    _UNITS = {"ymax": "m", "T": "s", "spec": "m", "F": "N", "horizon_max": "s", "t_tol": "s"}
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any]) -> ObserverSettings:
+        """Read the ``[observer]`` table (numbers or decimal strings, SI units)."""
+        known = set(cls._UNITS) | {"slabs"}
+        extra = set(data) - known
+        if extra:
+            raise InputError(
+                f"observer.{sorted(extra)[0]}", data[sorted(extra)[0]], "", f"unknown setting; known: {sorted(known)}"
+            )
+        values: dict[str, Any] = {}
+        for key, unit in cls._UNITS.items():
+            if key in data:
+                values[key] = exact_number(data[key], f"observer.{key}", unit=unit)
+        if "slabs" in data:
+            s = data["slabs"]
+            if isinstance(s, bool) or not isinstance(s, int) or not 1 <= s <= 400:
+                raise InputError("observer.slabs", s, "", "must be an integer in [1, 400]")
+            values["slabs"] = s
+        return cls(**values)
+
+    def __post_init__(self) -> None:
+        for key, unit in self._UNITS.items():
+            v = getattr(self, key)
+            v = exact_number(v, f"observer.{key}", unit=unit)
+            object.__setattr__(self, key, v)
+            if key == "F":
+                continue
+            if v <= 0:
+                raise InputError(f"observer.{key}", float(v), unit, "must be > 0")
+        if self.horizon_max < self.T:
+            raise InputError("observer.horizon_max", float(self.horizon_max), "s", f"must be >= T = {float(self.T)} s")
+
+    def as_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {k: float(getattr(self, k)) for k in self._UNITS}
+        out["slabs"] = self.slabs
+        return out
+
+
+@dataclass(frozen=True)
+class Horizon:
+    """Guaranteed horizon: ``|e| <= spec`` is proved for all ``t in [0, lo]`` (s); a
+    violation is proved at ``witness_t <= hi`` (s) (``hi = inf``: none found up to
+    ``searched``). ``T*`` lies in ``[lo, hi]``."""
+
+    lo: float
+    hi: float
+    searched: float
+    spec: float
+    witness: dict[str, float] | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "T_star_guaranteed_s": self.lo,
+            "T_star_upper_s": self.hi if math.isfinite(self.hi) else None,
+            "searched_up_to_s": self.searched,
+            "spec_m": self.spec,
+            "witness": self.witness,
+        }
+
+
+def _tolerances(ts: ToleranceSet | None) -> ToleranceSet:
+    return ToleranceSet.defaults() if ts is None else ts
+
+
+class ObserverAnalysis:
+    """The observer-error analysis of one tolerance set (see the module docstring)."""
+
+    def __init__(self, tolerances: ToleranceSet | None = None, settings: ObserverSettings | None = None) -> None:
+        from . import model
+        from .physics import observer as obs_mod
+
+        self.tolerances = _tolerances(tolerances)
+        self.settings = ObserverSettings() if settings is None else settings
+        # The observer is designed on the nominal floats (what the implementation holds);
+        # Observer refuses dp0 = 0 with SensorInsensitive (e.g. hah = hal).
+        self.nominal = self.tolerances.nominal()
+        self.observer = obs_mod.Observer.from_parameters(self.nominal)
+        self._model = model
+        self._error_first = model.make_yhat_error(self.observer, "first_order").func
+        self._error_exact = model.make_yhat_error(self.observer, "exact").func
+        self._dp: Enclosure | None = None
+
+    # -- boxes -----------------------------------------------------------------------
+    def box(self, t: tuple[Any, Any] | None = None, F: Any = 0) -> dict[str, Interval]:  # noqa: N803
+        """The tolerance box plus ``y in [-ymax, ymax]`` (m), ``t`` (s, default ``[0, T]``), ``F`` (N)."""
+        s = self.settings
+        b = self.tolerances.to_box()
+        b["y"] = interval(-s.ymax).hull(interval(s.ymax))
+        lo, hi = (Fraction(0), s.T) if t is None else t
+        b["t"] = interval(lo).hull(interval(hi))
+        b["F"] = interval(F)
+        return b
+
+    def check_sensitive(self) -> Enclosure:
+        """Guaranteed enclosure of ``dp`` (C/m) over the box; :class:`SensorInsensitive` if it contains 0."""
+        from .physics.stack import cantilever_from_parameters
+
+        if self._dp is not None:
+            return self._dp
+        f = self._model.QUANTITIES["dp"].func
+        enc = bound(f, self.box(), max_time=0.5)
+        if bool(enc.outer.straddles_zero()):
+            raise SensorInsensitive(
+                enc.outer,
+                stack=cantilever_from_parameters(self.box()).stack,
+                params=self.tolerances.describe(),
+                detail="the observer gain 1/dp is unbounded somewhere in the tolerance box",
+            )
+        self._dp = enc
+        return enc
+
+    # -- analyses --------------------------------------------------------------------
+    def headline(self, max_time: float = 1.0) -> dict[str, Enclosure]:
+        """Enclosures of the headline quantities (``HEADLINE``) over the box (``t in [0, T]``)."""
+        box = self.box()
+        out = {}
+        for name, _, _ in HEADLINE:
+            if name == "yhat_error":
+                out[name] = self.error(max_time=2 * max_time)
+                continue
+            f = self._model.QUANTITIES[name].func
+            out[name] = bound(f, _only(box, name, self), max_time=max_time)
+        return out
+
+    def error(self, max_time: float = 2.0, ratio_goal: float = 1.005) -> Enclosure:
+        """Enclosure of ``e = yhat - y`` (m) over parameters, ``y`` and ``t in [0, T]``."""
+        self.check_sensitive()
+        return bound(self._error_first, self.box(), max_time=max_time, ratio_goal=ratio_goal)
+
+    def envelope(self, slabs: int | None = None, max_time: float = 2.0) -> list[tuple[float, float, Enclosure]]:
+        """``(t_lo, t_hi, enclosure of e)`` on ``slabs`` consecutive slabs of ``[0, T]`` (s, m)."""
+        n = self.settings.slabs if slabs is None else slabs
+        cuts = [self.settings.T * i / n for i in range(n + 1)]
+        boxes = [self.box((cuts[i], cuts[i + 1])) for i in range(n)]
+        encs = bound_many(self._error_first, boxes, max_time=max_time, ratio_goal=1.01, local=False, samples=32)
+        # (each slab's enclosure is guaranteed whether or not its ratio goal was reached)
+        return [(float(cuts[i]), float(cuts[i + 1]), encs[i]) for i in range(n)]
+
+    def horizon(self, max_time: float = 3.0, split: int = 8) -> Horizon:
+        """The guaranteed horizon ``T*`` (s) for ``|e| <= spec``, by set inversion in ``t``.
+
+        ``[0, horizon_max]`` is cut into slabs; a slab is *inside* when the guaranteed
+        enclosure of ``e`` over the box and the slab lies in ``[-spec, spec]`` (spec's
+        lower float enclosure), *violating* when a point of the box and slab is proved
+        to have ``|e| > spec`` (upper float enclosure). The leftmost slab that is not
+        inside is cut into ``split`` sub-slabs and decided again, until it is narrower
+        than ``t_tol`` (or ``max_time`` s). Then ``|e| <= spec`` holds on ``[0, lo]``
+        for every parameter of the box (every slab up to ``lo`` was proved inside) and
+        fails at the witness time ``hi`` (``inf`` if no violation was found).
+        """
+        import time as _time
+
+        s = self.settings
+        self.check_sensitive()
+        spec = interval(s.spec)
+        spec_lo, spec_hi = float(spec.lo), float(spec.hi)
+        start = _time.perf_counter()
+        t_ok = Fraction(0)  # proved on [0, t_ok]
+        t_bad, witness = math.inf, None
+        a, b = Fraction(0), s.horizon_max  # the undecided region starts at a = t_ok
+        while b - a > s.t_tol and _time.perf_counter() - start < max_time:
+            cuts = [a + (b - a) * i / split for i in range(split + 1)]
+            encs = bound_many(
+                self._error_first,
+                [self.box((cuts[i], cuts[i + 1])) for i in range(split)],
+                max_time=min(0.3, max_time),
+                ratio_goal=1.002,
+                local=False,
+                samples=32,
+                decide=(-spec_lo, spec_lo),
+            )
+            nxt = None
+            for i, enc in enumerate(encs):
+                inside = float(enc.outer.lo) >= -spec_lo and float(enc.outer.hi) <= spec_lo
+                if inside and nxt is None:
+                    t_ok = cuts[i + 1]
+                    continue
+                if nxt is None:
+                    nxt = (cuts[i], cuts[i + 1])
+                if float(enc.inner.hi) > spec_hi or float(enc.inner.lo) < -spec_hi:
+                    arg = enc.argmax if float(enc.inner.hi) > spec_hi else enc.argmin
+                    tv = arg.get("t", float(cuts[i + 1]))
+                    if tv < t_bad:
+                        t_bad, witness = tv, arg
+                    break
+            if nxt is None:  # everything up to b proved inside
+                break
+            a = nxt[0]
+            b = min(nxt[1], Fraction(t_bad)) if math.isfinite(t_bad) else nxt[1]
+        return Horizon(float(t_ok), t_bad, float(s.horizon_max), float(s.spec), witness)
+
+    def _observer_response(self, p: Mapping[str, Any], dq: Any) -> Any:
+        """Change of ``yhat`` (m) for a change ``dq`` (C) of the charge reaching the amplifier.
+
+        Eqs. 13-15: ``uo`` changes by ``-dq/C`` (real ``C``), and ``yhat`` by
+        ``-k0 C0 duo = k0 (C0/C) dq`` with ``k0 = tau_p0/(dp0 (tau_p0 - t))`` (observer's values).
+        """
+        o = self.observer
+        t = p["t"]
+        return o.tau / (o.dp * (o.tau - t)) * o.C * dq / p["C"]
+
+    def force_bias(self, F: Any = None, max_time: float = 1.0) -> Enclosure:  # noqa: N803
+        """Enclosure of ``e(F) - e(0)`` (m): the misreading of a tip force ``F`` (N)
+        by the observer calibrated on free motion, over the box and ``t in [0, T]``.
+
+        ``e`` is affine in the sensed charge, so ``e(F) - e(0)`` is the observer's
+        response to the charge ``(dp_F - dp_u) y_F (1 - t/tau_p)`` (Eq. 12),
+        ``y_F = F L^3/(3D)``; it does not depend on ``y``. Written this way (rather than
+        as the difference of two error evaluations) it is enclosed tightly.
+        """
+        from .physics import actuation, sensing
+        from .physics.stack import cantilever_from_parameters
+
+        F = self.settings.F if F is None else F  # noqa: N806
+        self.check_sensitive()
+
+        def bias(p: Mapping[str, Any]) -> Any:
+            beam = cantilever_from_parameters(p)
+            y_f = actuation.tip_force_deflection(beam, p["F"])
+            dq = (sensing.dp_tip_force(beam) - sensing.dp_voltage(beam)) * y_f
+            return self._observer_response(p, dq * (1 - p["t"] / (p["Rp"] * p["Cp"])))
+
+        box = self.box(F=F)
+        box["y"] = interval(0)  # no effect (see above); fixing it keeps the search small
+        return bound(bias, box, max_time=max_time)
+
+    def leakage_gap(self, max_time: float = 1.0) -> Enclosure:
+        """Enclosure of ``e_exact - e_first_order`` (m): the first-order leakage model's error.
+
+        For a charge ``Qp = dp_u y`` held since the reset the exact single pole leaves
+        ``Qp exp(-x)``, Eq. 12 ``Qp (1 - x)``, ``x = t/(Rp Cp)``; the observer turns the
+        difference ``Qp (exp(-x) - 1 + x)`` (``0 <= . <= Qp x^2/2``) into the gap.
+        """
+        from .physics import sensing
+        from .physics.stack import cantilever_from_parameters
+
+        self.check_sensitive()
+
+        def gap(p: Mapping[str, Any]) -> Any:
+            beam = cantilever_from_parameters(p)
+            x = p["t"] / (p["Rp"] * p["Cp"])
+            qp = sensing.dp_voltage(beam) * p["y"]
+            return self._observer_response(p, qp * leak_excess(x))
+
+        return bound(gap, self.box(), max_time=max_time)
+
+    def report(self, envelope: bool = True) -> ObserverReport:
+        """Every analysis above, collected."""
+        dp = self.check_sensitive()
+        head = self.headline()
+        err = head["yhat_error"]
+        return ObserverReport(
+            settings=self.settings,
+            tolerances=self.tolerances.describe(),
+            observer={
+                "Rp0_ohm": float(self.observer.Rp),
+                "Cp0_F": float(self.observer.Cp),
+                "ibias0_A": float(self.observer.ibias),
+                "C0_F": float(self.observer.C),
+                "dp0_C_per_m": float(self.observer.dp),
+            },
+            dp=dp,
+            headline=head,
+            error=err,
+            horizon=self.horizon(),
+            force_bias=self.force_bias(),
+            leakage_gap=self.leakage_gap(),
+            envelope=self.envelope() if envelope else [],
+        )
+
+
+def leak_excess(x: Any) -> Any:
+    """``phi(x) = exp(-x) - (1 - x)`` (dimensionless), for ``x = t/tau_p >= 0``.
+
+    The naive interval evaluation of ``exp(-x) - 1 + x`` loses everything to the
+    dependency on ``x`` (``[0, 4e-3]`` gives ``[-4e-3, 4e-3]`` around a true
+    ``[0, 8e-6]``). On ``x >= 0``, ``phi`` and ``phi' = 1 - exp(-x)`` are both
+    non-decreasing, so the exact ranges are their values at the end points; each end
+    point is evaluated in interval arithmetic on a degenerate interval (only rounding
+    widens it; ``exp(0) = 1`` is exact so ``phi(0) = 0``), and ``phi >= 0`` holds for
+    every real ``x`` (convexity of ``exp``). Interval duals get the gradient rule
+    ``phi'(x) x'`` with ``phi'`` enclosed the same way. Floats use ``expm1`` (accurate).
+    Outside ``x >= 0`` the interval kinds fall back to the naive (sound, wide) formula.
+    """
+    from . import numeric
+    from .autodiff import Dual
+
+    if isinstance(x, Dual):
+        return Dual(leak_excess(x.value), _leak_slope(x.value)[..., None] * x.grad)
+    if isinstance(x, Interval):
+        if not bool(np.all(x.lo >= 0)):
+            return numeric.exp(-x) - 1 + x
+        ends = [Interval._make(x.lo, x.lo), Interval._make(x.hi, x.hi)]
+        lo, hi = (np.exp(-e) - 1 + e for e in ends)
+        return Interval._make(np.maximum(lo.lo, 0.0), np.maximum(hi.hi, 0.0))
+    return np.asarray(x) + np.expm1(-np.asarray(x)) if np.ndim(x) else float(x + np.expm1(-x))
+
+
+def _leak_slope(x: Any) -> Any:
+    """``phi'(x) = 1 - exp(-x)`` enclosed (non-decreasing: end points), or as floats."""
+    if isinstance(x, Interval):
+        if not bool(np.all(x.lo >= 0)):
+            return 1 - np.exp(-x)
+        lo = 1 - np.exp(-Interval._make(x.lo, x.lo))
+        hi = 1 - np.exp(-Interval._make(x.hi, x.hi))
+        return Interval._make(np.maximum(lo.lo, 0.0), hi.hi)
+    return -np.expm1(-np.asarray(x, dtype=float))
+
+
+def _only(box: Mapping[str, Interval], name: str, analysis: ObserverAnalysis) -> dict[str, Interval]:
+    # y and t are observer inputs; the static quantities are evaluated at the drive u.
+    b = dict(box)
+    if name in ("y", "f_r", "F_b", "dp"):
+        b["t"] = interval(1)
+        b["y"] = interval(0)
+    if name == "uo":
+        b["y"] = interval(0)
+    return b
+
+
+@dataclass
+class ObserverReport:
+    """The collected results of :meth:`ObserverAnalysis.report` (SI units)."""
+
+    settings: ObserverSettings
+    tolerances: list[str]
+    observer: dict[str, float]
+    dp: Enclosure
+    headline: dict[str, Enclosure]
+    error: Enclosure
+    horizon: Horizon
+    force_bias: Enclosure
+    leakage_gap: Enclosure
+    envelope: list[tuple[float, float, Enclosure]] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        ymax = float(self.settings.ymax)
+        return {
+            "settings": self.settings.as_dict(),
+            "tolerances": self.tolerances,
+            "observer": self.observer,
+            "headline": {k: e.as_dict() for k, e in self.headline.items()},
+            "yhat_error_m": self.error.as_dict(),
+            "yhat_error_relative_to_ymax": [float(self.error.outer.lo) / ymax, float(self.error.outer.hi) / ymax],
+            "horizon": self.horizon.as_dict(),
+            "force_bias_m": self.force_bias.as_dict(),
+            "leakage_gap_m": self.leakage_gap.as_dict(),
+            "envelope": [
+                {"t": [a, b], "outer": [float(e.outer.lo), float(e.outer.hi)], "inner": [float(e.inner.lo), float(e.inner.hi)]}
+                for a, b, e in self.envelope
+            ],
+        }
+
+    def table(self) -> str:
+        """The headline table as text: ``[inner] / [outer]``, ratio, drivers."""
+        lines = [
+            f"{'quantity':<11} {'unit':<5} {'inner (attained)':>27} {'outer (guaranteed)':>27} {'ratio':>8}  drivers",
+        ]
+        for name, unit, scale in HEADLINE:
+            e = self.headline[name]
+            drv = ", ".join(f"{n} {100 * s:.0f}%" for n, s in e.drivers[:3] if s > 0)
+            lines.append(
+                f"{name:<11} {unit:<5} {_fmt(e.inner, scale):>27} {_fmt(e.outer, scale):>27} {e.ratio:8.5f}  {drv}"
+            )
+        s = self.settings
+        ymax = float(s.ymax)
+        e = self.error
+        lines += [
+            "",
+            f"observer error e = yhat - y over the box, |y| <= {ymax * 1e6:g} um, t in [0, {float(s.T):g}] s:",
+            f"  guaranteed {_fmt(e.outer, 1e6)} um = [{float(e.outer.lo) / ymax:+.2%}, {float(e.outer.hi) / ymax:+.2%}]"
+            f" of ymax; attained {_fmt(e.inner, 1e6)} um (ratio {e.ratio:.4f}, {e.elapsed:.2f} s)",
+            f"  guaranteed horizon T* for |e| <= {float(s.spec) * 1e6:g} um: T* >= {self.horizon.lo:.4g} s"
+            + (f", T* <= {self.horizon.hi:.4g} s (violation proved)" if math.isfinite(self.horizon.hi) else
+               f" (no violation found up to {self.horizon.searched:g} s)"),
+            f"  tip force F = {float(s.F) * 1e3:g} mN misread by {_fmt(self.force_bias.outer, 1e6)} um"
+            f" (attained {_fmt(self.force_bias.inner, 1e6)} um)",
+            f"  first-order vs exact leakage gap: {_fmt(self.leakage_gap.outer, 1e9)} nm",
+        ]
+        return "\n".join(lines)
+
+
+def _fmt(x: Interval, scale: float) -> str:
+    return f"[{float(x.lo) * scale:.6g}, {float(x.hi) * scale:.6g}]"
+
+
+# ---------------------------------------------------------------------------------
+# figure
+# ---------------------------------------------------------------------------------
+
+
+def plot_envelope(report: ObserverReport, path: str | os.PathLike[str]) -> Path:
+    """Write the envelope ``e(t)`` (um) as a PNG (matplotlib Agg), atomically."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    env = report.envelope
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for a, b, e in env:
+        ax.fill_between([a, b], float(e.outer.lo) * 1e6, float(e.outer.hi) * 1e6, color="tab:blue", alpha=0.25, lw=0)
+        ax.plot([a, b], [float(e.inner.hi) * 1e6] * 2, color="tab:blue", lw=1)
+        ax.plot([a, b], [float(e.inner.lo) * 1e6] * 2, color="tab:blue", lw=1)
+    spec = float(report.settings.spec) * 1e6
+    ax.axhline(spec, color="tab:red", ls="--", lw=1, label=f"spec +-{spec:g} um")
+    ax.axhline(-spec, color="tab:red", ls="--", lw=1)
+    ax.set_xlabel("t since reset (s)")
+    ax.set_ylabel("e = yhat - y (um)")
+    ax.set_title("observer error envelope: guaranteed (band) and attained (lines)")
+    ax.legend(loc="best")
+    fig.tight_layout()
+    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent if str(path.parent) else ".")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=110)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    finally:
+        plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------------------
+# command line: robustpiezo observer
+# ---------------------------------------------------------------------------------
+
+
+def load_config(path: str | os.PathLike[str] | None) -> tuple[ToleranceSet, ObserverSettings]:
+    """Tolerances (``[parameters]``) and settings (``[observer]``) from a TOML file, or the defaults."""
+    if path is None:
+        return ToleranceSet.defaults(), ObserverSettings()
+    data = load_toml(Path(path))
+    params = data.get("parameters", {})
+    obs = data.get("observer", {})
+    extra = set(data) - {"parameters", "observer"}
+    if extra:
+        raise InputError("config", sorted(extra), "", "unknown table(s); known: [parameters], [observer]")
+    if not isinstance(params, Mapping) or not isinstance(obs, Mapping):
+        raise InputError("config", str(path), "", "[parameters] and [observer] must be tables")
+    return ToleranceSet.from_mapping(params), ObserverSettings.from_mapping(obs)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``robustpiezo observer``."""
+    parser.add_argument("--config", metavar="FILE", help="TOML file with [parameters] and [observer] tables")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    parser.add_argument(
+        "--plot", metavar="PNG", default="observer-envelope.png", help="envelope figure (default: %(default)s)"
+    )
+    parser.add_argument("--no-plot", action="store_true", help="do not write the envelope figure")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``robustpiezo observer``: table of enclosures, observer error, ``T*``, envelope PNG."""
+    ts, settings = load_config(args.config)
+    report = ObserverAnalysis(ts, settings).report(envelope=not args.no_plot)
+    written = None if args.no_plot else plot_envelope(report, args.plot)
+    if args.json:
+        out = report.as_dict()
+        out["envelope_png"] = str(written) if written else None
+        print(json.dumps(out, indent=2, default=_json_default))
+    else:
+        print(report.table())
+        if written:
+            print(f"\nenvelope e(t) written to {written}")
+    return 0
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, Fraction):
+        return float(x)
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
