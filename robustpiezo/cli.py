@@ -17,6 +17,7 @@ from . import __version__
 # name -> (module, help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("robustpiezo.cli", "a short tour of the interval kernel"),
+    "verify": ("robustpiezo.results", "re-check a JSON result from scratch: content hash and every claim"),
     "paper": ("robustpiezo.reproduce", "reproduce the paper's Fig. 3, Fig. 4 and Sec. 4.2 simulation"),
 }
 

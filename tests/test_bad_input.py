@@ -216,7 +216,7 @@ def _verify_available() -> bool:
 
 @pytest.mark.skipif(not _verify_available(), reason="verify command not registered")
 def test_cli_verify_missing_file(tmp_path):
-    status, out, err = _cli("verify", str(tmp_path / "none.json"))
+    status, _, err = _cli("verify", str(tmp_path / "none.json"))
     assert status == 2 and "Traceback" not in err and "none.json" in err
 
 

@@ -1,0 +1,175 @@
+"""The result envelope, atomic writing, and ``robustpiezo verify``.
+
+Claims are checked against facts independent of the verifier: a claim built from the
+kernel's own enclosure widened outward must hold; a claim narrower than a value the
+quantity takes at a known point (computed in exact rationals) must be refuted; any
+change to a written file must be detected by the content hash.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from fractions import Fraction
+
+import pytest
+
+from robustpiezo import cli, model, parameters
+from robustpiezo.intervals import Interval
+from robustpiezo.results import (
+    ResultError,
+    content_hash,
+    decode_interval,
+    encode_interval,
+    load_result,
+    make_result,
+    verify,
+    write_result,
+)
+from robustpiezo.testing import tolerance_box
+
+# a small box: the observer design's stack, u = 100 V, a few tolerances
+TOL = {"hal": (148e-6, 152e-6), "s11a": (15.2e-12, 16.8e-12), "d31a": (-352e-12, -288e-12)}
+BOX = {**TOL, "u": 100.0}
+
+
+def _fresh(claims):
+    return make_result(
+        "enclosure",
+        parameters={k: p.nominal for k, p in parameters.PARAMETERS.items()},
+        tolerances=TOL,
+        resolution=None,
+        box=BOX,
+        claims=claims,
+    )
+
+
+def _y_enclosure():
+    box = tolerance_box(overrides={**TOL, "u": 100.0}, inputs={})
+    box = {k: (v if k in BOX else Interval(parameters.PARAMETERS[k].nominal)) for k, v in box.items()}
+    return model.QUANTITIES["y"].func(box)
+
+
+def test_hash_is_sha256_of_canonical_json_without_the_hash():
+    r = _fresh([])
+    body = {k: v for k, v in r.items() if k != "sha256"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+    assert r["sha256"] == hashlib.sha256(text.encode()).hexdigest() == content_hash(r)
+    for key in ("robustpiezo_version", "parameters", "tolerances", "resolution"):
+        assert key in r
+
+
+def test_interval_encoding_round_trip():
+    for iv in (Interval(1.0, 2.0), Interval(-float("inf"), 3.0), Interval(0.1)):
+        back = decode_interval(json.loads(json.dumps(encode_interval(iv))))
+        assert bool(back.set_equal(iv))
+    assert bool(decode_interval("0.1").contains(Fraction(1, 10).__float__()))
+    with pytest.raises(ResultError, match="NaN"):
+        encode_interval(float("nan"))
+
+
+def test_write_is_atomic_and_load_verifies(tmp_path):
+    path = tmp_path / "r.json"
+    write_result(path, _fresh([]))
+    assert load_result(path)["kind"] == "enclosure"
+    assert [p.name for p in tmp_path.iterdir()] == ["r.json"]  # no temporary file left
+    # a result that cannot be serialised leaves nothing behind
+    bad = dict(_fresh([]))
+    bad["payload"] = {"x": object()}
+    with pytest.raises(TypeError):
+        write_result(tmp_path / "s.json", bad)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]
+
+
+def test_tampered_file_is_rejected(tmp_path):
+    path = tmp_path / "r.json"
+    write_result(path, _fresh([]))
+    text = path.read_text().replace('"20e-3"', '"21e-3"')
+    assert text != path.read_text()
+    path.write_text(text)
+    with pytest.raises(ResultError, match="hash mismatch"):
+        load_result(path)
+
+
+def test_verify_holds_for_a_true_claim():
+    enc = _y_enclosure()
+    claim = {"quantity": "y", "within": (float(enc.lo) * 0.999, float(enc.hi) * 1.001), "label": "y range"}
+    rep = verify(_fresh([claim]))
+    assert rep.hash_ok and rep.ok, rep.verdicts
+
+
+def test_verify_needs_bisection_for_a_tight_claim():
+    # The naive enclosure over-estimates (dependency problem); a claim at 0.5 % above the
+    # true range is still provable by bisection. True range: y is monotone in each
+    # coordinate here, so it is attained at corners: hull over the 8 corners (floats).
+    import itertools
+
+    vals = []
+    for c in itertools.product(*[TOL[k] for k in ("hal", "s11a", "d31a")]):
+        p = parameters.nominal(hal=c[0], s11a=c[1], d31a=c[2], u=100.0)
+        vals.append(model.QUANTITIES["y"].func(p))
+    lo, hi = min(vals), max(vals)
+    enc = _y_enclosure()
+    claim = {"quantity": "y", "within": (lo * 0.995, hi * 1.005)}
+    # the naive enclosure alone does not prove it: bisection is what proves it
+    assert not (float(enc.lo) >= lo * 0.995 and float(enc.hi) <= hi * 1.005), (enc, lo, hi)
+    rep = verify(_fresh([claim]), max_evaluations=20000)
+    assert rep.verdicts[0].status == "holds", rep.verdicts[0]
+
+
+def test_verify_refutes_a_false_claim():
+    # at the nominal corner y(hal=150um, nominal s11a, d31a, u=100) is inside the box;
+    # a claim whose upper bound is below that value is false
+    p = parameters.nominal(hal=150e-6, u=100.0)
+    y0 = model.QUANTITIES["y"].func(p)
+    claim = {"quantity": "y", "within": (0.0, y0 * 0.9)}
+    rep = verify(_fresh([claim]))
+    assert rep.verdicts[0].status == "refuted" and not rep.ok
+
+
+def test_verify_flags_a_claim_narrower_than_the_tolerances():
+    enc = _y_enclosure()
+    claim = {"quantity": "y", "box": {"hal": (149e-6, 151e-6)}, "within": (float(enc.lo), float(enc.hi))}
+    rep = verify(_fresh([claim]))
+    assert rep.verdicts[0].status == "unproved" and "narrower" in rep.verdicts[0].detail
+
+
+def test_verify_unknown_quantity_is_unproved():
+    rep = verify(_fresh([{"quantity": "nope", "within": (0, 1)}]))
+    assert rep.verdicts[0].status == "unproved"
+
+
+def _cli(*argv):
+    r = subprocess.run([sys.executable, "-m", "robustpiezo.cli", *argv], capture_output=True, text=True, check=False)
+    return r.returncode, r.stdout, r.stderr
+
+
+def test_cli_verify_fresh_and_tampered(tmp_path):
+    assert "verify" in cli.COMMANDS
+    enc = _y_enclosure()
+    path = tmp_path / "r.json"
+    write_result(path, _fresh([{"quantity": "y", "within": (float(enc.lo) * 0.999, float(enc.hi) * 1.001)}]))
+    status, out, err = _cli("verify", str(path))
+    assert status == 0 and "VERIFIED" in out and "NOT VERIFIED" not in out, out + err
+    # tamper: narrow the claimed range (a too-good result), keep the old hash
+    data = json.loads(path.read_text())
+    data["claims"][0]["within"][1] = float(enc.lo) * 1.0001
+    path.write_text(json.dumps(data))
+    status, out, err = _cli("verify", str(path))
+    assert status == 1 and "MISMATCH" in out and "REFUTED" in out and "Traceback" not in err, out + err
+    # tamper and recompute the hash: the claim itself is still refuted
+    data["sha256"] = content_hash(data)
+    path.write_text(json.dumps(data))
+    status, out, _ = _cli("verify", str(path))
+    assert status == 1 and "content hash: ok" in out and "REFUTED" in out
+
+
+def test_results_written_with_os_replace(monkeypatch, tmp_path):
+    calls = []
+    real = os.replace
+    monkeypatch.setattr(os, "replace", lambda a, b: (calls.append((a, b)), real(a, b)))
+    write_result(tmp_path / "r.json", _fresh([]))
+    assert calls and str(calls[0][1]).endswith("r.json") and os.path.dirname(calls[0][0]) == str(tmp_path)
