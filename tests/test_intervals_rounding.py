@@ -1,0 +1,120 @@
+"""numpy's exp/log error on this machine, against the kernel's widening.
+
+numpy's ``exp`` and ``log`` are not correctly rounded; the kernel widens their results
+by ``_TRANSCENDENTAL_ULPS`` ulps (``robustpiezo/intervals.py``). This test measures the
+actual error in ulps of the exact value (mpmath, 60 digits) on a few 10^4 points,
+including the hard regions (arguments near 0, log near 1, large arguments near
+overflow, subnormal results and arguments), through every code path numpy may take:
+contiguous arrays (SIMD loops), strided arrays and 0-d scalars (which may go to the
+platform libm). It prints the measured maximum and asserts it is below the widening,
+and that the kernel's bounds enclose the exact values at all these points.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mpmath
+import numpy as np
+import pytest
+
+from robustpiezo import intervals
+from robustpiezo.intervals import Interval
+
+K = intervals._TRANSCENDENTAL_ULPS
+MAX = np.finfo(np.float64).max
+
+
+def _ulp(e: mpmath.mpf) -> mpmath.mpf:
+    """One ulp of binary64 at the exact value ``e`` (subnormal spacing below 2**-1022)."""
+    if e == 0:
+        return mpmath.mpf(2) ** -1074
+    k = int(mpmath.floor(mpmath.log(abs(e), 2)))
+    return mpmath.mpf(2) ** max(k - 52, -1074)
+
+
+def _points(kind: str, rng: np.random.Generator) -> np.ndarray:
+    n = 2500
+    if kind == "exp":
+        parts = [
+            rng.uniform(-745.0, 709.78, n),
+            rng.uniform(-1e-3, 1e-3, n),
+            rng.standard_normal(n) * 10.0 ** rng.uniform(-300, -5, n),  # near 0
+            rng.uniform(700.0, 709.782712893384, n),  # near overflow
+            rng.uniform(-745.13, -708.4, n),  # subnormal results
+            rng.uniform(-20.0, 20.0, n),
+        ]
+    else:
+        eps = 2.0**-52
+        parts = [
+            1.0 + eps * rng.integers(-2000, 2000, n),  # near 1
+            1.0 + rng.standard_normal(n) * 10.0 ** rng.uniform(-15, -1, n),
+            np.exp2(rng.uniform(-1074, 1024, n)).clip(5e-324, MAX),  # all magnitudes
+            rng.uniform(5e-324, 2.0**-1022, n),  # subnormal arguments
+            rng.uniform(0.5, 2.0, n),
+            MAX * rng.uniform(0.5, 1.0, n),
+        ]
+    x = np.concatenate(parts)
+    return x[np.isfinite(x) & ((x > 0) if kind == "log" else True)]
+
+
+def _measure(kind: str, x: np.ndarray) -> tuple[float, int]:
+    fn = getattr(np, kind)
+    mfn = getattr(mpmath, kind)
+    with np.errstate(over="ignore", under="ignore"):
+        computed = {
+            "contiguous": fn(x),
+            "strided": fn(np.repeat(x, 2)[::2]),
+            "scalar": np.array([fn(np.float64(v)) for v in x[::7]]),
+        }
+    worst, count = 0.0, 0
+    with mpmath.workdps(60):
+        for path, c in computed.items():
+            xs = x if path != "scalar" else x[::7]
+            for xi, ci in zip(xs, c, strict=True):
+                e = mfn(mpmath.mpf(float(xi)))
+                if math.isinf(ci):
+                    # overflow: only acceptable when the exact value is within K ulps of MAX or above
+                    assert e > mpmath.mpf(MAX) - K * _ulp(mpmath.mpf(MAX)), (kind, path, xi)
+                    continue
+                err = float(abs(mpmath.mpf(float(ci)) - e) / _ulp(e))
+                worst = max(worst, err)
+                count += 1
+    return worst, count
+
+
+@pytest.mark.parametrize("kind", ["exp", "log"])
+def test_libm_error_below_kernel_widening(kind: str, capsys: pytest.CaptureFixture[str]) -> None:
+    x = _points(kind, np.random.default_rng(1788))
+    worst, count = _measure(kind, x)
+    with capsys.disabled():
+        print(f"\nnumpy {np.__version__} {kind}: max error {worst:.3f} ulp over {count} points; widening {K} ulp")
+    assert worst < K
+
+
+@pytest.mark.parametrize("kind", ["exp", "log"])
+def test_kernel_bounds_enclose_exact_on_hard_points(kind: str) -> None:
+    x = _points(kind, np.random.default_rng(11))[::3]
+    r = getattr(np, kind)(Interval(x))
+    mfn = getattr(mpmath, kind)
+    with mpmath.workdps(60):
+        for i in range(x.size):
+            e = mfn(mpmath.mpf(float(x[i])))
+            assert mpmath.mpf(float(r.lo[i])) <= e <= mpmath.mpf(float(r.hi[i])) or (
+                r.hi[i] == math.inf and mpmath.mpf(float(r.lo[i])) <= e
+            ), (kind, x[i], r[i])
+
+
+def test_exp_overflow_threshold_constant() -> None:
+    """The kernel's _LN_MAX_UP really lies above ln(MAX), and its predecessor below."""
+    with mpmath.workdps(60):
+        t = intervals._LN_MAX_UP
+        assert mpmath.exp(mpmath.mpf(t)) > mpmath.mpf(MAX)
+        assert mpmath.exp(mpmath.mpf(float(np.nextafter(t, 0)))) < mpmath.mpf(MAX)
+
+
+def test_exact_special_values() -> None:
+    assert np.exp(Interval(0.0)) == Interval(1.0)
+    assert np.log(Interval(1.0)) == Interval(0.0)
+    e = np.exp(Interval(-math.inf, math.inf))
+    assert e.lo == 0 and e.hi == math.inf
