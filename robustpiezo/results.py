@@ -363,7 +363,11 @@ def verify_claim(
     widest coordinate relative to the box. Stops at ``max_evaluations``.
     """
     from .errors import RobustPiezoError as _Refused
-    from .testing import classify, reference_value
+
+    try:  # the 50-digit reference lives in the testing kit (needs mpmath and hypothesis)
+        from .testing import classify, reference_value
+    except ImportError:  # without them no counterexample search: "holds" or "unproved" only
+        classify = reference_value = None
 
     names = list(box)
     lo = np.array([[float(box[k].lo) for k in names]])
@@ -397,7 +401,7 @@ def verify_claim(
             mid = np.clip(0.5 * lo + 0.5 * hi, lo, hi)
             # look for a counterexample at the midpoints of the worst pieces (at most 16 a
             # round: each costs a 50-digit evaluation)
-            for i in np.argsort(-excess)[:16]:
+            for i in np.argsort(-excess)[: 16 if reference_value is not None else 0]:
                 p = {k: float(mid[i, j]) for j, k in enumerate(names)}
                 try:
                     ref = reference_value(func, p)
