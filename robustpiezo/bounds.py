@@ -669,6 +669,8 @@ def _vertex_descent(
     coordinates in one float call) and keeps the best improving one per task.
     """
     m, k = x.shape
+    if k == 0:
+        return x.copy()
     a = np.clip(t_lo[tasks], lo_in[tasks], hi_in[tasks])
     b = np.clip(t_hi[tasks], lo_in[tasks], hi_in[tasks])
     s = sign[tasks]
