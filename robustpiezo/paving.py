@@ -59,6 +59,7 @@ classified on several processes (fork; ``workers``).
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import math
 import os
@@ -456,7 +457,7 @@ def _prepare(problem: Problem, use_gradient: bool) -> list[_Prepared]:
             cuts[0], cuts[-1] = u.lo, u.hi
             new = []
             for plo, phi in pieces:
-                for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+                for a, b in itertools.pairwise(cuts):
                     nlo, nhi = plo.copy(), phi.copy()
                     nlo[j], nhi[j] = a, b
                     new.append((nlo, nhi))
@@ -576,8 +577,10 @@ def _classify_constraint(
         for j in wide:
             sp[:, j] = sign_all[:, d + j]
             hint[:, j] = mid_sign[:, d + j]
-        gall = [Interval._make(np.where(have[:, k], glo[:, k], -np.inf), np.where(have[:, k], ghi[:, k], np.inf))
-                for k in range(d + mu)]
+        gall = [
+            Interval._make(np.where(have[:, k], glo[:, k], -np.inf), np.where(have[:, k], ghi[:, k], np.inf))
+            for k in range(d + mu)
+        ]
         # 2. the faces, the points p* and the centres of wide faces, in one call.
         # p* for the outside tests: the worst corner of (piece meet inner box) where g is
         # monotone in p_j (the sign of the derivative's midpoint steers the choice where
@@ -588,8 +591,14 @@ def _classify_constraint(
         lo_ok, hi_ok = np.maximum(ilo, plo), np.minimum(ihi, phi)
         meets = bool(np.all(lo_ok <= hi_ok))
         pmid = _centre(lo_ok, hi_ok) if meets else _centre(plo, phi)
-        p_lo_face = (np.where(sp > 0, plo, np.where(sp < 0, phi, plo)), np.where(sp > 0, plo, np.where(sp < 0, phi, phi)))
-        p_hi_face = (np.where(sp > 0, phi, np.where(sp < 0, plo, plo)), np.where(sp > 0, phi, np.where(sp < 0, plo, phi)))
+        p_lo_face = (
+            np.where(sp > 0, plo, np.where(sp < 0, phi, plo)),
+            np.where(sp > 0, plo, np.where(sp < 0, phi, phi)),
+        )
+        p_hi_face = (
+            np.where(sp > 0, phi, np.where(sp < 0, plo, plo)),
+            np.where(sp > 0, phi, np.where(sp < 0, plo, phi)),
+        )
         sgn = np.where(sp != 0, sp, hint)
         star_min = np.where(sgn > 0, lo_ok, np.where(sgn < 0, hi_ok, pmid))
         star_max = np.where(sgn > 0, hi_ok, np.where(sgn < 0, lo_ok, pmid))
@@ -630,11 +639,56 @@ def _classify_constraint(
         # empty enclosure (NaN): the quantity is undefined somewhere -> undecided
         bad = np.isnan(r_lo) | np.isnan(r_hi)
         r_lo[bad], r_hi[bad] = -np.inf, np.inf
+        # derivative enclosures ON the wide faces (thin in the monotone coordinates): much
+        # tighter than those on box x piece, which the mean-value form then exploits.
+        # One AD call for all wide faces; intersected with the box-level enclosures.
+        face_g: dict[int, list[Any]] = {}
+        if pc.grad is not None:
+            reqs = [(k, ridx) for (k, ridx, *_rest, is_c) in rows if is_c]
+            if reqs:
+                zl = np.concatenate(
+                    [
+                        np.concatenate([faces[k][0][0][ridx], np.broadcast_to(faces[k][1][0], (n, mu))[ridx]], axis=1)
+                        for k, ridx in reqs
+                    ]
+                )
+                zh = np.concatenate(
+                    [
+                        np.concatenate([faces[k][0][1][ridx], np.broadcast_to(faces[k][1][1], (n, mu))[ridx]], axis=1)
+                        for k, ridx in reqs
+                    ]
+                )
+                wcols = [col for col in range(d + mu) if (zl[:, col] < zh[:, col]).any()]
+                names = pc.var_names + [u.name for u in pc.unc]
+                fbox = dict(pc.fixed)
+                for col, name in enumerate(names):
+                    fbox[name] = Interval._make(zl[:, col], zh[:, col])
+                try:
+                    _v, fgr = pc.grad(c.func, fbox, [names[col] for col in wcols])
+                except (ArithmeticError, ValueError):
+                    fgr = {}
+                evals += zl.shape[0]
+                off2 = 0
+                for k, ridx in reqs:
+                    gl_list: list[Any] = []
+                    for col, name in enumerate(names):
+                        base = gall[col][ridx]
+                        if col in wcols and name in fgr:
+                            gl, gh = _as_bounds(fgr[name], zl.shape[0])
+                            gl, gh = gl[off2 : off2 + ridx.size], gh[off2 : off2 + ridx.size]
+                            okg = ~(np.isnan(gl) | np.isnan(gh))
+                            base = Interval._make(
+                                np.where(okg, np.fmax(gl, base.lo), base.lo),
+                                np.where(okg, np.fmin(gh, base.hi), base.hi),
+                            )
+                        gl_list.append(base)
+                    face_g[k] = gl_list
+                    off2 += ridx.size
         enc = [[np.full(n, -np.inf), np.full(n, np.inf)] for _ in faces]
         off = 0
         for k, ridx, cxl, _cxh, cpl, _cph, is_centre in rows:
             size = n if ridx is None else ridx.size
-            blo, bhi = r_lo[off:off + size], r_hi[off:off + size]
+            blo, bhi = r_lo[off : off + size], r_hi[off : off + size]
             off += size
             if not is_centre:
                 enc[k][0] = np.maximum(enc[k][0], blo)
@@ -644,7 +698,8 @@ def _classify_constraint(
             zlo = np.concatenate([xf[0][ridx], np.broadcast_to(pf[0], (n, mu))[ridx]], axis=1)
             zhi = np.concatenate([xf[1][ridx], np.broadcast_to(pf[1], (n, mu))[ridx]], axis=1)
             zc = np.concatenate([cxl, cpl], axis=1)
-            cf = _centred(Interval._make(blo, bhi), zlo, zhi, zc, [g[ridx] for g in gall])
+            grads_k = face_g.get(k) or [g[ridx] for g in gall]
+            cf = _centred(Interval._make(blo, bhi), zlo, zhi, zc, grads_k)
             with np.errstate(invalid="ignore"):
                 enc[k][0][ridx] = np.fmax(enc[k][0][ridx], cf.lo)
                 enc[k][1][ridx] = np.fmin(enc[k][1][ridx], cf.hi)
@@ -696,16 +751,22 @@ class _State:
         return _State(np.zeros((n, len(prepared)), dtype=bool), np.full(n, np.inf), cache)
 
     def take(self, idx: np.ndarray) -> _State:
-        return _State(self.done[idx], self.margin[idx],
-                      [[(a[idx], b[idx], c[idx]) for (a, b, c) in ck] for ck in self.cache])
+        return _State(
+            self.done[idx], self.margin[idx], [[(a[idx], b[idx], c[idx]) for (a, b, c) in ck] for ck in self.cache]
+        )
 
     @staticmethod
     def concat(parts: list[_State]) -> _State:
         return _State(
             np.concatenate([p.done for p in parts]),
             np.concatenate([p.margin for p in parts]),
-            [[tuple(np.concatenate([p.cache[k][q][t] for p in parts]) for t in range(3))  # type: ignore[misc]
-              for q in range(len(parts[0].cache[k]))] for k in range(len(parts[0].cache))],
+            [
+                [
+                    tuple(np.concatenate([p.cache[k][q][t] for p in parts]) for t in range(3))  # type: ignore[misc]
+                    for q in range(len(parts[0].cache[k]))
+                ]
+                for k in range(len(parts[0].cache))
+            ],
         )
 
 
@@ -727,9 +788,9 @@ def _classify(
         ins, out, mg, ev, sub = _classify_constraint(pc, lo[idx], hi[idx], sub)
         evals += ev
         for q, (a, b, c) in enumerate(sub):
-            A, B, C = (x.copy() for x in cache[k][q])
-            A[idx], B[idx], C[idx] = a, b, c
-            cache[k][q] = (A, B, C)
+            ca, cb, cc = (x.copy() for x in cache[k][q])
+            ca[idx], cb[idx], cc[idx] = a, b, c
+            cache[k][q] = (ca, cb, cc)
         done[idx, k] = ins
         outside[idx] |= out
         margin[idx[ins]] = np.minimum(margin[idx[ins]], mg[ins])
@@ -894,8 +955,14 @@ class Paving:
         s = {
             "name": self.name,
             "variables": [
-                {"name": v.name, "unit": v.unit, "lo": v.lo, "hi": v.hi, "eps": v.eps if not v.discrete else None,
-                 "choices": list(v.choices) if v.choices else None}
+                {
+                    "name": v.name,
+                    "unit": v.unit,
+                    "lo": v.lo,
+                    "hi": v.hi,
+                    "eps": v.eps if not v.discrete else None,
+                    "choices": list(v.choices) if v.choices else None,
+                }
                 for v in self.variables
             ],
             "constraints": list(self.constraints),
@@ -918,8 +985,10 @@ class Paving:
     def to_json(self, path: str | os.PathLike[str] | None = None, boxes: bool = True) -> str:
         """JSON text of the summary (and the boxes, SI units); written atomically to ``path``."""
         data = self.summary()
-        data["variables"] = [{k: (None if isinstance(x, float) and not math.isfinite(x) else x)
-                              for k, x in v.items()} for v in data["variables"]]
+        data["variables"] = [
+            {k: (None if isinstance(x, float) and not math.isfinite(x) else x) for k, x in v.items()}
+            for v in data["variables"]
+        ]
         if boxes:
             for key in ("inside", "boundary", "outside", "nominal_inside", "nominal_boundary"):
                 arr = getattr(self, key)
@@ -995,17 +1064,30 @@ class Paving:
                 a0, a1 = a0 - 0.4 * _gap(vx), a1 + 0.4 * _gap(vx)
             if vy.discrete:
                 b0, b1 = b0 - 0.4 * _gap(vy), b1 + 0.4 * _gap(vy)
-            return np.stack([np.stack([a0, b0], -1), np.stack([a1, b0], -1),
-                             np.stack([a1, b1], -1), np.stack([a0, b1], -1)], 1)
+            return np.stack(
+                [np.stack([a0, b0], -1), np.stack([a1, b0], -1), np.stack([a1, b1], -1), np.stack([a0, b1], -1)], 1
+            )
 
-        styles = [("outside", "#d9d9d9", "outside"), ("boundary", "#f2c14e", "boundary"), ("inside", "#3a9d5d", "inside")]
+        styles = [
+            ("outside", "#d9d9d9", "outside"),
+            ("boundary", "#f2c14e", "boundary"),
+            ("inside", "#3a9d5d", "inside"),
+        ]
         for key, colour, label in styles:
             arr = getattr(self, key)
             if len(arr):
                 ax.add_collection(PolyCollection(polys(arr), facecolors=colour, edgecolors="none", label=label))
         if show_nominal and self.nominal_inside is not None and len(self.nominal_inside):
-            ax.add_collection(PolyCollection(polys(self.nominal_inside), facecolors="none", edgecolors="#1f5fbf",
-                                             linewidths=0.3, linestyles="--", label="inside (nominal p)"))
+            ax.add_collection(
+                PolyCollection(
+                    polys(self.nominal_inside),
+                    facecolors="none",
+                    edgecolors="#1f5fbf",
+                    linewidths=0.3,
+                    linestyles="--",
+                    label="inside (nominal p)",
+                )
+            )
         ax.set_xlim(vx.lo / vx.display_scale, vx.hi / vx.display_scale)
         ax.set_ylim(vy.lo / vy.display_scale, vy.hi / vy.display_scale)
         if vx.discrete:
@@ -1069,6 +1151,63 @@ def _initial_boxes(variables: Sequence[Variable]) -> tuple[np.ndarray, np.ndarra
     return lo, hi
 
 
+def _refine(
+    prepared: list[_Prepared], lo: np.ndarray, hi: np.ndarray, state: _State, eps: np.ndarray, k: int
+) -> tuple[int, dict[str, np.ndarray]]:
+    """Slice each box into ``k`` slabs along the direction the constraints vary most.
+
+    The direction of box ``i`` maximises ``|mid dg/dx_j| * width_j`` over its undecided
+    constraints (from the inherited derivative enclosures; the widest relative to eps
+    when unknown). The slabs are classified; consecutive slabs with the same status are
+    merged back into one box. Returns (evaluations, {"inside"|"boundary"|"outside": boxes,
+    "margin": margins of the inside boxes}).
+    """
+    n, d = lo.shape
+    w = hi - lo
+    score = np.where(np.isfinite(eps), w / eps, 0.0) * 1e-300  # tie-breaker only
+    for kk in range(len(prepared)):
+        glo, ghi, _age = state.cache[kk][0]
+        g = np.nan_to_num(np.abs(0.5 * glo[:, :d] + 0.5 * ghi[:, :d]), nan=0.0, posinf=1e300)
+        act = ~state.done[:, kk]
+        score = score + np.where(act[:, None], g * w, 0.0)
+    score[:, ~np.isfinite(eps)] = -1.0
+    j = np.argmax(score, axis=1)
+    rows = np.arange(n)
+    a, b = lo[rows, j], hi[rows, j]
+    # cut points: a, interior points, b (clipped into [a, b]; the slabs cover [a, b])
+    t = np.arange(k + 1) / k
+    cuts = np.clip(a[:, None] * (1 - t) + b[:, None] * t, a[:, None], b[:, None])
+    cuts[:, 0], cuts[:, -1] = a, b
+    slo = np.repeat(lo, k, axis=0)
+    shi = np.repeat(hi, k, axis=0)
+    rr = np.repeat(rows, k)
+    jj = np.repeat(j, k)
+    ii = np.tile(np.arange(k), n)
+    slo[np.arange(n * k), jj] = cuts[rr, ii]
+    shi[np.arange(n * k), jj] = cuts[rr, ii + 1]
+    st, mg, ev, _ = _classify(prepared, slo, shi, state.take(rr))
+    # merge runs of equal status inside each original box
+    st2 = st.reshape(n, k)
+    start = np.ones((n, k), dtype=bool)
+    start[:, 1:] = st2[:, 1:] != st2[:, :-1]
+    run = np.cumsum(start.ravel()) - 1
+    nrun = int(run[-1]) + 1 if run.size else 0
+    first = np.flatnonzero(start.ravel())
+    last = np.append(first[1:] - 1, n * k - 1)
+    blo = slo[first].copy()
+    bhi = shi[first].copy()
+    bhi[np.arange(nrun), jj[first]] = shi[last, jj[first]]
+    status = st[first]
+    marg = np.minimum.reduceat(mg, first) if nrun else np.zeros(0)
+    boxes = np.stack([blo, bhi], -1)
+    return ev, {
+        "inside": boxes[status == INSIDE],
+        "boundary": boxes[status == BOUNDARY],
+        "outside": boxes[status == OUTSIDE],
+        "margin": marg[status == INSIDE],
+    }
+
+
 def _run(
     problem: Problem,
     *,
@@ -1081,6 +1220,7 @@ def _run(
     progress: bool,
     should_stop: Callable[[], bool] | None,
     label: str,
+    refine_slices: int = 8,
 ) -> dict[str, Any]:
     global _WORKER
     t0 = time.perf_counter()
@@ -1092,6 +1232,7 @@ def _run(
     level = 0
     evals = 0
     processed = 0
+    finals: list[tuple[np.ndarray, np.ndarray, _State]] = []
     reason = "resolution eps reached"
     complete = True
     pool = None
@@ -1117,13 +1258,21 @@ def _run(
                         _WORKER = prepared
                         pool = mp.get_context("fork").Pool(workers)
                     step = -(-n // (workers * max(1, -(-n // (workers * chunk)))))
-                    jobs = [(lo[i:i + step], hi[i:i + step], state.take(np.arange(i, min(n, i + step))))
-                            for i in range(0, n, step)]
+                    jobs = [
+                        (lo[i : i + step], hi[i : i + step], state.take(np.arange(i, min(n, i + step))))
+                        for i in range(0, n, step)
+                    ]
                     res = pool.map(_work, jobs)
                 else:
-                    res = [_classify(prepared, lo[i:i + chunk], hi[i:i + chunk],
-                                     state.take(np.arange(i, min(n, i + chunk))) if n > chunk else state)
-                           for i in range(0, n, chunk)]
+                    res = [
+                        _classify(
+                            prepared,
+                            lo[i : i + chunk],
+                            hi[i : i + chunk],
+                            state.take(np.arange(i, min(n, i + chunk))) if n > chunk else state,
+                        )
+                        for i in range(0, n, chunk)
+                    ]
                 status = np.concatenate([r[0] for r in res])
                 margin = np.concatenate([r[1] for r in res])
                 evals += sum(r[2] for r in res)
@@ -1146,7 +1295,11 @@ def _run(
             small = np.all(rel <= 1.0, axis=1)
             fin = und & small
             if fin.any():
-                out["boundary"].append(np.stack([lo[fin], hi[fin]], -1))
+                if refine_slices > 1:
+                    fi = np.flatnonzero(fin)
+                    finals.append((lo[fi], hi[fi], state.take(fi)))
+                else:
+                    out["boundary"].append(np.stack([lo[fin], hi[fin]], -1))
             split = und & ~small
             lo_s, hi_s = lo[split], hi[split]
             j = np.argmax(rel[split], axis=1)
@@ -1169,8 +1322,29 @@ def _run(
                 print(
                     f"\r{label}: level {level:3d}  frontier {lo.shape[0]:8d}  inside {ni:8d}  "
                     f"boundary {nb:8d}  outside {no:8d}  {time.perf_counter() - t0:6.1f} s",
-                    end="", file=sys.stderr, flush=True,
+                    end="",
+                    file=sys.stderr,
+                    flush=True,
                 )
+        # final refinement: slice the finest boundary boxes into slabs across the
+        # boundary and classify the slabs (a discrete contractor; every slab is decided
+        # soundly, so the boundary becomes thinner than eps). Skipped after a stop.
+        if finals and complete:
+            flo = np.concatenate([f[0] for f in finals])
+            fhi = np.concatenate([f[1] for f in finals])
+            fst = _State.concat([f[2] for f in finals])
+            finals.clear()
+            for i in range(0, flo.shape[0], max(1, chunk // refine_slices)):
+                sl = slice(i, min(flo.shape[0], i + max(1, chunk // refine_slices)))
+                idx = np.arange(sl.start, sl.stop)
+                ev, parts = _refine(prepared, flo[sl], fhi[sl], fst.take(idx), eps, refine_slices)
+                evals += ev
+                for key, arr in parts.items():
+                    if len(arr):
+                        out[key].append(arr)
+        elif finals:
+            for f in finals:
+                out["boundary"].append(np.stack([f[0], f[1]], -1))
     finally:
         if pool is not None:
             pool.terminate()
@@ -1208,6 +1382,7 @@ def pave(
     progress: bool = False,
     should_stop: Callable[[], bool] | None = None,
     max_memory: int | None = None,
+    refine_slices: int = 8,
 ) -> Paving:
     """Pave the robust feasible set of ``problem`` (see the module docstring).
 
@@ -1225,8 +1400,16 @@ def pave(
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     _check_memory(problem, chunk, max_memory)
     t0 = time.perf_counter()
-    kw = dict(use_gradient=use_gradient, chunk=chunk, workers=workers, parallel_threshold=parallel_threshold,
-              max_boxes=max_boxes, progress=progress, should_stop=should_stop)
+    kw = dict(
+        use_gradient=use_gradient,
+        chunk=chunk,
+        workers=workers,
+        parallel_threshold=parallel_threshold,
+        max_boxes=max_boxes,
+        progress=progress,
+        should_stop=should_stop,
+        refine_slices=int(refine_slices),
+    )
     r = _run(problem, max_seconds=max_seconds, label="robust", **kw)
     nom = None
     if nominal and problem.uncertain:

@@ -1,0 +1,497 @@
+"""Design specifications as data, and the ``robustpiezo design`` command.
+
+A :class:`DesignSpec` names the design variables (ranges in SI units, resolution
+``eps``, or discrete choices such as the commercial PVDF thicknesses), the
+requirements on model quantities (by name, from :data:`robustpiezo.model.QUANTITIES`
+plus ``observer_error``, the observer error of an observer designed for each design),
+and the uncertain parameter box (a :class:`robustpiezo.uncertainty.ToleranceSet`). It is
+built in Python or read from TOML; :func:`solve` turns it into a
+:class:`robustpiezo.paving.Problem` and paves the robust feasible set.
+
+TOML layout (numbers in SI units, decimal strings read exactly)::
+
+    name = "actuator"
+    [variables]
+    L = { range = ["5e-3", "30e-3"], eps = "0.1e-3", display = "mm" }
+    h = { range = ["50e-6", "300e-6"], eps = "0.1e-6", display = "um", sets = ["hah", "hal"] }
+    hs = { choices = ["9e-6", "28e-6", "52e-6", "110e-6"], display = "um" }
+    [[constraints]]
+    quantity = "y"               # a name of model.QUANTITIES, or "observer_error"
+    abs = true                   # constrain |q|
+    at_least = "100e-6"          # and/or at_most, or within = [lo, hi]
+    inputs = { u = "100" }       # fixed inputs of this requirement
+    over = { t = ["0", "1"] }    # inputs it must hold for (every value)
+    [parameters]                 # the uncertain box: robustpiezo.uncertainty TOML layout
+    defaults = true              # start from the default tolerances (else: nominal, exact)
+    d31a = { rel = "0.10" }
+
+A variable's ``sets`` lets one variable drive several parameters (a symmetric stack:
+``h`` sets ``hah`` and ``hal``). A design variable is exact (its default manufacturing
+tolerance is not applied). Bad input raises ``ValueError`` naming the file and key.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+from . import numeric, paving
+from .intervals import interval
+from .parameters import PARAMETERS, PVDF_THICKNESSES
+
+__all__ = [
+    "DEFAULT_SPEC",
+    "DISPLAY_UNITS",
+    "DesignSpec",
+    "Requirement",
+    "VariableSpec",
+    "add_arguments",
+    "load",
+    "quantities",
+    "run",
+    "solve",
+]
+
+#: Display units: name -> factor to SI.
+DISPLAY_UNITS: dict[str, float] = {
+    "m": 1.0,
+    "mm": 1e-3,
+    "um": 1e-6,
+    "F": 1.0,
+    "nF": 1e-9,
+    "pF": 1e-12,
+    "V": 1.0,
+    "Hz": 1.0,
+    "s": 1.0,
+}
+
+DEFAULT_SPEC = Path(__file__).with_name("data") / "default_design.toml"
+
+
+class SpecError(ValueError):
+    """A bad design specification; the message names the source, the key and the value."""
+
+
+def _num(value: Any, where: str) -> float:
+    """A finite float from an exact decimal (string/int) or a float; error names ``where``."""
+    if isinstance(value, bool):
+        raise SpecError(f"{where} = {value!r}: not a number")
+    try:
+        x = float(Fraction(value.strip())) if isinstance(value, str) else float(value)
+    except (ValueError, TypeError, ZeroDivisionError):
+        raise SpecError(f"{where} = {value!r}: not a number") from None
+    if not math.isfinite(x):
+        raise SpecError(f"{where} = {value!r}: not finite")
+    return x
+
+
+# -------------------------------------------------------------------- quantities
+def _observer_error(p: Mapping[str, Any]) -> Any:
+    """``yhat - y`` (m) for the observer designed on THIS design at nominal parameters.
+
+    The real system takes every value from ``p``; the observer (Eq. 15) uses the nominal
+    ``Rp, Cp, ibias, C`` and the ``dp0`` of the design (``p``'s geometry) with nominal
+    materials. Raises ``SensorInsensitive`` where ``dp0`` contains 0.
+    """
+    from .physics import observer, sensing
+    from .physics.stack import cantilever_from_parameters
+
+    nom = dict(p)
+    for name in ("d31a", "s11a", "d31s", "s11s", "rho_a", "rho_s", "Rp", "Cp", "ibias"):
+        nom[name] = numeric.constant(PARAMETERS[name].nominal, p["L"])
+    for name in ("C",):
+        if name not in _DESIGNED:
+            nom[name] = numeric.constant(PARAMETERS[name].nominal, p["L"])
+    beam = cantilever_from_parameters(nom)
+    obs = observer.Observer(nom["Rp"], nom["Cp"], nom["ibias"], nom["C"], sensing.dp_voltage(beam), beam)
+    return observer.observer_error(p, obs)
+
+
+_DESIGNED: set[str] = set()  # parameters that are design variables (the observer uses them as built)
+
+
+def quantities() -> dict[str, tuple[str, Any]]:
+    """Name -> (unit, func) of every quantity a requirement may name."""
+    from . import model
+
+    out = {name: (q.unit, q.func) for name, q in model.QUANTITIES.items()}
+    out["observer_error"] = ("m", _observer_error)
+    return out
+
+
+# -------------------------------------------------------------------- spec data
+@dataclass(frozen=True)
+class VariableSpec:
+    """A design variable: ``range = (lo, hi)`` and ``eps`` in SI, or ``choices``."""
+
+    name: str
+    range: tuple[float, float] | None = None
+    eps: float | None = None
+    choices: tuple[float, ...] | None = None
+    display: str | None = None
+    sets: tuple[str, ...] = ()
+
+    def targets(self) -> tuple[str, ...]:
+        return self.sets or (self.name,)
+
+
+@dataclass(frozen=True)
+class Requirement:
+    """``quantity`` (or ``|quantity|`` when ``abs``) in ``[at_least, at_most]`` for every
+    input in ``over`` and every uncertain parameter, with the fixed ``inputs``."""
+
+    quantity: str
+    at_least: float | None = None
+    at_most: float | None = None
+    abs: bool = False
+    inputs: Mapping[str, float] = field(default_factory=dict)
+    over: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """A complete design query (see the module docstring)."""
+
+    name: str
+    variables: tuple[VariableSpec, ...]
+    requirements: tuple[Requirement, ...]
+    tolerances: Any = None  # uncertainty.ToleranceSet; None: the defaults
+    source: str = "<python>"
+    param_splits: Mapping[str, int] = field(default_factory=dict)
+
+    def validate(self) -> None:
+        """Raise :class:`SpecError` (naming source and key) for any bad field, before work."""
+        src = self.source
+        if not self.variables:
+            raise SpecError(f"{src}: [variables] is empty")
+        if not self.requirements:
+            raise SpecError(f"{src}: no [[constraints]]")
+        known_q = quantities()
+        seen: set[str] = set()
+        for v in self.variables:
+            for t in v.targets():
+                if t not in PARAMETERS:
+                    raise SpecError(
+                        f"{src}: variables.{v.name}: {t!r} is not a model parameter; known: {sorted(PARAMETERS)}"
+                    )
+                if t in seen:
+                    raise SpecError(f"{src}: variables.{v.name}: parameter {t!r} set twice")
+                seen.add(t)
+            if v.display is not None and v.display not in DISPLAY_UNITS:
+                raise SpecError(f"{src}: variables.{v.name}.display = {v.display!r}: known {sorted(DISPLAY_UNITS)}")
+            try:
+                self._variable(v)
+            except ValueError as exc:
+                raise SpecError(f"{src}: variables.{v.name}: {exc}") from None
+        for i, r in enumerate(self.requirements):
+            key = f"constraints[{i}]"
+            if r.quantity not in known_q:
+                raise SpecError(f"{src}: {key}.quantity = {r.quantity!r}: unknown quantity; known: {sorted(known_q)}")
+            if r.at_least is None and r.at_most is None:
+                raise SpecError(f"{src}: {key}: give at_least, at_most or within")
+            if r.at_least is not None and r.at_most is not None and r.at_least > r.at_most:
+                raise SpecError(
+                    f"{src}: {key}: at_least = {r.at_least!r} > at_most = {r.at_most!r} ({known_q[r.quantity][0]})"
+                )
+            for k, (a, b) in r.over.items():
+                if k not in PARAMETERS or not a <= b:
+                    raise SpecError(f"{src}: {key}.over.{k} = [{a!r}, {b!r}]: unknown input or inverted range")
+            for k in r.inputs:
+                if k not in PARAMETERS:
+                    raise SpecError(f"{src}: {key}.inputs.{k}: unknown parameter")
+
+    def _variable(self, v: VariableSpec) -> paving.Variable:
+        unit = PARAMETERS[v.targets()[0]].unit
+        scale = DISPLAY_UNITS.get(v.display or unit, 1.0)
+        if v.choices is not None:
+            return paving.Variable(v.name, 0.0, 0.0, 0.0, unit, v.display, scale, tuple(v.choices))
+        if v.range is None or v.eps is None:
+            raise ValueError("needs range and eps (or choices)")
+        return paving.Variable(v.name, v.range[0], v.range[1], v.eps, unit, v.display, scale)
+
+    def problem(self) -> paving.Problem:
+        """The paving problem: variables, constraints, uncertain box and fixed values."""
+        from .uncertainty import ToleranceSet
+
+        self.validate()
+        tol = self.tolerances if self.tolerances is not None else ToleranceSet.defaults(observer=False)
+        variables = tuple(self._variable(v) for v in self.variables)
+        designed = {t: v.name for v in self.variables for t in v.targets()}
+        inputs_all = {k for r in self.requirements for k in list(r.inputs) + list(r.over)}
+        uncertain, fixed = [], {}
+        for name, u in tol.items():
+            if name in designed:
+                continue
+            if u.is_exact or name in inputs_all:
+                fixed[name] = interval(u.nominal)
+                continue
+            lo_d, lo_u = numeric.exact_bounds(u.lo)
+            hi_d, hi_u = numeric.exact_bounds(u.hi)
+            # outer: rounded outward; inner: rounded inward (floats inside the true range)
+            uncertain.append(paving.Uncertain(name, lo_d, hi_u, lo_u, hi_d, interval(u.nominal), u.unit))
+        q = quantities()
+        constraints = []
+        for r in self.requirements:
+            unit, func = q[r.quantity]
+            constraints.append(
+                paving.Constraint(
+                    name=("|" + r.quantity + "|") if r.abs else r.quantity,
+                    func=_wrap(func, designed, r.abs),
+                    lo=-math.inf if r.at_least is None else r.at_least,
+                    hi=math.inf if r.at_most is None else r.at_most,
+                    unit=unit,
+                    given={k: interval(Fraction(x)) for k, x in r.inputs.items()},
+                    forall={k: (a, b) for k, (a, b) in r.over.items()},
+                )
+            )
+        splits = {k: n for k, n in self.param_splits.items() if k in {u.name for u in uncertain}}
+        return paving.Problem(variables, tuple(constraints), tuple(uncertain), fixed, splits, self.name)
+
+
+def _wrap(func: Any, designed: Mapping[str, str], absolute: bool) -> Any:
+    """The quantity as a function of the paving's mapping (variables renamed to parameters)."""
+
+    def g(p: Mapping[str, Any]) -> Any:
+        full = dict(p)
+        for target, var in designed.items():
+            full[target] = p[var]
+        out = func(full)
+        return numeric.abs(out) if absolute else out
+
+    return g
+
+
+# -------------------------------------------------------------------- TOML
+def _pair(value: Any, where: str) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise SpecError(f"{where} = {value!r}: expected [lo, hi]")
+    return _num(value[0], f"{where}[0]"), _num(value[1], f"{where}[1]")
+
+
+def from_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> DesignSpec:
+    """A :class:`DesignSpec` from the TOML structure (see the module docstring)."""
+    from .uncertainty import ToleranceSet
+
+    unknown = set(data) - {"name", "variables", "constraints", "parameters", "paving"}
+    if unknown:
+        raise SpecError(f"{source}: unknown top-level key(s) {sorted(unknown)}")
+    variables = []
+    for name, v in dict(data.get("variables", {})).items():
+        where = f"{source}: variables.{name}"
+        if not isinstance(v, Mapping):
+            raise SpecError(f"{where}: expected a table")
+        bad = set(v) - {"range", "eps", "choices", "display", "sets"}
+        if bad:
+            raise SpecError(f"{where}: unknown key(s) {sorted(bad)}")
+        choices = v.get("choices")
+        if choices == "pvdf":
+            choices = list(PVDF_THICKNESSES)
+        variables.append(
+            VariableSpec(
+                name,
+                _pair(v["range"], f"{where}.range") if "range" in v else None,
+                _num(v["eps"], f"{where}.eps") if "eps" in v else None,
+                tuple(_num(c, f"{where}.choices") for c in choices) if choices is not None else None,
+                v.get("display"),
+                tuple(v.get("sets", ())),
+            )
+        )
+    reqs = []
+    for i, c in enumerate(data.get("constraints", [])):
+        where = f"{source}: constraints[{i}]"
+        bad = set(c) - {"quantity", "at_least", "at_most", "within", "abs", "inputs", "over"}
+        if bad:
+            raise SpecError(f"{where}: unknown key(s) {sorted(bad)}")
+        if "quantity" not in c:
+            raise SpecError(f"{where}: missing 'quantity'")
+        lo = _num(c["at_least"], f"{where}.at_least") if "at_least" in c else None
+        hi = _num(c["at_most"], f"{where}.at_most") if "at_most" in c else None
+        if "within" in c:
+            lo, hi = _pair(c["within"], f"{where}.within")
+        reqs.append(
+            Requirement(
+                c["quantity"],
+                lo,
+                hi,
+                bool(c.get("abs", False)),
+                {k: _num(x, f"{where}.inputs.{k}") for k, x in dict(c.get("inputs", {})).items()},
+                {k: _pair(x, f"{where}.over.{k}") for k, x in dict(c.get("over", {})).items()},
+            )
+        )
+    params = dict(data.get("parameters", {}))
+    use_defaults = params.pop("defaults", True)
+    base = ToleranceSet.defaults(observer=False) if use_defaults else ToleranceSet.exact_nominal()
+    try:
+        tol = ToleranceSet.from_mapping(params, base) if params else base
+    except (ValueError, TypeError) as exc:
+        raise SpecError(f"{source}: [parameters]: {exc}") from None
+    pv = dict(data.get("paving", {}))
+    splits = {k: int(n) for k, n in dict(pv.get("param_splits", {})).items()}
+    spec = DesignSpec(str(data.get("name", Path(source).stem)), tuple(variables), tuple(reqs), tol, source, splits)
+    spec.validate()
+    return spec
+
+
+def load(path: str | os.PathLike[str] | None = None) -> DesignSpec:
+    """Read a TOML design spec (the embedded default when ``path`` is None)."""
+    p = Path(path) if path is not None else DEFAULT_SPEC
+    try:
+        with open(p, "rb") as fh:
+            data = tomllib.load(fh, parse_float=str)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{p}: not valid TOML: {exc}") from None
+    return from_mapping(data, str(p))
+
+
+def to_toml(spec: DesignSpec) -> str:
+    """TOML text of ``spec`` (variables, constraints, uncertain parameters as intervals)."""
+
+    def q(x: float) -> str:
+        return f'"{x!r}"'
+
+    lines = [f'name = "{spec.name}"', "", "[variables]"]
+    for v in spec.variables:
+        parts = []
+        if v.choices is not None:
+            parts.append("choices = [" + ", ".join(q(c) for c in v.choices) + "]")
+        else:
+            parts.append(f"range = [{q(v.range[0])}, {q(v.range[1])}]")
+            parts.append(f"eps = {q(v.eps)}")
+        if v.display:
+            parts.append(f'display = "{v.display}"')
+        if v.sets:
+            parts.append("sets = [" + ", ".join(f'"{s}"' for s in v.sets) + "]")
+        lines.append(f"{v.name} = {{ " + ", ".join(parts) + " }")
+    for r in spec.requirements:
+        lines += ["", "[[constraints]]", f'quantity = "{r.quantity}"']
+        if r.abs:
+            lines.append("abs = true")
+        if r.at_least is not None:
+            lines.append(f"at_least = {q(r.at_least)}")
+        if r.at_most is not None:
+            lines.append(f"at_most = {q(r.at_most)}")
+        if r.inputs:
+            lines.append("inputs = { " + ", ".join(f"{k} = {q(x)}" for k, x in r.inputs.items()) + " }")
+        if r.over:
+            lines.append("over = { " + ", ".join(f"{k} = [{q(a)}, {q(b)}]" for k, (a, b) in r.over.items()) + " }")
+    if spec.tolerances is not None:
+        lines += ["", "[parameters]", "defaults = false"]
+        for name, u in spec.tolerances.items():
+            if not u.is_exact:
+                lines.append(f'{name} = {{ interval = ["{u.lo}", "{u.hi}"], nominal = "{u.nominal}" }}')
+    if spec.param_splits:
+        lines += [
+            "",
+            "[paving]",
+            "param_splits = { " + ", ".join(f"{k} = {n}" for k, n in spec.param_splits.items()) + " }",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def solve(spec: DesignSpec, **kw: Any) -> paving.Paving:
+    """Pave ``spec``'s robust feasible set (keywords go to :func:`robustpiezo.paving.pave`)."""
+    import warnings
+
+    from .errors import DepolarizationWarning
+
+    problem = spec.problem()
+    try:
+        with warnings.catch_warnings():
+            # a design box may reach fields beyond the coercive field; the warning would
+            # fire once per batch. It is a property of the design space, not of the answer.
+            warnings.simplefilter("ignore", DepolarizationWarning)
+            return paving.pave(problem, **kw)
+    except MemoryError as exc:
+        raise SpecError(f"{spec.source}: {exc}") from None
+
+
+# -------------------------------------------------------------------- CLI
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``robustpiezo design``."""
+    parser.add_argument("spec", nargs="?", help="design spec (TOML); default: the embedded actuator query")
+    parser.add_argument(
+        "--eps",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a variable's resolution (SI units), e.g. --eps L=0.2e-3",
+    )
+    parser.add_argument("--json", metavar="PATH", nargs="?", const="-", help="write the paving as JSON (- = stdout)")
+    parser.add_argument("--npz", metavar="PATH", help="write the box arrays as .npz")
+    parser.add_argument("--plot", metavar="PNG", nargs="?", const="design.png", help="draw the paving")
+    parser.add_argument("--axes", metavar="X,Y", help="variables of the plot (default: the first two)")
+    parser.add_argument("--max-seconds", type=float, default=None, help="stop early (partial paving)")
+    parser.add_argument("--progress", action="store_true", help="progress line on stderr")
+
+
+def run(args: argparse.Namespace) -> int:
+    """``robustpiezo design``: pave the spec, print a summary, export and plot on request."""
+    spec = load(args.spec)
+    if args.eps:
+        overrides = {}
+        for item in args.eps:
+            name, _, value = item.partition("=")
+            overrides[name.strip()] = _num(value, f"--eps {name}")
+        names = {v.name for v in spec.variables}
+        bad = set(overrides) - names
+        if bad:
+            raise SpecError(f"--eps: unknown variable(s) {sorted(bad)}; known: {sorted(names)}")
+        spec = DesignSpec(
+            spec.name,
+            tuple(
+                VariableSpec(v.name, v.range, overrides.get(v.name, v.eps), v.choices, v.display, v.sets)
+                for v in spec.variables
+            ),
+            spec.requirements,
+            spec.tolerances,
+            spec.source,
+            spec.param_splits,
+        )
+    pv = solve(spec, max_seconds=args.max_seconds, progress=args.progress)
+    out = sys.stdout if args.json != "-" else sys.stderr
+    print(
+        f"{pv.name}: {len(pv.variables)} variables, {len(pv.constraints)} constraints, "
+        f"uncertain: {', '.join(pv.uncertain) or '(none)'}",
+        file=out,
+    )
+    for c in pv.constraints:
+        print(f"  require {c}", file=out)
+    cont = [v for v in pv.variables if not v.discrete]
+    unit = "*".join(v.display_unit or v.unit for v in cont)
+    scale = math.prod(v.display_scale for v in cont)
+    print(f"  inside   {pv.inside_volume / scale:12.6g} {unit}  ({len(pv.inside)} boxes)", file=out)
+    print(f"  boundary {pv.boundary_volume / scale:12.6g} {unit}  ({len(pv.boundary)} boxes)", file=out)
+    print(f"  outside  {pv.outside_volume / scale:12.6g} {unit}  ({len(pv.outside)} boxes)", file=out)
+    if pv.nominal_inside is not None:
+        print(
+            f"  nominal inside {pv.nominal_inside_volume / scale:.6g} {unit} (designs that work for nominal parts)",
+            file=out,
+        )
+    best = pv.best_inside_box()
+    if best:
+        txt = ", ".join(
+            f"{v.name} in [{best[v.name][0] / v.display_scale:.4g}, {best[v.name][1] / v.display_scale:.4g}]"
+            f" {v.display_unit or v.unit}"
+            for v in pv.variables
+        )
+        print(f"  best inside box (largest margin): {txt}", file=out)
+    print(f"  {'complete' if pv.complete else 'PARTIAL'}: {pv.stop_reason}; {pv.elapsed:.2f} s", file=out)
+    if args.json == "-":
+        print(pv.to_json())
+    elif args.json:
+        pv.to_json(args.json)
+    if args.npz:
+        pv.save_npz(args.npz)
+    if args.plot:
+        axes = args.axes.split(",") if args.axes else [None, None]
+        pv.plot(args.plot, x=axes[0], y=axes[1] if len(axes) > 1 else None)
+        print(f"  plot: {args.plot}", file=out)
+    return 0

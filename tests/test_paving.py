@@ -1,0 +1,230 @@
+"""Robust paving engine: sets known in closed form, quantifiers, determinism, bad input.
+
+Every check is against an independent closed form: an inside box must lie in the true
+set (decided from the box's extreme points, exactly), and densely sampled points of the
+true set must lie in inside + boundary.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from robustpiezo.paving import (
+    Constraint,
+    Paving,
+    Problem,
+    Uncertain,
+    Variable,
+    estimate_boxes,
+    pave,
+)
+
+
+def _xy(lo=-2.0, hi=2.0, eps=0.05):
+    return (Variable("x", lo, hi, eps), Variable("y", lo, hi, eps))
+
+
+def _in_boxes(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """For each point (m, d): does some box (n, d, 2) contain it (closed boxes)?"""
+    hit = np.zeros(len(points), dtype=bool)
+    for i in range(0, len(boxes), 512):
+        b = boxes[i : i + 512]
+        inside = (b[None, :, :, 0] <= points[:, None, :]) & (points[:, None, :] <= b[None, :, :, 1])
+        hit |= inside.all(axis=2).any(axis=1)
+    return hit
+
+
+def _check_cover(pv: Paving, member, n=20000, seed=1):
+    """True set (sampled) inside inside+boundary; sampled points of outside boxes not in it."""
+    rng = np.random.default_rng(seed)
+    lo = np.array([v.lo for v in pv.variables])
+    hi = np.array([v.hi for v in pv.variables])
+    pts = lo + (hi - lo) * rng.random((n, len(lo)))
+    true = member(pts)
+    assert true.any() and (~true).any()  # the test is not vacuous
+    covered = _in_boxes(pts[true], np.concatenate([pv.inside, pv.boundary]))
+    assert covered.all(), f"{(~covered).sum()} points of the set escape inside+boundary"
+    # no volume lost: the three parts tile the design box
+    total = float(np.prod(hi - lo))
+    assert pv.total_volume == pytest.approx(total, rel=1e-12)
+
+
+def _corners(boxes: np.ndarray) -> np.ndarray:
+    """All 2^d corners of each box: (n, 2^d, d)."""
+    d = boxes.shape[1]
+    idx = np.array(np.meshgrid(*[[0, 1]] * d, indexing="ij")).reshape(d, -1).T
+    return np.stack([boxes[:, j, idx[:, j]] for j in range(d)], axis=-1)
+
+
+def test_disc():
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
+    pv = pave(Problem(_xy(), (c,)))
+    # the disc is convex: a box is in it iff its four corners are
+    corners = _corners(pv.inside)
+    assert np.all((corners**2).sum(-1) <= 1.0)
+    _check_cover(pv, lambda q: (q**2).sum(1) <= 1.0)
+    assert pv.inside_volume < math.pi < pv.inside_volume + pv.boundary_volume
+
+
+def test_annulus_two_sided():
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, lo=0.25, hi=1.0)
+    pv = pave(Problem(_xy(), (c,)))
+    b = pv.inside
+    # exact min and max of x^2 + y^2 over each box
+    nearest = np.clip(0.0, b[:, :, 0], b[:, :, 1])
+    rmin = (nearest**2).sum(1)
+    rmax = np.maximum(b[:, :, 0] ** 2, b[:, :, 1] ** 2).sum(1)
+    assert np.all(rmin >= 0.25) and np.all(rmax <= 1.0)
+    r2 = lambda q: (q**2).sum(1)  # noqa: E731
+    _check_cover(pv, lambda q: (r2(q) >= 0.25) & (r2(q) <= 1.0))
+    # outside boxes really miss the annulus
+    o = pv.outside
+    near = np.clip(0.0, o[:, :, 0], o[:, :, 1])
+    omin = (near**2).sum(1)
+    omax = np.maximum(o[:, :, 0] ** 2, o[:, :, 1] ** 2).sum(1)
+    assert np.all((omax < 0.25) | (omin > 1.0))
+    exact = math.pi * (1.0 - 0.25)
+    assert pv.inside_volume <= exact <= pv.inside_volume + pv.boundary_volume
+
+
+def test_half_planes_intersection():
+    cs = (
+        Constraint("a", lambda p: p["x"] + 2 * p["y"], lo=1.0),
+        Constraint("b", lambda p: p["x"] - p["y"], hi=0.5),
+    )
+    pv = pave(Problem(_xy(-1, 1, 0.02), cs))
+    cn = _corners(pv.inside)
+    assert np.all(cn[..., 0] + 2 * cn[..., 1] >= 1.0) and np.all(cn[..., 0] - cn[..., 1] <= 0.5)
+    _check_cover(pv, lambda q: (q[:, 0] + 2 * q[:, 1] >= 1.0) & (q[:, 0] - q[:, 1] <= 0.5))
+
+
+def _robust_linear(**kw):
+    # x1 + p x2 <= 1 for every p in [1, 2], x in [0, 1]^2: exactly x1 + 2 x2 <= 1
+    c = Constraint("g", lambda p: p["x1"] + p["p"] * p["x2"], hi=1.0)
+    vs = (Variable("x1", 0, 1, 0.01), Variable("x2", 0, 1, 0.01))
+    return Problem(vs, (c,), uncertain=(Uncertain("p", 1.0, 2.0),), **kw)
+
+
+def test_robust_query_with_analytic_answer():
+    pv = pave(_robust_linear())
+    cn = _corners(pv.inside)
+    assert np.all(cn[..., 0] + 2 * cn[..., 1] <= 1.0)  # robust: the worst p = 2
+    # outside boxes: at p = 2 every point of the box violates
+    o = pv.outside
+    assert np.all(o[:, 0, 0] + 2 * o[:, 1, 0] > 1.0)
+    pts = np.random.default_rng(3).random((20000, 2))
+    true = pts[:, 0] + 2 * pts[:, 1] <= 1.0
+    assert _in_boxes(pts[true], np.concatenate([pv.inside, pv.boundary])).all()
+    exact = 0.25
+    assert pv.inside_volume <= exact <= pv.inside_volume + pv.boundary_volume
+    # the nominal set (p at its midpoint 1.5): x2 <= (1 - x1)/1.5, area 1/3
+    nominal_exact = 1.0 / 3.0
+    assert pv.nominal_inside_volume <= nominal_exact <= pv.nominal_inside_volume + pv.nominal_boundary_volume
+    # plain SIVIA would leave the band between p = 1 and p = 2 undecided (area 0.25);
+    # the quantified outside test decides it: boundary comparable to the p = 2 query
+    plain = pave(
+        Problem(_robust_linear().variables, (Constraint("g", lambda p: p["x1"] + 2.0 * p["x2"], hi=1.0),)),
+        nominal=False,
+    )
+    assert pv.boundary_volume <= 1.5 * plain.boundary_volume + 1e-12
+
+
+def test_robust_without_gradients_is_still_sound():
+    pv = pave(_robust_linear(), use_gradient=False, nominal=False)
+    cn = _corners(pv.inside)
+    assert np.all(cn[..., 0] + 2 * cn[..., 1] <= 1.0)
+    o = pv.outside
+    assert np.all(o[:, 0, 0] + 2 * o[:, 1, 0] > 1.0)
+
+
+def test_p_splits_sound():
+    pv = pave(_robust_linear(param_splits={"p": 3}), nominal=False)
+    cn = _corners(pv.inside)
+    assert np.all(cn[..., 0] + 2 * cn[..., 1] <= 1.0)
+
+
+def test_discrete_variable():
+    vs = (Variable("x", -2, 2, 0.05), Variable("k", 0, 0, 0, choices=(0.0, 1.0, 1.25)))
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["k"] ** 2, hi=2.0)
+    pv = pave(Problem(vs, (c,)), nominal=False)
+    for k in (0.0, 1.0, 1.25):
+        sel = pv.inside[pv.inside[:, 1, 0] == k]
+        half = math.sqrt(2.0 - k * k)
+        assert np.all(np.abs(sel[:, 0, :]) <= half)
+        assert (sel[:, 0, 1] - sel[:, 0, 0]).sum() > 2 * half - 0.2
+    assert pv.total_volume == pytest.approx(3 * 4.0)
+
+
+def test_determinism():
+    a = pave(_robust_linear())
+    b = pave(_robust_linear())
+    for key in ("inside", "boundary", "outside", "nominal_inside"):
+        assert np.array_equal(getattr(a, key), getattr(b, key))
+
+
+def test_early_stop_keeps_unfinished_boxes_as_boundary():
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
+    pv = pave(Problem(_xy(eps=0.001), (c,)), max_boxes=2000, nominal=False)
+    assert not pv.complete and "box limit" in pv.stop_reason
+    assert pv.total_volume == pytest.approx(16.0, rel=1e-12)
+    assert np.all((_corners(pv.inside) ** 2).sum(-1) <= 1.0)
+
+
+def test_best_inside_box_has_largest_margin():
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
+    pv = pave(Problem(_xy(eps=0.1), (c,)), nominal=False)
+    best = pv.best_inside_box()
+    # the margin 1 - max r^2 is largest for the box nearest the centre
+    far = max(max(a**2, b**2) for a, b in best.values())
+    rmax = np.max(np.maximum(pv.inside[:, :, 0] ** 2, pv.inside[:, :, 1] ** 2), axis=1)
+    assert far <= rmax.min() + 1e-12 or np.isclose(
+        sum(max(a**2, b**2) for a, b in best.values()),
+        np.sum(np.maximum(pv.inside[:, :, 0] ** 2, pv.inside[:, :, 1] ** 2), axis=1).min(),
+    )
+
+
+def test_exports_and_plot(tmp_path):
+    pv = pave(_robust_linear())
+    text = pv.to_json(tmp_path / "p.json")
+    data = json.loads((tmp_path / "p.json").read_text())
+    assert data == json.loads(text)
+    assert len(data["inside"]) == len(pv.inside)
+    assert data["inside_volume"] == pytest.approx(pv.inside_volume)
+    pv.save_npz(tmp_path / "p.npz")
+    z = np.load(tmp_path / "p.npz")
+    assert np.array_equal(z["boundary"], pv.boundary)
+    pv.plot(tmp_path / "p.png")
+    assert (tmp_path / "p.png").stat().st_size > 1000
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["p.json", "p.npz", "p.png"]  # no temp files left
+
+
+@pytest.mark.parametrize(
+    ("make", "field"),
+    [
+        (lambda: Variable("L", 0.03, 0.005, 1e-4, "m"), "L"),
+        (lambda: Variable("L", 0.005, 0.005, 1e-4, "m"), "L"),
+        (lambda: Variable("L", 0.005, 0.03, 0.0, "m"), "eps"),
+        (lambda: Variable("L", 0.005, 0.03, -1.0, "m"), "eps"),
+        (lambda: Variable("L", 0.005, 0.03, 1.0, "m"), "eps"),
+        (lambda: Variable("L", 0.005, math.inf, 1e-4, "m"), "L"),
+        (lambda: Constraint("y", lambda p: p, lo=2.0, hi=1.0), "y"),
+        (lambda: Uncertain("d31a", 2.0, 1.0), "d31a"),
+    ],
+)
+def test_bad_input_names_the_field(make, field):
+    with pytest.raises(ValueError, match=field):
+        make()
+
+
+def test_memory_estimate_refuses_before_work():
+    vs = tuple(Variable(n, 0, 1, 1e-6) for n in "abc")
+    called = []
+    c = Constraint("g", lambda p: called.append(1) or p["a"], hi=0.5)
+    assert estimate_boxes(vs) > 1e12
+    with pytest.raises(MemoryError, match="eps"):
+        pave(Problem(vs, (c,)))
+    assert not called
