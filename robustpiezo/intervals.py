@@ -67,12 +67,14 @@ def _down(x: np.ndarray) -> np.ndarray:
     ``x``, so the next float towards -inf is a lower bound. If ``x`` overflowed to +inf,
     the exact value is finite and above the largest float, which nextafter returns.
     """
-    return np.nextafter(x, -_INF)
+    with np.errstate(over="ignore"):  # nextafter(MAX, inf) = inf "overflows": intended
+        return np.nextafter(x, -_INF)
 
 
 def _up(x: np.ndarray) -> np.ndarray:
     """A float >= the exact value whose round-to-nearest is ``x`` (see :func:`_down`)."""
-    return np.nextafter(x, _INF)
+    with np.errstate(over="ignore"):
+        return np.nextafter(x, _INF)
 
 
 # numpy's exp/log error bound in ulps of the result. SVML (AVX-512) documents <= 4 ulp,
@@ -112,25 +114,47 @@ _SAFE_LO = 2.0**-480
 _SAFE_HI = 2.0**510
 
 
-def _square_bounds(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Tight directed bounds of ``a*a`` (``a >= 0``).
+def _product_bounds(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tight directed bounds of ``x*y`` (``x, y >= 0``).
 
-    Dekker's product gives the exact error ``e = a*a - fl(a*a)`` when no intermediate
+    Dekker's product gives the exact error ``e = x*y - fl(x*y)`` when no intermediate
     under- or overflows; then the rounded value is itself a bound on the side of the
-    error, and the square is exact (``[4, 4]`` for ``2**2``) when ``e == 0``. Outside
-    the safe range we fall back to one ulp outward.
+    error, and the product is exact (``[4, 4]`` for ``2**2``) when ``e == 0``. The safe
+    range is checked on the product (``2**-960 <= fl(x*y) <= 2**1020``, which for a
+    square is ``2**-480 <= a <= 2**510``, see ``_SAFE_LO``) and on the factors (the
+    split ``2**27 * x`` must stay finite). Outside it we fall back to one ulp outward.
     """
     with np.errstate(over="ignore", invalid="ignore", under="ignore"):
-        p = a * a
-        c = _SPLITTER * a
-        ah = c - (c - a)
-        al = a - ah
-        err = ((ah * ah - p) + 2.0 * ah * al) + al * al
-    safe = (a >= _SAFE_LO) & (a <= _SAFE_HI)
+        p = x * y
+        cx, cy = _SPLITTER * x, _SPLITTER * y
+        xh, yh = cx - (cx - x), cy - (cy - y)
+        xl, yl = x - xh, y - yh
+        err = (((xh * yh - p) + xh * yl) + xl * yh) + xl * yl
+        safe = (p >= _SAFE_LO * _SAFE_LO) & (p <= _SAFE_HI * _SAFE_HI) & (x <= 2.0**995) & (y <= 2.0**995)
     lo = np.where(safe & (err >= 0), p, _down(p))
     hi = np.where(safe & (err <= 0), p, _up(p))
-    zero = a == 0
+    zero = (x == 0) | (y == 0)
     return np.where(zero, 0.0, lo), np.where(zero, 0.0, hi)
+
+
+def _square_bounds(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tight directed bounds of ``a*a`` (``a >= 0``), see :func:`_product_bounds`."""
+    return _product_bounds(a, a)
+
+
+def _diff_upper(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A tight upper bound of ``a - b``.
+
+    Knuth's TwoSum gives the exact error ``e = (a - b) - fl(a - b)`` when nothing
+    overflows; if ``e <= 0`` the rounded difference is already an upper bound (exact
+    when ``e == 0``), otherwise one float up is. Infinite or overflowed differences
+    make ``e`` NaN, and then one float up (inf) is used.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        s = a - b
+        bb = s - a
+        err = (a - (s - bb)) + (-b - bb)
+    return np.where(err <= 0, s, _up(s))
 
 
 def _pow_nonneg_bounds(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -148,7 +172,7 @@ def _pow_nonneg_bounds(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     with np.errstate(over="ignore", under="ignore"):
         lo, hi = _square_bounds(half_lo)[0], _square_bounds(half_hi)[1]
         if n % 2:
-            lo, hi = _down(lo * a), _up(hi * a)
+            lo, hi = _product_bounds(lo, a)[0], _product_bounds(hi, a)[1]
     zero = a == 0
     return np.maximum(np.where(zero, 0.0, lo), 0.0), np.where(zero, 0.0, hi)
 
@@ -207,7 +231,7 @@ class Interval(NDArrayOperatorsMixin):
 
     def __init__(self, lo: Any, hi: Any = None) -> None:
         lo_lo, lo_hi = _bounds_of(lo, "lo")
-        hi_lo, hi_hi = (lo_lo, lo_hi) if hi is None else _bounds_of(hi, "hi")
+        _hi_lo, hi_hi = (lo_lo, lo_hi) if hi is None else _bounds_of(hi, "hi")
         a, b = lo_lo, hi_hi
         try:
             a, b = np.broadcast_arrays(a, b)
@@ -375,16 +399,13 @@ class Interval(NDArrayOperatorsMixin):
     def wid(self) -> np.ndarray:
         """Width ``hi - lo`` rounded up (IEEE 1788 ``wid``)."""
         self._refuse_empty("wid")
-        with np.errstate(over="ignore"):
-            d = self.hi - self.lo
-        return np.where(d == 0, 0.0, _up(d))
+        return _diff_upper(self.hi, self.lo)
 
     def rad(self) -> np.ndarray:
         """Radius: the smallest float ``r`` with ``[mid - r, mid + r]`` covering it."""
         m = self.mid()
-        with np.errstate(over="ignore", invalid="ignore"):
-            r = np.maximum(m - self.lo, self.hi - m)
-        return np.where(r == 0, 0.0, _up(r))
+        # the max of two upper bounds bounds the max of the exact distances
+        return np.maximum(_diff_upper(m, self.lo), _diff_upper(self.hi, m))
 
     def mag(self) -> np.ndarray:
         """Magnitude ``max |x|`` (exact)."""
