@@ -457,6 +457,9 @@ def bound_many(
         w_out = outer_hi - outer_lo
         ratio = np.where(w_in > 0, w_out / np.where(w_in > 0, w_in, 1.0), np.where(w_out <= 0, 1.0, np.inf))
         prob_done = ratio <= ratio_goal
+        # an outer width at the level of rounding cannot be improved: stop there too
+        mag = np.maximum(np.abs(outer_lo), np.abs(outer_hi))
+        prob_done |= np.isfinite(w_out) & (w_out <= 1e-13 * mag)
         if decide is not None:
             prob_done |= (outer_lo >= decide[0]) & (outer_hi <= decide[1])
             prob_done |= (inner_lo < decide[0]) | (inner_hi > decide[1])

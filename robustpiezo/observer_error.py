@@ -135,6 +135,7 @@ class Horizon:
     searched: float
     spec: float
     witness: dict[str, float] | None = None
+    proof: tuple[tuple[float, float], ...] = ()  # the t-slabs (s) proved inside, covering [0, lo]
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -245,6 +246,7 @@ class ObserverAnalysis:
         start = _time.perf_counter()
         t_ok = Fraction(0)  # proved on [0, t_ok]
         t_bad, witness = math.inf, None
+        proof: list[tuple[float, float]] = []
         a, b = Fraction(0), s.horizon_max  # the undecided region starts at a = t_ok
         while b - a > s.t_tol and _time.perf_counter() - start < max_time:
             cuts = [a + (b - a) * i / split for i in range(split + 1)]
@@ -262,6 +264,7 @@ class ObserverAnalysis:
                 inside = float(enc.outer.lo) >= -spec_lo and float(enc.outer.hi) <= spec_lo
                 if inside and nxt is None:
                     t_ok = cuts[i + 1]
+                    proof.append((float(cuts[i]), float(cuts[i + 1])))
                     continue
                 if nxt is None:
                     nxt = (cuts[i], cuts[i + 1])
@@ -275,7 +278,7 @@ class ObserverAnalysis:
                 break
             a = nxt[0]
             b = min(nxt[1], Fraction(t_bad)) if math.isfinite(t_bad) else nxt[1]
-        return Horizon(float(t_ok), t_bad, float(s.horizon_max), float(s.spec), witness)
+        return Horizon(float(t_ok), t_bad, float(s.horizon_max), float(s.spec), witness, tuple(proof))
 
     def _observer_response(self, p: Mapping[str, Any], dq: Any) -> Any:
         """Change of ``yhat`` (m) for a change ``dq`` (C) of the charge reaching the amplifier.
@@ -302,11 +305,15 @@ class ObserverAnalysis:
         F = self.settings.F if F is None else F  # noqa: N806
         self.check_sensitive()
 
+        # dp_F - dp_u = (c_F - c_u) * charge_per_curvature_integral / L with the loading
+        # coefficients of the physics (sensing.LOADINGS): one term, no cancellation.
+        dc = sensing.LOADINGS["tip_force"] - sensing.LOADINGS["voltage"]
+
         def bias(p: Mapping[str, Any]) -> Any:
             beam = cantilever_from_parameters(p)
             y_f = actuation.tip_force_deflection(beam, p["F"])
-            dq = (sensing.dp_tip_force(beam) - sensing.dp_voltage(beam)) * y_f
-            return self._observer_response(p, dq * (1 - p["t"] / (p["Rp"] * p["Cp"])))
+            ddp = dc.numerator * sensing.charge_per_curvature_integral(beam) / (dc.denominator * beam.length)
+            return self._observer_response(p, ddp * y_f * (1 - p["t"] / (p["Rp"] * p["Cp"])))
 
         box = self.box(F=F)
         box["y"] = interval(0)  # no effect (see above); fixing it keeps the search small

@@ -135,7 +135,7 @@ def test_bad_operations():
 
 
 def test_abs_derivative_hull_at_zero():
-    v, grad = value_and_gradient(lambda p: numeric.abs(p["x"]), {"x": Interval(-1.0, 2.0)}, ["x"])
+    _, grad = value_and_gradient(lambda p: numeric.abs(p["x"]), {"x": Interval(-1.0, 2.0)}, ["x"])
     # [-1, 1] (up to the kernel's outward rounding of the products)
     assert float(grad["x"].lo) == pytest.approx(-1, abs=1e-15) and float(grad["x"].hi) == pytest.approx(1, abs=1e-15)
     _, grad = value_and_gradient(lambda p: numeric.abs(p["x"]), {"x": Interval(0.0, 2.0)}, ["x"])

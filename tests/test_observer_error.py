@@ -1,0 +1,204 @@
+"""Observer error under tolerances: soundness, independent closed forms, T*, typed outcomes."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from robustpiezo import model, parameters
+from robustpiezo.cli import main
+from robustpiezo.errors import InputError, SensorInsensitive
+from robustpiezo.intervals import Interval
+from robustpiezo.observer_error import ObserverAnalysis, ObserverSettings, leak_excess, load_config
+from robustpiezo.physics import actuation
+from robustpiezo.physics.stack import cantilever_from_parameters
+from robustpiezo.uncertainty import ToleranceSet
+
+
+@pytest.fixture(scope="module")
+def analysis():
+    return ObserverAnalysis()
+
+
+@pytest.fixture(scope="module")
+def error(analysis):
+    return analysis.error()
+
+
+def _random_points(box, names, n, rng):
+    p = {k: float(v.mid()) for k, v in box.items()}
+    for k in names:
+        lo, hi = float(box[k].lo), float(box[k].hi)
+        u = rng.random(n)
+        # a third of the coordinates at a vertex
+        v = rng.integers(0, 3, n)
+        p[k] = np.where(v == 0, lo, np.where(v == 1, hi, lo + u * (hi - lo)))
+    return p
+
+
+def test_error_enclosure_is_tight_and_contains_samples(analysis, error):
+    assert error.ratio <= 1.01
+    assert bool(error.inner.subset(error.outer))
+    box = analysis.box()
+    p = _random_points(box, error.variables, 5000, np.random.default_rng(3))
+    e = model.QUANTITIES["yhat_error"].func(p)  # the model's own observer: same design point
+    assert np.all(e >= float(error.outer.lo) - 1e-15) and np.all(e <= float(error.outer.hi) + 1e-15)
+
+
+def test_error_is_the_independent_affine_form(analysis):
+    # derived by hand from Eqs. 12-15: e = A + B y with
+    # A = k0 (ibias0 - (C0/C) ibias) t,  B = k0 (C0/C) dp (1 - t/tau) - 1,  k0 = tau0/(dp0 (tau0 - t))
+    o = analysis.observer
+    rng = np.random.default_rng(5)
+    box = analysis.box()
+    p = _random_points(box, [k for k in box if float(box[k].wid()) > 0], 200, rng)
+    dp = model.QUANTITIES["dp"].func(p)
+    t, y = p["t"], p["y"]
+    k0 = o.tau / (o.dp * (o.tau - t))
+    a = k0 * (o.ibias - o.C / p["C"] * p["ibias"]) * t
+    b = k0 * (o.C / p["C"]) * dp * (1 - t / (p["Rp"] * p["Cp"])) - 1
+    e = model.QUANTITIES["yhat_error"].func(p)
+    np.testing.assert_allclose(e, a + b * y, rtol=1e-9, atol=1e-15)
+
+
+def test_nominal_system_has_zero_error(analysis):
+    ts = ToleranceSet.exact_nominal(hal="150e-6")
+    a = ObserverAnalysis(ts, ObserverSettings(T=5))
+    e = a.error(max_time=0.3)
+    assert bool(e.outer.contains(0.0))
+    # the true error is rounding noise (~1e-20 m); the leakage factors of system and
+    # observer cancel only in real arithmetic, so the guarantee is looser but < 10 nm
+    assert float(e.outer.mag()) < 1e-8
+
+
+def test_sensor_insensitive_symmetric_stack():
+    # hah = hal: the PVDF lies on the neutral axis, dp0 = 0: no observer exists
+    with pytest.raises(SensorInsensitive, match="dp contains 0"):
+        ObserverAnalysis(ToleranceSet.defaults(observer=False))
+
+
+def test_sensor_insensitive_when_the_box_straddles_zero():
+    # nominal hal = 199 um gives dp0 != 0, but +-2 um reaches the symmetric stack
+    ts = ToleranceSet.defaults(hal="199e-6")
+    a = ObserverAnalysis(ts)
+    with pytest.raises(SensorInsensitive) as err:
+        a.error()
+    assert "dp contains 0" in str(err.value) and "stack" in str(err.value)
+    assert bool(err.value.dp.straddles_zero())
+
+
+def test_force_bias_at_nominal_is_minus_a_quarter_of_the_force_deflection():
+    ts = ToleranceSet.exact_nominal(hal="150e-6")
+    a = ObserverAnalysis(ts, ObserverSettings(T="1e-9"))
+    enc = a.force_bias(F="5e-3")
+    p = parameters.nominal(hal=150e-6)
+    y_f = actuation.tip_force_deflection(cantilever_from_parameters(p), 5e-3)
+    assert float(enc.outer.lo) <= -0.25 * y_f * (1 - 1e-9) and -0.25 * y_f * (1 + 1e-9) <= float(enc.outer.hi)
+    assert float(enc.outer.wid()) < 1e-6 * abs(y_f)
+
+
+def test_force_bias_matches_the_model_difference(analysis):
+    enc = analysis.force_bias()
+    rng = np.random.default_rng(11)
+    box = analysis.box(F=analysis.settings.F)
+    p = _random_points(box, enc.variables, 500, rng)
+    f = model.QUANTITIES["yhat_error"].func
+    q = dict(p)
+    q["F"] = 0.0
+    diff = f(p) - f(q)
+    assert np.all(diff >= float(enc.outer.lo) - 1e-12) and np.all(diff <= float(enc.outer.hi) + 1e-12)
+    assert enc.ratio <= 1.05
+
+
+def test_leakage_gap_matches_model_and_second_order_bound(analysis):
+    enc = analysis.leakage_gap()
+    box = analysis.box()
+    p = _random_points(box, enc.variables, 500, np.random.default_rng(13))
+    gap = model.QUANTITIES["yhat_error_exact"].func(p) - model.QUANTITIES["yhat_error"].func(p)
+    assert np.all(gap >= float(enc.outer.lo) - 1e-13) and np.all(gap <= float(enc.outer.hi) + 1e-13)
+    assert enc.ratio <= 1.01
+    # 0 <= exp(-x) - 1 + x <= x^2/2: |gap| <= |k0 (C0/C) dp ymax| (T/tau_min)^2 / 2
+    o = analysis.observer
+    tau_min = float(box["Rp"].lo) * float(box["Cp"].lo)
+    T = float(analysis.settings.T)  # noqa: N806
+    k0 = abs(o.tau / (o.dp * (o.tau - T)))
+    dp_max = 4.2e-7  # > max |dp| over the box (see test_bounds)
+    limit = k0 * float(box["C"].hi) / float(box["C"].lo) * o.C / o.C * dp_max * 300e-6 * (T / tau_min) ** 2 / 2
+    assert float(enc.outer.mag()) <= limit
+
+
+def test_leak_excess_enclosure():
+    x = Interval(0.0, 4e-3)
+    v = leak_excess(x)
+    assert float(v.lo) == 0.0
+    true_hi = math.exp(-4e-3) - 1 + 4e-3
+    assert float(v.hi) >= true_hi and float(v.hi) - true_hi < 5e-15
+
+
+def test_horizon_is_guaranteed_and_the_witness_violates(analysis):
+    h = analysis.horizon()
+    s = analysis.settings
+    assert 0 < h.lo <= h.hi
+    # re-check each proof slab with a fresh search (other seed, local search on): inside the spec
+    from robustpiezo.bounds import bound_many
+
+    assert h.proof[0][0] == 0 and h.proof[-1][1] == pytest.approx(h.lo, rel=1e-12)
+    for (_, b), (c, _) in zip(h.proof, h.proof[1:], strict=False):
+        assert b == c
+    boxes = [analysis.box((a, b)) for a, b in h.proof]
+    spec = float(s.spec)
+    encs = bound_many(analysis._error_first, boxes, max_time=4.0, seed=99, decide=(-spec, spec))
+    assert all(float(e.outer.mag()) <= spec for e in encs)
+    # the witness point violates the spec (interval evaluation at that point)
+    assert h.witness is not None
+    w = {k: Interval(v) for k, v in analysis.box().items()}
+    for k, v in h.witness.items():
+        w[k] = Interval(v)
+    ev = model.make_yhat_error(analysis.observer).func(w)
+    assert float(ev.mig()) > float(s.spec)
+
+
+def test_envelope_slabs_cover_and_grow(analysis):
+    env = analysis.envelope(slabs=6, max_time=1.0)
+    assert env[0][0] == 0 and env[-1][1] == float(analysis.settings.T)
+    for (a, b, e), (c, _, _) in zip(env, env[1:], strict=False):
+        assert b == c and bool(e.inner.subset(e.outer))
+    # the worst error grows with t (the bias current integrates)
+    assert float(env[-1][2].inner.mag()) > float(env[0][2].inner.mag())
+
+
+def test_settings_bad_input(tmp_path):
+    with pytest.raises(InputError, match="observer.ymax"):
+        ObserverSettings(ymax=-1)
+    with pytest.raises(InputError, match="unknown setting"):
+        ObserverSettings.from_mapping({"Tmax": 3})
+    path = tmp_path / "c.toml"
+    path.write_text("[observer]\nT = 2\nspec = \"1e-4\"\n[parameters]\nRp = { rel = 0.1 }\n")
+    ts, st = load_config(path)
+    assert float(st.T) == 2 and float(ts["Rp"].hi) == pytest.approx(437e9 * 1.1)
+    path.write_text("[oops]\n")
+    with pytest.raises(InputError, match="unknown table"):
+        load_config(path)
+
+
+def test_cli_observer_json(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[observer]\nT = 2\nhorizon_max = 40\nslabs = 4\n")
+    png = tmp_path / "env.png"
+    assert main(["observer", "--config", str(cfg), "--json", "--plot", str(png)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert png.exists() and png.read_bytes()[:4] == b"\x89PNG"
+    assert set(out["headline"]) == {"y", "f_r", "F_b", "dp", "uo", "yhat_error"}
+    lo, hi = out["yhat_error_m"]["outer"]
+    assert lo < 0 < hi
+    assert not list(tmp_path.glob("*.png.*")) and len(list(tmp_path.glob("*.png"))) == 1
+
+
+def test_cli_bad_config_exits_2(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[parameters]\nhal = { abs = "1e-3" }\n')
+    assert main(["observer", "--config", str(cfg), "--no-plot"]) == 2
+    assert "hal" in capsys.readouterr().err
