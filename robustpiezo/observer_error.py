@@ -70,6 +70,9 @@ HEADLINE: tuple[tuple[str, str, float], ...] = (
 )
 
 
+_SETTING_UNITS = {"ymax": "m", "T": "s", "spec": "m", "F": "N", "horizon_max": "s", "t_tol": "s"}
+
+
 @dataclass(frozen=True)
 class ObserverSettings:
     """The analysis window: ``ymax`` (m), ``T`` (s), ``spec`` (m), tip force ``F`` (N),
@@ -84,19 +87,17 @@ class ObserverSettings:
     slabs: int = 24
     t_tol: Fraction = Fraction(1, 10)
 
-    _UNITS = {"ymax": "m", "T": "s", "spec": "m", "F": "N", "horizon_max": "s", "t_tol": "s"}
-
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> ObserverSettings:
         """Read the ``[observer]`` table (numbers or decimal strings, SI units)."""
-        known = set(cls._UNITS) | {"slabs"}
+        known = set(_SETTING_UNITS) | {"slabs"}
         extra = set(data) - known
         if extra:
             raise InputError(
                 f"observer.{sorted(extra)[0]}", data[sorted(extra)[0]], "", f"unknown setting; known: {sorted(known)}"
             )
         values: dict[str, Any] = {}
-        for key, unit in cls._UNITS.items():
+        for key, unit in _SETTING_UNITS.items():
             if key in data:
                 values[key] = exact_number(data[key], f"observer.{key}", unit=unit)
         if "slabs" in data:
@@ -107,7 +108,7 @@ class ObserverSettings:
         return cls(**values)
 
     def __post_init__(self) -> None:
-        for key, unit in self._UNITS.items():
+        for key, unit in _SETTING_UNITS.items():
             v = getattr(self, key)
             v = exact_number(v, f"observer.{key}", unit=unit)
             object.__setattr__(self, key, v)
@@ -119,7 +120,7 @@ class ObserverSettings:
             raise InputError("observer.horizon_max", float(self.horizon_max), "s", f"must be >= T = {float(self.T)} s")
 
     def as_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {k: float(getattr(self, k)) for k in self._UNITS}
+        out: dict[str, Any] = {k: float(getattr(self, k)) for k in _SETTING_UNITS}
         out["slabs"] = self.slabs
         return out
 
@@ -441,7 +442,11 @@ class ObserverReport:
             "force_bias_m": self.force_bias.as_dict(),
             "leakage_gap_m": self.leakage_gap.as_dict(),
             "envelope": [
-                {"t": [a, b], "outer": [float(e.outer.lo), float(e.outer.hi)], "inner": [float(e.inner.lo), float(e.inner.hi)]}
+                {
+                    "t": [a, b],
+                    "outer": [float(e.outer.lo), float(e.outer.hi)],
+                    "inner": [float(e.inner.lo), float(e.inner.hi)],
+                }
                 for a, b, e in self.envelope
             ],
         }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 
@@ -164,14 +165,14 @@ def test_horizon_is_guaranteed_and_the_witness_violates(analysis):
 def test_envelope_slabs_cover_and_grow(analysis):
     env = analysis.envelope(slabs=6, max_time=1.0)
     assert env[0][0] == 0 and env[-1][1] == float(analysis.settings.T)
-    for (a, b, e), (c, _, _) in zip(env, env[1:], strict=False):
+    for (_, b, e), (c, _, _) in itertools.pairwise(env):
         assert b == c and bool(e.inner.subset(e.outer))
     # the worst error grows with t (the bias current integrates)
     assert float(env[-1][2].inner.mag()) > float(env[0][2].inner.mag())
 
 
 def test_settings_bad_input(tmp_path):
-    with pytest.raises(InputError, match="observer.ymax"):
+    with pytest.raises(InputError, match=r"observer\.ymax"):
         ObserverSettings(ymax=-1)
     with pytest.raises(InputError, match="unknown setting"):
         ObserverSettings.from_mapping({"Tmax": 3})
