@@ -30,6 +30,7 @@ from typing import Any
 
 from robustpiezo import parameters
 from robustpiezo.physics import actuation, circuit, observer, sensing
+from robustpiezo.physics._checks import check_parameter_values
 from robustpiezo.physics.stack import cantilever_from_parameters
 
 
@@ -42,8 +43,33 @@ class Quantity:
     description: str
     func: Callable[[Mapping[str, Any]], Any]
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "func", _checked(self.func))
+
     def __call__(self, p: Mapping[str, Any]) -> Any:
         return self.func(p)
+
+
+def _checked(func: Callable[[Mapping[str, Any]], Any]) -> Callable[[Mapping[str, Any]], Any]:
+    """``func`` preceded by the checks every quantity needs (types, finiteness, shapes,
+    missing parameters named with their unit)."""
+    if getattr(func, "_checked", False):
+        return func
+
+    def checked(p: Mapping[str, Any]) -> Any:
+        check_parameter_values(p)
+        try:
+            return func(p)
+        except KeyError as exc:
+            name = exc.args[0] if exc.args else None
+            if isinstance(name, str) and name in parameters.PARAMETERS and name not in p:
+                spec = parameters.PARAMETERS[name]
+                raise KeyError(f"missing parameter {name!r} ({spec.unit}: {spec.description})") from None
+            raise
+
+    checked._checked = True  # type: ignore[attr-defined]
+    checked.__doc__ = func.__doc__
+    return checked
 
 
 #: The observer design point of ``"yhat_error"``: the nominal parameters with these overrides.

@@ -48,7 +48,7 @@ TOML_REFUSED = {
         '[parameters]\nhal = { interval = ["1e-6", "2e-6"], nominal = "5e-6" }\n',
         ["hal", "5e-6", "outside"],
     ),
-    "toml-rel-sign-change": ('[parameters]\nRp = { rel = 1.5 }\n', ["Rp", "ohm"]),
+    "toml-rel-sign-change": ("[parameters]\nRp = { rel = 1.5 }\n", ["Rp", "ohm"]),
     "toml-syntax-error": ("[parameters\nhal = 1\n", ["invalid TOML", "line 1"]),
     "toml-parameters-not-table": ("parameters = 3\n", ["parameters", "table"]),
 }
@@ -147,7 +147,7 @@ def test_api_unknown_parameter_override():
 
 
 def test_api_missing_parameter():
-    _refused(KeyError, lambda: Y({k: v for k, v in P.items() if k != "hal"}), "hal")
+    _refused(KeyError, lambda: Y({k: v for k, v in P.items() if k != "hal"}), "missing parameter 'hal'", "(m")
 
 
 def test_api_mismatched_interval_shapes():
@@ -155,27 +155,25 @@ def test_api_mismatched_interval_shapes():
         ValueError,
         lambda: Y({**P, "hal": Interval(np.full(3, 1e-4)), "hah": Interval(np.full(2, 2e-4))}),
         "shape",
+        "hal (3,)",
+        "hah (2,)",
     )
 
 
-@pytest.mark.xfail(strict=True, reason="physics: an infinite L gives y = inf instead of an InputError")
 def test_api_infinite_length():
-    _refused(InputError, lambda: Y({**P, "L": math.inf}), "L")
+    _refused(InputError, lambda: Y({**P, "L": math.inf}), "L", "m", "finite")
 
 
-@pytest.mark.xfail(strict=True, reason="physics: a str value fails in an operator, the message does not name hal")
 def test_api_string_value():
-    _refused(TypeError, lambda: Y({**P, "hal": "150e-6"}), "hal")
+    _refused(TypeError, lambda: Y({**P, "hal": "150e-6"}), "hal", "(m)")
 
 
-@pytest.mark.xfail(strict=True, reason="physics: a bool is taken as the number 1 (hal = True -> 1 m)")
 def test_api_boolean_value():
     _refused(TypeError, lambda: Y({**P, "hal": True}), "hal")
 
 
-@pytest.mark.xfail(strict=True, reason="physics: arrays of shapes (3,) and (2,) fail in numpy without naming them")
 def test_api_mismatched_array_shapes():
-    _refused(ValueError, lambda: Y({**P, "hal": np.full(3, 1e-4), "hah": np.full(2, 2e-4)}), "hal")
+    _refused(ValueError, lambda: Y({**P, "hal": np.full(3, 1e-4), "hah": np.full(2, 2e-4)}), "hal (3,)", "hah (2,)")
 
 
 # ------------------------------------------------------------------ paving (design variables)

@@ -93,3 +93,40 @@ def warn_if_above(message: str, x: Any, limit: float, category: type[Warning], s
     worst = np.maximum(np.abs(lo), np.abs(hi))
     if np.any(worst > limit):
         warnings.warn(message.format(value=float(np.nanmax(worst))), category, stacklevel=stacklevel)
+
+
+def check_parameter_values(p: Any, names: Any = None) -> None:
+    """Refuse a parameter mapping that no formula can use, naming the field and its unit.
+
+    For every ``name`` of ``p`` (or of ``names``) registered in
+    :data:`robustpiezo.parameters.PARAMETERS`: a bool or a type that is no number kind is
+    a ``TypeError``; a NaN or infinite bound an :class:`InputError`; numpy values whose
+    shapes do not broadcast together a ``ValueError`` naming the parameters and shapes.
+    """
+    from robustpiezo.parameters import PARAMETERS
+
+    shapes: dict[str, tuple[int, ...]] = {}
+    for name in names if names is not None else p:
+        spec = PARAMETERS.get(name)
+        if spec is None or name not in p:
+            continue
+        x = p[name]
+        if isinstance(x, (bool, np.bool_)) or (isinstance(x, np.ndarray) and x.dtype.kind not in "fiu"):
+            raise TypeError(f"{name} = {x!r}: not a number ({spec.unit}); give a float, an array or an interval")
+        try:
+            numeric.kind_of(x)
+        except TypeError:
+            raise TypeError(
+                f"{name} = {x!r} ({type(x).__name__}): not a number kind ({spec.unit}); "
+                "give a float, a numpy array, an Interval (robustpiezo.interval('150e-6') for a decimal)"
+            ) from None
+        require_finite(name, x, spec.unit)
+        shape = np.shape(bounds(x)[0])
+        if shape:
+            shapes[name] = shape
+    if len(shapes) > 1:
+        try:
+            np.broadcast_shapes(*shapes.values())
+        except ValueError:
+            listed = ", ".join(f"{k} {v}" for k, v in shapes.items())
+            raise ValueError(f"parameter arrays of shapes that do not broadcast together: {listed}") from None
