@@ -128,7 +128,7 @@ def exact_bounds(value: str | int | Fraction | Decimal | float) -> tuple[float, 
     try:
         near = float(exact)
     except OverflowError:
-        near = math.copysign(math.inf, exact)
+        near = math.inf if exact > 0 else -math.inf
     if math.isinf(near):
         big = math.copysign(np.finfo(float).max, exact)
         return (big, math.inf) if exact > 0 else (-math.inf, big)

@@ -50,14 +50,11 @@ def test_exact_bounds_small_overflow() -> None:
     assert lo == 0.0 and hi == 5e-324  # below the smallest subnormal, above 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OverflowError,
-    reason="numeric.exact_bounds: math.copysign(math.inf, exact) converts a huge Fraction to float (reported)",
-)
 def test_exact_bounds_beyond_float_range() -> None:
     lo, hi = numeric.exact_bounds("1e400")
     assert lo == np.finfo(float).max and hi == math.inf
+    lo, hi = numeric.exact_bounds("-1e400")
+    assert lo == -math.inf and hi == -np.finfo(float).max
 
 
 def test_constant_pi_encloses_pi() -> None:
