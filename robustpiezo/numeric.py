@@ -130,7 +130,7 @@ def exact_bounds(value: str | int | Fraction | Decimal | float) -> tuple[float, 
     except OverflowError:
         near = math.inf if exact > 0 else -math.inf
     if math.isinf(near):
-        big = math.copysign(np.finfo(float).max, exact)
+        big = float(np.finfo(float).max) if exact > 0 else -float(np.finfo(float).max)
         return (big, math.inf) if exact > 0 else (-math.inf, big)
     diff = Fraction(near) - exact
     if diff == 0:
