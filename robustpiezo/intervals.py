@@ -911,25 +911,52 @@ def pown(a: Any, n: Any) -> Interval:
     return Interval._make(lo, hi)
 
 
+def _sqrt_kernel(out_lo, out_hi, m, scr, a_lo, a_hi) -> None:
+    x, r, sq, t, u = (scr[k][: 2 * m] for k in range(5))
+    np.maximum(a_lo, 0.0, out=x[:m])  # NaN (empty) propagates
+    np.maximum(a_hi, 0.0, out=x[m:])
+    np.sqrt(x, out=r)  # correctly rounded (IEEE 754)
+    _round_out(r, m, out_lo, out_hi, t)  # sound: one float outward
+    # Tighten with the side of the error, e = r*r - fl(r*r) (Dekker's error-free
+    # product, exact for 2**-480 <= r <= 2**510, see _SAFE_LO). r**2 = fl(r*r) + e and
+    # x is a float, so r <= sqrt(x) holds when fl(r*r) < x (rounding is monotone), or
+    # fl(r*r) == x and e <= 0; then r itself is a lower bound. Symmetrically for the
+    # upper bound. Perfect squares (e == 0, fl(r*r) == x) give exact roots.
+    np.multiply(r, r, out=sq)
+    np.multiply(r, _SPLITTER, out=t)  # split r = rh + rl (Veltkamp)
+    np.subtract(t, r, out=u)
+    np.subtract(t, u, out=t)  # t = rh
+    np.subtract(r, t, out=u)  # u = rl
+    err = scr[5][: 2 * m]
+    np.multiply(t, t, out=err)
+    np.subtract(err, sq, out=err)
+    np.multiply(t, u, out=t)
+    np.add(t, t, out=t)
+    np.add(err, t, out=err)
+    np.multiply(u, u, out=u)
+    np.add(err, u, out=err)  # e = ((rh*rh - p) + 2*rh*rl) + rl*rl
+    safe = (r >= _SAFE_LO) & (r <= _SAFE_HI)
+    tie = (sq == x) & safe
+    np.copyto(out_lo, r[:m], where=(sq[:m] < x[:m]) | (tie[:m] & (err[:m] <= 0)))
+    np.copyto(out_hi, r[m:], where=(sq[m:] > x[m:]) | (tie[m:] & (err[m:] >= 0)))
+    # domain: lo <= 0 gives lower bound 0 (sqrt(0) = 0); hi < 0 or NaN: empty
+    if not np.minimum.reduce(a_lo, axis=None) > 0:
+        np.copyto(out_lo, 0.0, where=np.broadcast_to(a_lo <= 0, (m,)))
+        empty = np.broadcast_to(~(a_hi >= 0), (m,))
+        np.copyto(out_lo, np.nan, where=empty)
+        np.copyto(out_hi, np.nan, where=empty)
+
+
 def sqrt(a: Any) -> Interval:
     """Square root on the domain ``[0, inf]`` (IEEE 1788 ``sqrt``); empty for ``a < 0``.
 
-    numpy's sqrt is correctly rounded; which side of the exact root the rounded root
-    ``r`` lies on is decided by squaring it with :func:`_square_bounds`: if ``r**2 <= x``
-    for certain then ``r <= sqrt(x)`` is already a lower bound (tight, and exact for
-    perfect squares), otherwise one ulp down is.
+    numpy's sqrt is correctly rounded, so one float outward is a bound; the bound is
+    tightened to the rounded root itself where squaring it shows which side of the
+    exact root it lies on, and perfect squares give exact roots (see
+    :func:`_sqrt_kernel` for why each step is sound).
     """
     a = _as_interval(a)
-    with np.errstate(invalid="ignore"):
-        r_lo = np.sqrt(np.maximum(a.lo, 0.0))
-        r_hi = np.sqrt(np.maximum(a.hi, 0.0))
-    sq_hi_of_lo = _square_bounds(r_lo)[1]
-    sq_lo_of_hi = _square_bounds(r_hi)[0]
-    lo = np.where(sq_hi_of_lo <= a.lo, r_lo, np.maximum(_down(r_lo), 0.0))
-    hi = np.where(sq_lo_of_hi >= a.hi, r_hi, _up(r_hi))
-    lo = np.where(a.lo <= 0, 0.0, lo)
-    empty = ~(a.hi >= 0)  # also true for NaN (empty input)
-    return Interval._make(np.where(empty, np.nan, lo), np.where(empty, np.nan, hi))
+    return Interval._make(*_blockwise(_sqrt_kernel, 6, a.lo, a.hi))
 
 
 # The float just above ln(MAX) = 709.782712893383996843...: exp of any x >= it exceeds
