@@ -646,19 +646,37 @@ def _sub_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
 def _mul_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
     c, p0, p1 = scr[0], scr[1][:m], scr[2][:m]
     lo, hi = c[:m], c[m : 2 * m]
-    # the four bound products, each correctly rounded; min/max are exact
-    np.multiply(a_lo, b_lo, out=lo)
-    np.multiply(a_lo, b_hi, out=p0)
-    np.maximum(lo, p0, out=hi)
-    np.minimum(lo, p0, out=lo)
-    np.multiply(a_hi, b_lo, out=p0)
-    np.multiply(a_hi, b_hi, out=p1)
-    np.minimum(lo, p0, out=lo)
-    np.maximum(hi, p0, out=hi)
-    np.minimum(lo, p1, out=lo)
-    np.maximum(hi, p1, out=hi)
-    if np.isnan(np.add.reduce(lo)):  # 0*inf or an empty operand (rare): exact case analysis
+    if (b_lo >= 0.0).all() or (a_lo >= 0.0).all():
+        if not (b_lo >= 0.0).all():
+            a_lo, a_hi, b_lo, b_hi = b_lo, b_hi, a_lo, a_hi  # a*b == b*a
+        # b >= 0 throughout the block (NaN compares False): x*y is monotone in y with
+        # the sign of x, so min = a_lo * (b_hi if a_lo < 0 else b_lo) and
+        # max = a_hi * (b_lo if a_hi < 0 else b_hi): two products instead of four.
+        # A 0*inf product (NaN) is caught below like in the general path.
+        np.copyto(p0, b_lo)
+        np.copyto(p0, b_hi, where=a_lo < 0)
+        np.multiply(a_lo, p0, out=lo)
+        np.copyto(p0, b_hi)
+        np.copyto(p0, b_lo, where=a_hi < 0)
+        np.multiply(a_hi, p0, out=hi)
+    else:
+        # the four bound products, each correctly rounded; min/max are exact
+        np.multiply(a_lo, b_lo, out=lo)
+        np.multiply(a_lo, b_hi, out=p0)
+        np.maximum(lo, p0, out=hi)
+        np.minimum(lo, p0, out=lo)
+        np.multiply(a_hi, b_lo, out=p0)
+        np.multiply(a_hi, b_hi, out=p1)
+        np.minimum(lo, p0, out=lo)
+        np.maximum(hi, p0, out=hi)
+        np.minimum(lo, p1, out=lo)
+        np.maximum(hi, p1, out=hi)
+    if np.isnan(np.add.reduce(lo)) or np.isnan(np.add.reduce(hi)):
+        # 0*inf or an empty operand (rare): exact case analysis
         lo[:], hi[:] = _mul_special(a_lo, a_hi, b_lo, b_hi, m)
+    # -0 + 0 = +0 and x + 0 = x otherwise: a zero lower bound becomes +0, whose outward
+    # step takes the special-value path below (where the exact signs are applied)
+    np.add(lo, 0.0, out=lo)
     if _round_out(c, m, out_lo, out_hi, scr[1]):
         # a zero, an infinity or an empty in this block: use the exact signs of the
         # products (x*y >= 0 for all x in a, y in b iff both >= 0, both <= 0, or one is [0,0])
@@ -708,6 +726,7 @@ def _div_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
             out_lo[:], out_hi[:] = _div_general(a_lo, a_hi, b_lo, b_hi, m)
             return
         _div_four(a_lo, a_hi, b_lo, b_hi, m, lo, hi, p0, p1)
+    np.add(lo, 0.0, out=lo)  # -0 -> +0, see _mul_kernel
     if _round_out(c, m, out_lo, out_hi, scr[1]):
         # exact signs of the quotients (0 is not in b here): x/y >= 0 iff a >= 0 and
         # b > 0, or a <= 0 and b < 0; this makes [0, 0] / b exactly [0, 0]
