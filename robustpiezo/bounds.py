@@ -272,7 +272,7 @@ def bound(
     *,
     wrt: Sequence[str] | None = None,
     ratio_goal: float = 1.005,
-    max_time: float = 1.0,
+    max_time: float | None = None,
     max_iter: int = 400,
     batch: int = 48,
     samples: int = 128,
@@ -284,9 +284,11 @@ def bound(
     ``box``: ``name -> Interval`` (or numbers, decimal strings, a ToleranceSet) for
     every parameter ``f`` reads; ``wrt``: the variables (default: every entry wider
     than an exact-decimal enclosure; the others are carried as constant intervals).
-    Stops when ``wid(outer)/wid(inner) <= ratio_goal``, after ``max_time`` seconds
-    (wall clock, checked between batches) or ``max_iter`` batches; the outer bound is
-    guaranteed whenever it stops (``converged`` says whether the goal was met).
+    Stops when ``wid(outer)/wid(inner) <= ratio_goal`` or after ``max_iter`` batches,
+    so that the result is a deterministic function of the input; ``max_time`` (seconds,
+    wall clock, checked between batches; default none) is an optional extra cap that
+    makes the result depend on the machine's speed. The outer bound is guaranteed
+    whenever it stops (``converged`` says whether the goal was met).
     ``batch`` sub-boxes per side are bisected per iteration; ``samples`` random points
     per side seed the inner estimate; ``local`` runs ``scipy.optimize`` from the best.
     """
@@ -310,7 +312,7 @@ def bound_many(
     *,
     wrt: Sequence[str] | None = None,
     ratio_goal: float = 1.005,
-    max_time: float = 1.0,
+    max_time: float | None = None,
     max_iter: int = 400,
     batch: int = 48,
     samples: int = 128,
@@ -337,8 +339,7 @@ def bound_many(
         names = [
             n
             for n in bxs[0]
-            if any(_is_variable(b[n]) for b in bxs)
-            or any(not bool(b[n].set_equal(bxs[0][n])) for b in bxs[1:])
+            if any(_is_variable(b[n]) for b in bxs) or any(not bool(b[n].set_equal(bxs[0][n])) for b in bxs[1:])
         ]
     else:
         names = list(wrt)
@@ -405,8 +406,16 @@ def bound_many(
     # vertex descent from the best sampled points: most model quantities are monotone
     # in each coordinate on the reduced box, so their extremes sit at vertices
     if starts:
-        vx = _vertex_descent(ev, np.array([x for _, x in starts]), np.array([t for t, _ in starts]),
-                             t_lo, t_hi, lo_in[task_prob], hi_in[task_prob], task_sign)
+        vx = _vertex_descent(
+            ev,
+            np.array([x for _, x in starts]),
+            np.array([t for t, _ in starts]),
+            t_lo,
+            t_hi,
+            lo_in[task_prob],
+            hi_in[task_prob],
+            task_sign,
+        )
         px = np.concatenate([px, vx])
         pt = np.concatenate([pt, np.array([t for t, _ in starts])])
         starts = [(t, vx[i]) for i, (t, _) in enumerate(starts)]
@@ -465,23 +474,19 @@ def bound_many(
             prob_done |= (inner_lo < decide[0]) | (inner_hi > decide[1])
         if pending_x.shape[0] == 0:
             elapsed = time.perf_counter() - start
-            if prob_done.all() or elapsed > max_time or iters > max_iter:
+            if prob_done.all() or (max_time is not None and elapsed > max_time) or iters > max_iter:
                 break
         # choose boxes to split: per unfinished task, those with lb < ub - tol
-        tol = np.where(np.isfinite(w_in) & (w_in > 0), (ratio_goal - 1.0) * w_in / 2.0, 0.0)
+        tol = (ratio_goal - 1.0) * np.where(np.isfinite(w_in) & (w_in > 0), w_in, 0.0) / 2.0
         tol_task = np.repeat(tol, 2)
         width = pool_hi - pool_lo
         splittable = width.max(axis=1) > 0 if k else np.zeros(len(pool_lb), dtype=bool)
-        want = (
-            ~prob_done[task_prob[pool_task]]
-            & (pool_lb < best_ub[pool_task] - tol_task[pool_task])
-            & splittable
-        )
+        want = ~prob_done[task_prob[pool_task]] & (pool_lb < best_ub[pool_task] - tol_task[pool_task]) & splittable
         chosen = _choose(np.flatnonzero(want), pool_task, pool_lb, batch)
         if chosen.size == 0 and pending_x.shape[0] == 0:
             break
         elapsed = time.perf_counter() - start
-        if elapsed > max_time or iters > max_iter:
+        if (max_time is not None and elapsed > max_time) or iters > max_iter:
             chosen = chosen[:0]
             if pending_x.shape[0] == 0:
                 break
@@ -581,8 +586,10 @@ def bound_many(
         total = sum(c for c in contrib if math.isfinite(c))
         drivers = tuple(
             sorted(
-                ((n, (c / total if total > 0 and math.isfinite(c) else (1.0 if not math.isfinite(c) else 0.0)))
-                 for n, c in zip(names, contrib, strict=False)),
+                (
+                    (n, (c / total if total > 0 and math.isfinite(c) else (1.0 if not math.isfinite(c) else 0.0)))
+                    for n, c in zip(names, contrib, strict=False)
+                ),
                 key=lambda item: -item[1],
             )
         )
@@ -643,7 +650,7 @@ def _sample(
     pts = [0.5 * a + 0.5 * b, a.copy(), b.copy()]
     if free.size:
         if free.size <= 8:
-            bits = (np.arange(2 ** free.size)[:, None] >> np.arange(free.size)) & 1
+            bits = (np.arange(2**free.size)[:, None] >> np.arange(free.size)) & 1
         else:
             bits = rng.integers(0, 2, size=(256, free.size))
         vert = np.tile(a, (bits.shape[0], 1))
@@ -727,8 +734,14 @@ def _local_search(
 
     z0 = (x0[free] - a[free]) / span
     try:
-        res = minimize(fun, np.clip(z0, 0, 1), jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * free.size,
-                       options={"maxiter": 30, "maxfun": 40})
+        res = minimize(
+            fun,
+            np.clip(z0, 0, 1),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=[(0.0, 1.0)] * free.size,
+            options={"maxiter": 30, "maxfun": 40},
+        )
     except (ValueError, ArithmeticError):  # pragma: no cover - a failed local search loses nothing
         return None
     x = x0.copy()

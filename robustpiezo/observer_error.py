@@ -188,7 +188,7 @@ class ObserverAnalysis:
         if self._dp is not None:
             return self._dp
         f = self._model.QUANTITIES["dp"].func
-        enc = bound(f, self.box(), max_time=0.5)
+        enc = bound(f, self.box())
         if bool(enc.outer.straddles_zero()):
             raise SensorInsensitive(
                 enc.outer,
@@ -200,24 +200,24 @@ class ObserverAnalysis:
         return enc
 
     # -- analyses --------------------------------------------------------------------
-    def headline(self, max_time: float = 1.0) -> dict[str, Enclosure]:
+    def headline(self, max_time: float | None = None) -> dict[str, Enclosure]:
         """Enclosures of the headline quantities (``HEADLINE``) over the box (``t in [0, T]``)."""
         box = self.box()
         out = {}
         for name, _, _ in HEADLINE:
             if name == "yhat_error":
-                out[name] = self.error(max_time=2 * max_time)
+                out[name] = self.error(max_time=max_time)
                 continue
             f = self._model.QUANTITIES[name].func
             out[name] = bound(f, _only(box, name, self), max_time=max_time)
         return out
 
-    def error(self, max_time: float = 2.0, ratio_goal: float = 1.005) -> Enclosure:
+    def error(self, max_time: float | None = None, ratio_goal: float = 1.005) -> Enclosure:
         """Enclosure of ``e = yhat - y`` (m) over parameters, ``y`` and ``t in [0, T]``."""
         self.check_sensitive()
         return bound(self._error_first, self.box(), max_time=max_time, ratio_goal=ratio_goal)
 
-    def envelope(self, slabs: int | None = None, max_time: float = 2.0) -> list[tuple[float, float, Enclosure]]:
+    def envelope(self, slabs: int | None = None, max_time: float | None = None) -> list[tuple[float, float, Enclosure]]:
         """``(t_lo, t_hi, enclosure of e)`` on ``slabs`` consecutive slabs of ``[0, T]`` (s, m)."""
         n = self.settings.slabs if slabs is None else slabs
         cuts = [self.settings.T * i / n for i in range(n + 1)]
@@ -226,7 +226,7 @@ class ObserverAnalysis:
         # (each slab's enclosure is guaranteed whether or not its ratio goal was reached)
         return [(float(cuts[i]), float(cuts[i + 1]), encs[i]) for i in range(n)]
 
-    def horizon(self, max_time: float = 3.0, split: int = 8) -> Horizon:
+    def horizon(self, max_rounds: int = 12, split: int = 8) -> Horizon:
         """The guaranteed horizon ``T*`` (s) for ``|e| <= spec``, by set inversion in ``t``.
 
         ``[0, horizon_max]`` is cut into slabs; a slab is *inside* when the guaranteed
@@ -234,27 +234,26 @@ class ObserverAnalysis:
         lower float enclosure), *violating* when a point of the box and slab is proved
         to have ``|e| > spec`` (upper float enclosure). The leftmost slab that is not
         inside is cut into ``split`` sub-slabs and decided again, until it is narrower
-        than ``t_tol`` (or ``max_time`` s). Then ``|e| <= spec`` holds on ``[0, lo]``
+        than ``t_tol`` (or after ``max_rounds`` rounds: deterministic). Then ``|e| <= spec`` holds on ``[0, lo]``
         for every parameter of the box (every slab up to ``lo`` was proved inside) and
         fails at the witness time ``hi`` (``inf`` if no violation was found).
         """
-        import time as _time
-
         s = self.settings
         self.check_sensitive()
         spec = interval(s.spec)
         spec_lo, spec_hi = float(spec.lo), float(spec.hi)
-        start = _time.perf_counter()
+        rounds = 0
         t_ok = Fraction(0)  # proved on [0, t_ok]
         t_bad, witness = math.inf, None
         proof: list[tuple[float, float]] = []
         a, b = Fraction(0), s.horizon_max  # the undecided region starts at a = t_ok
-        while b - a > s.t_tol and _time.perf_counter() - start < max_time:
+        while b - a > s.t_tol and rounds < max_rounds:
+            rounds += 1
             cuts = [a + (b - a) * i / split for i in range(split + 1)]
             encs = bound_many(
                 self._error_first,
                 [self.box((cuts[i], cuts[i + 1])) for i in range(split)],
-                max_time=min(0.3, max_time),
+                max_iter=60,
                 ratio_goal=1.002,
                 local=False,
                 samples=32,
@@ -291,7 +290,7 @@ class ObserverAnalysis:
         t = p["t"]
         return o.tau / (o.dp * (o.tau - t)) * o.C * dq / p["C"]
 
-    def force_bias(self, F: Any = None, max_time: float = 1.0) -> Enclosure:  # noqa: N803
+    def force_bias(self, F: Any = None, max_time: float | None = None) -> Enclosure:  # noqa: N803
         """Enclosure of ``e(F) - e(0)`` (m): the misreading of a tip force ``F`` (N)
         by the observer calibrated on free motion, over the box and ``t in [0, T]``.
 
@@ -320,7 +319,7 @@ class ObserverAnalysis:
         box["y"] = interval(0)  # no effect (see above); fixing it keeps the search small
         return bound(bias, box, max_time=max_time)
 
-    def leakage_gap(self, max_time: float = 1.0) -> Enclosure:
+    def leakage_gap(self, max_time: float | None = None) -> Enclosure:
         """Enclosure of ``e_exact - e_first_order`` (m): the first-order leakage model's error.
 
         For a charge ``Qp = dp_u y`` held since the reset the exact single pole leaves
@@ -471,8 +470,11 @@ class ObserverReport:
             f"  guaranteed {_fmt(e.outer, 1e6)} um = [{float(e.outer.lo) / ymax:+.2%}, {float(e.outer.hi) / ymax:+.2%}]"
             f" of ymax; attained {_fmt(e.inner, 1e6)} um (ratio {e.ratio:.4f}, {e.elapsed:.2f} s)",
             f"  guaranteed horizon T* for |e| <= {float(s.spec) * 1e6:g} um: T* >= {self.horizon.lo:.4g} s"
-            + (f", T* <= {self.horizon.hi:.4g} s (violation proved)" if math.isfinite(self.horizon.hi) else
-               f" (no violation found up to {self.horizon.searched:g} s)"),
+            + (
+                f", T* <= {self.horizon.hi:.4g} s (violation proved)"
+                if math.isfinite(self.horizon.hi)
+                else f" (no violation found up to {self.horizon.searched:g} s)"
+            ),
             f"  tip force F = {float(s.F) * 1e3:g} mN misread by {_fmt(self.force_bias.outer, 1e6)} um"
             f" (attained {_fmt(self.force_bias.inner, 1e6)} um)",
             f"  first-order vs exact leakage gap: {_fmt(self.leakage_gap.outer, 1e9)} nm",
@@ -577,4 +579,3 @@ def _json_default(x: Any) -> Any:
     if isinstance(x, Fraction):
         return float(x)
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
-

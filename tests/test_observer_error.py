@@ -151,7 +151,7 @@ def test_horizon_is_guaranteed_and_the_witness_violates(analysis):
         assert b == c
     boxes = [analysis.box((a, b)) for a, b in h.proof]
     spec = float(s.spec)
-    encs = bound_many(analysis._error_first, boxes, max_time=4.0, seed=99, decide=(-spec, spec))
+    encs = bound_many(analysis._error_first, boxes, ratio_goal=1.0, seed=99, decide=(-spec, spec))
     assert all(float(e.outer.mag()) <= spec for e in encs)
     # the witness point violates the spec (interval evaluation at that point)
     assert h.witness is not None
@@ -177,7 +177,7 @@ def test_settings_bad_input(tmp_path):
     with pytest.raises(InputError, match="unknown setting"):
         ObserverSettings.from_mapping({"Tmax": 3})
     path = tmp_path / "c.toml"
-    path.write_text("[observer]\nT = 2\nspec = \"1e-4\"\n[parameters]\nRp = { rel = 0.1 }\n")
+    path.write_text('[observer]\nT = 2\nspec = "1e-4"\n[parameters]\nRp = { rel = 0.1 }\n')
     ts, st = load_config(path)
     assert float(st.T) == 2 and float(ts["Rp"].hi) == pytest.approx(437e9 * 1.1)
     path.write_text("[oops]\n")
