@@ -597,6 +597,16 @@ def _round_out(
     so that callers can apply exact sign information in that rare case only.
     """
     ci, ti = c[: 2 * m].view(_I64), tmp[: 2 * m].view(_I64)
+    if np.minimum.reduce(c[: 2 * m]) > 0:
+        # Every value positive (and none NaN: a NaN minimum compares False): then
+        # s = +1 throughout, pred = i - 1 (pred(tiny) = +0, pred(+inf) = MAX) and
+        # succ = i + 1 (succ(MAX) = +inf); only succ(+inf) needs the reference value.
+        np.subtract(ci[:m], 1, out=out_lo.view(_I64))
+        np.add(ci[m:], 1, out=out_hi.view(_I64))
+        if np.maximum.reduce(c[m : 2 * m]) == _INF:
+            np.copyto(out_hi, _INF, where=c[m : 2 * m] == _INF)
+            return True
+        return False
     np.right_shift(ci, 63, out=ti)
     np.bitwise_or(ti, 1, out=ti)
     np.subtract(ci[:m], ti[:m], out=out_lo.view(_I64))
@@ -646,19 +656,28 @@ def _sub_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
 def _mul_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
     c, p0, p1 = scr[0], scr[1][:m], scr[2][:m]
     lo, hi = c[:m], c[m : 2 * m]
-    if (b_lo >= 0.0).all() or (a_lo >= 0.0).all():
-        if not (b_lo >= 0.0).all():
+    a_pos = np.minimum.reduce(a_lo, axis=None) >= 0  # False for NaN (empty)
+    b_pos = np.minimum.reduce(b_lo, axis=None) >= 0
+    if a_pos and b_pos:
+        # both >= 0 throughout the block (the common case in the model): x*y is
+        # increasing in both, so [a_lo*b_lo, a_hi*b_hi]; 0*inf (NaN) is caught below
+        np.multiply(a_lo, b_lo, out=lo)
+        np.multiply(a_hi, b_hi, out=hi)
+    elif a_pos or b_pos:
+        if not b_pos:
             a_lo, a_hi, b_lo, b_hi = b_lo, b_hi, a_lo, a_hi  # a*b == b*a
-        # b >= 0 throughout the block (NaN compares False): x*y is monotone in y with
-        # the sign of x, so min = a_lo * (b_hi if a_lo < 0 else b_lo) and
-        # max = a_hi * (b_lo if a_hi < 0 else b_hi): two products instead of four.
+        # b >= 0 throughout the block (NaN compares False): for fixed x, x*y is
+        # monotone in y, and the extremes over x sit at a_lo (minimum) and a_hi
+        # (maximum) whatever the signs, so min = min(a_lo*b_lo, a_lo*b_hi) and
+        # max = max(a_hi*b_lo, a_hi*b_hi): two min/max instead of six (a masked
+        # selection of the factor would be cheaper in flops but is branchy and slow).
         # A 0*inf product (NaN) is caught below like in the general path.
-        np.copyto(p0, b_lo)
-        np.copyto(p0, b_hi, where=a_lo < 0)
-        np.multiply(a_lo, p0, out=lo)
-        np.copyto(p0, b_hi)
-        np.copyto(p0, b_lo, where=a_hi < 0)
-        np.multiply(a_hi, p0, out=hi)
+        np.multiply(a_lo, b_lo, out=lo)
+        np.multiply(a_lo, b_hi, out=p0)
+        np.minimum(lo, p0, out=lo)
+        np.multiply(a_hi, b_lo, out=hi)
+        np.multiply(a_hi, b_hi, out=p0)
+        np.maximum(hi, p0, out=hi)
     else:
         # the four bound products, each correctly rounded; min/max are exact
         np.multiply(a_lo, b_lo, out=lo)
@@ -704,19 +723,25 @@ def _mul_special(a_lo, a_hi, b_lo, b_hi, m):
 def _div_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
     c, p0, p1 = scr[0], scr[1][:m], scr[2][:m]
     lo, hi = c[:m], c[m : 2 * m]
-    if (b_lo > 0.0).all():
+    b_pos = np.minimum.reduce(b_lo, axis=None) > 0  # False for NaN (empty)
+    if b_pos and np.minimum.reduce(a_lo, axis=None) >= 0:
+        # a >= 0, b > 0 throughout the block (the common case): x/y increases in x and
+        # decreases in y, so [a_lo/b_hi, a_hi/b_lo]; no inf/inf (a_lo and b_lo are finite)
+        np.divide(a_lo, b_hi, out=lo)
+        np.divide(a_hi, b_lo, out=hi)
+    elif b_pos:
         # b > 0 throughout the block (the common case; NaN of an empty b compares
-        # False): x/y is increasing in x and, for the sign of x, monotone in y, so the
-        # extremes are lo = a_lo / (b_hi if a_lo >= 0 else b_lo) and
-        # hi = a_hi / (b_lo if a_hi >= 0 else b_hi): two divisions instead of four, no
-        # inf/inf (an infinite bound of a is divided by the finite b_lo), NaN only for
-        # an empty a.
-        np.copyto(p0, b_lo)
-        np.copyto(p0, b_hi, where=a_lo >= 0)
-        np.divide(a_lo, p0, out=lo)
-        np.copyto(p0, b_hi)
-        np.copyto(p0, b_lo, where=a_hi >= 0)
-        np.divide(a_hi, p0, out=hi)
+        # False): x/y is increasing in x, and for fixed x monotone in y, so
+        # lo = min(a_lo/b_lo, a_lo/b_hi) and hi = max(a_hi/b_lo, a_hi/b_hi): two min/max
+        # instead of six. An inf/inf quotient (NaN) is caught below.
+        np.divide(a_lo, b_lo, out=lo)
+        np.divide(a_lo, b_hi, out=p0)
+        np.minimum(lo, p0, out=lo)
+        np.divide(a_hi, b_lo, out=hi)
+        np.divide(a_hi, b_hi, out=p0)
+        np.maximum(hi, p0, out=hi)
+        if np.isnan(np.add.reduce(lo)) or np.isnan(np.add.reduce(hi)):  # inf/inf or empty a (rare)
+            lo[:], hi[:] = _div_nonzero(a_lo, a_hi, b_lo, b_hi, m)
     else:
         # 0 in b or an empty b needs the IEEE 1788 case table: b_lo*b_hi > 0 for every
         # element only if no b contains 0 and none is empty (NaN compares False; an

@@ -209,3 +209,31 @@ def test_zero_sums_are_exact() -> None:
     r = Interval([1.0, -2.5, 1e-310]) - Interval([1.0, -2.5, 1e-310])
     assert (r.lo == 0).all()  # fl(x - y) == 0 only when x == y
     assert (r.hi > 0).all()  # and the upper bound is sound
+
+
+@st.composite
+def positive_intervals(draw) -> tuple[Interval, list[float]]:
+    """Non-negative intervals only: the kernel's sign-specialised fast paths."""
+    a, xs = draw(interval_and_points())
+    lo, hi = np.abs(a.lo), np.abs(a.hi)
+    lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+    lo = np.where(np.isinf(lo), MAX, lo)
+    pts = [min(max(abs(x), float(lo[i])), float(min(hi[i], MAX))) for i, x in enumerate(xs)]
+    return Interval(lo, hi), pts
+
+
+@SETTINGS
+@given(positive_intervals(), positive_intervals(), st.booleans())
+def test_positive_fast_paths_enclose_exact(ap, bp, strictly) -> None:
+    (a, xs), (b, ys) = ap, bp
+    n = min(a.size, b.size)
+    a, b, xs, ys = a[:n], b[:n], xs[:n], ys[:n]
+    if strictly:  # b > 0: the division fast path
+        b = Interval(np.maximum(b.lo, TINY), np.maximum(b.hi, TINY))
+        ys = [max(y, TINY) for y in ys]
+    fx, fy = [Fraction(x) for x in xs], [Fraction(y) for y in ys]
+    _check(a * b, [p * q for p, q in zip(fx, fy, strict=True)], "*+", xs, ys)
+    _check(a + b, [p + q for p, q in zip(fx, fy, strict=True)], "++", xs, ys)
+    _check(a / b, [p / q if q else None for p, q in zip(fx, fy, strict=True)], "/+", xs, ys)
+    with mpmath.workdps(60):
+        _check(np.sqrt(a), [mpmath.sqrt(mpmath.mpf(x)) for x in xs], "sqrt+", xs)
