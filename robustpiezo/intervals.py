@@ -5,16 +5,22 @@ Every operation returns an interval array that *encloses* the exact real result 
 every choice of reals inside the operands (the inclusion property of IEEE 1788-2015).
 Operations are vectorised: one call processes a whole batch of boxes.
 
-Rounding, all in the functions ``_down``/``_up``/``_widen_*`` below
---------------------------------------------------------------------
+Rounding, all in the functions ``_down``/``_up``/``_round_out``/``_widen_*`` below
+-------------------------------------------------------------------------------------
 numpy's ``+ - * /`` and ``sqrt`` are IEEE 754 operations correctly rounded to nearest,
 so the exact result lies within one ulp of the computed one: stepping one float outward
-with ``np.nextafter`` yields a guaranteed bound ("ulp mode" in IntervalArithmetic.jl's
-terms). ``exp`` and ``log`` in numpy are *not* correctly rounded (on x86-64 with AVX-512
-numpy uses Intel's SVML, documented at most 4 ulp); we widen them by
-``_TRANSCENDENTAL_ULPS`` ulps, and ``tests/test_intervals_rounding.py`` measures the
-error on this machine against mpmath so a worse libm is caught. Squares are rounded
-tightly (exact when the square is a float) with Dekker's error-free product.
+yields a guaranteed bound ("ulp mode" in IntervalArithmetic.jl's terms). ``+ - * /`` and
+``sqrt`` do this step with integer arithmetic on the bit patterns (:func:`_round_out`,
+identical to ``np.nextafter`` but vectorised) over cache-sized blocks
+(:func:`_blockwise`); other operations use ``np.nextafter``. Tightenings, each argued
+where it is made: an exact zero sum keeps 0; a product or quotient whose exact values
+all have one sign is clamped at 0 (so ``[0, 0] * x == [0, 0]``); squares, odd powers
+and square roots use Dekker's error-free product to keep exact results exact; ``wid``
+and ``rad`` use Knuth's TwoSum. ``exp`` and ``log`` in numpy are *not* correctly
+rounded; we widen them by ``_TRANSCENDENTAL_ULPS`` ulps, and
+``tests/test_intervals_rounding.py`` measures the error on this machine against mpmath
+(numpy 2.4 on x86-64/AVX-512: below 0.7 ulp on 5*10^4 points incl. hard regions) so a
+worse libm is caught.
 
 Semantics
 ---------
