@@ -522,6 +522,9 @@ class Interval(NDArrayOperatorsMixin):
 def _as_interval(x: Any) -> Interval:
     if isinstance(x, Interval):
         return x
+    if type(x) is float and -_MAX <= x <= _MAX:  # a finite Python float is exact (NaN fails)
+        v = np.float64(x)
+        return Interval._make(v, v)
     return Interval(x)
 
 
@@ -738,10 +741,11 @@ def _mul_special(a_lo, a_hi, b_lo, b_hi, m):
     infinite bound is not a member, so a factor 0 times any real of the other operand
     is 0 (``[0, 0] * [-inf, inf] == [0, 0]``). An empty operand gives empty.
     """
-    p = [np.broadcast_to(x * y, (m,)) for x, y in ((a_lo, b_lo), (a_lo, b_hi), (a_hi, b_lo), (a_hi, b_hi))]
+    shape = (m,) if isinstance(m, int) else m
+    p = [np.broadcast_to(x * y, shape) for x, y in ((a_lo, b_lo), (a_lo, b_hi), (a_hi, b_lo), (a_hi, b_hi))]
     p = [np.where(np.isnan(q), 0.0, q) for q in p]
     lo, hi = _min4(p), _max4(p)
-    empty = np.broadcast_to(np.isnan(a_lo) | np.isnan(b_lo), (m,))
+    empty = np.broadcast_to(np.isnan(a_lo) | np.isnan(b_lo), shape)
     return np.where(empty, np.nan, lo), np.where(empty, np.nan, hi)
 
 
@@ -808,20 +812,22 @@ def _div_nonzero(a_lo, a_hi, b_lo, b_hi, m):
     infinite, the quotients ``a_lo/b_hi`` or ``a_hi/b_lo`` already give the extremes
     (0 and +-inf). An empty ``a`` or ``b`` (all quotients NaN) stays NaN.
     """
-    q = [np.broadcast_to(x / y, (m,)) for x, y in ((a_lo, b_lo), (a_lo, b_hi), (a_hi, b_lo), (a_hi, b_hi))]
+    shape = (m,) if isinstance(m, int) else m
+    q = [np.broadcast_to(x / y, shape) for x, y in ((a_lo, b_lo), (a_lo, b_hi), (a_hi, b_lo), (a_hi, b_hi))]
     lo = np.fmin(np.fmin(q[0], q[1]), np.fmin(q[2], q[3]))
     hi = np.fmax(np.fmax(q[0], q[1]), np.fmax(q[2], q[3]))
     return lo, hi
 
 
-def _div_general(a_lo, a_hi, b_lo, b_hi, m):
+def _div_general(a_lo, a_hi, b_lo, b_hi, m):  # m: an int (block length) or a shape
     """Rounded bounds of ``a / b`` for any operands, following IEEE 1788 (hull form).
 
     For ``0 in b`` the table of IEEE 1788 (and Hickey et al. 2001) applies; every
     quotient that becomes a bound is rounded outward with ``nextafter``.
     """
-    a_lo, a_hi, b_lo, b_hi = (np.broadcast_to(x, (m,)) for x in (a_lo, a_hi, b_lo, b_hi))
-    lo, hi = _div_nonzero(a_lo, a_hi, b_lo, b_hi, m)
+    shape = (m,) if isinstance(m, int) else m
+    a_lo, a_hi, b_lo, b_hi = (np.broadcast_to(x, shape) for x in (a_lo, a_hi, b_lo, b_hi))
+    lo, hi = _div_nonzero(a_lo, a_hi, b_lo, b_hi, shape)
     lo, hi = _down(lo), _up(hi)
     z = (b_lo <= 0) & (b_hi >= 0)
     if z.any():
@@ -831,8 +837,8 @@ def _div_general(a_lo, a_hi, b_lo, b_hi, m):
         b_left = (b_hi == 0) & (b_lo < 0)  # [c, 0]
         b_right = (b_lo == 0) & (b_hi > 0)  # [0, d]
         # default for 0 in b: [-inf, inf] (a contains 0, or 0 interior to b)
-        new_lo = np.full(m, -_INF)
-        new_hi = np.full(m, _INF)
+        new_lo = np.full(shape, -_INF)
+        new_hi = np.full(shape, _INF)
         # a < 0: [c,0] -> [a_hi/c, inf];  [0,d] -> [-inf, a_hi/d]
         new_lo = np.where(neg_a & b_left, _down(a_hi / b_lo), new_lo)
         new_hi = np.where(neg_a & b_right, _up(a_hi / b_hi), new_hi)
@@ -849,20 +855,40 @@ def _div_general(a_lo, a_hi, b_lo, b_hi, m):
         new_hi = np.where(gone, np.nan, new_hi)
         lo = np.where(z, new_lo, lo)
         hi = np.where(z, new_hi, hi)
-    # a = [0, 0] and 0 not in b (b not empty): the quotients are exact zeros
-    a_zero = (a_lo == 0) & (a_hi == 0) & ~z & ~np.isnan(b_lo)
-    return np.where(a_zero, 0.0, lo), np.where(a_zero, 0.0, hi)
+    # 0 not in b: exact signs of the quotients (see _div_kernel); [0, 0] / b == [0, 0]
+    nonneg = ~z & (((a_lo >= 0) & (b_lo > 0)) | ((a_hi <= 0) & (b_hi < 0)))
+    nonpos = ~z & (((a_lo >= 0) & (b_hi < 0)) | ((a_hi <= 0) & (b_lo > 0)))
+    return np.where(nonneg, np.maximum(lo, 0.0), lo), np.where(nonpos, np.minimum(hi, 0.0), hi)
+
+
+# Below this many elements the whole-array formulas (a few numpy calls, np.nextafter)
+# are cheaper than the blockwise kernels (many small calls); both are sound and tested
+# (tests force either path by setting this to -1 or a huge value).
+_SMALL = 2048
+
+
+def _is_small(a: Interval, b: Interval | None = None) -> bool:
+    return max(a.lo.size, 0 if b is None else b.lo.size) <= _SMALL
 
 
 def add(a: Any, b: Any) -> Interval:
     """``a + b`` (IEEE 1788 ``add``)."""
     a, b = _operands(a, b)
+    if _is_small(a, b):
+        with np.errstate(over="ignore"):
+            s, t = a.lo + b.lo, a.hi + b.hi
+        # a sum rounds to 0 only when it is exactly 0 (see _round_out)
+        return Interval._make(np.where(s == 0, 0.0, _down(s)), _up(t))
     return Interval._make(*_blockwise(_add_kernel, 2, a.lo, a.hi, b.lo, b.hi))
 
 
 def sub(a: Any, b: Any) -> Interval:
     """``a - b`` (IEEE 1788 ``sub``)."""
     a, b = _operands(a, b)
+    if _is_small(a, b):
+        with np.errstate(over="ignore"):
+            s, t = a.lo - b.hi, a.hi - b.lo
+        return Interval._make(np.where(s == 0, 0.0, _down(s)), _up(t))
     return Interval._make(*_blockwise(_sub_kernel, 2, a.lo, a.hi, b.lo, b.hi))
 
 
@@ -892,7 +918,23 @@ def mul(a: Any, b: Any) -> Interval:
     (see :func:`_mul_special`).
     """
     a, b = _operands(a, b)
-    return Interval._make(*_blockwise(_mul_kernel, 3, a.lo, a.hi, b.lo, b.hi))
+    if not _is_small(a, b):
+        return Interval._make(*_blockwise(_mul_kernel, 3, a.lo, a.hi, b.lo, b.hi))
+    with np.errstate(invalid="ignore", over="ignore", under="ignore"):
+        p = (a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi)
+        lo, hi = _min4(p), _max4(p)
+        if np.isnan(lo).any():  # 0*inf or an empty operand
+            lo, hi = _mul_special(a.lo, a.hi, b.lo, b.hi, np.shape(lo))
+    z = (lo == 0) | (hi == 0)
+    lo, hi = _down(lo), _up(hi)
+    if z.any():  # exact signs of the products, see _mul_kernel
+        a_zero = (a.lo == 0) & (a.hi == 0)
+        b_zero = (b.lo == 0) & (b.hi == 0)
+        nonneg = ((a.lo >= 0) & (b.lo >= 0)) | ((a.hi <= 0) & (b.hi <= 0)) | a_zero | b_zero
+        nonpos = ((a.lo >= 0) & (b.hi <= 0)) | ((a.hi <= 0) & (b.lo >= 0)) | a_zero | b_zero
+        lo = np.where(nonneg, np.maximum(lo, 0.0), lo)
+        hi = np.where(nonpos, np.minimum(hi, 0.0), hi)
+    return Interval._make(lo, hi)
 
 
 def div(a: Any, b: Any) -> Interval:
@@ -901,6 +943,16 @@ def div(a: Any, b: Any) -> Interval:
     ``b == [0, 0]`` gives the empty interval; ``[0, 0] / b`` is ``[0, 0]`` otherwise.
     """
     a, b = _operands(a, b)
+    if _is_small(a, b):
+        with np.errstate(all="ignore"):
+            if (b.lo > 0).all() and (a.lo >= 0).all():
+                # a >= 0, b > 0 (the common case, see _div_kernel): [a_lo/b_hi, a_hi/b_lo],
+                # and quotients of non-negative numbers are >= 0
+                # (0 / y = 0 exactly: a zero upper bound of a stays 0)
+                hi = np.where(a.hi == 0, 0.0, _up(a.hi / b.lo))
+                return Interval._make(np.maximum(_down(a.lo / b.hi), 0.0), hi)
+            shape = np.broadcast_shapes(a.shape, b.shape)
+            return Interval._make(*_div_general(a.lo, a.hi, b.lo, b.hi, shape))
     return Interval._make(*_blockwise(_div_kernel, 3, a.lo, a.hi, b.lo, b.hi))
 
 
@@ -1025,7 +1077,17 @@ def sqrt(a: Any) -> Interval:
     :func:`_sqrt_kernel` for why each step is sound).
     """
     a = _as_interval(a)
-    return Interval._make(*_blockwise(_sqrt_kernel, 6, a.lo, a.hi))
+    if not _is_small(a):
+        return Interval._make(*_blockwise(_sqrt_kernel, 6, a.lo, a.hi))
+    with np.errstate(invalid="ignore"):
+        r_lo = np.sqrt(np.maximum(a.lo, 0.0))
+        r_hi = np.sqrt(np.maximum(a.hi, 0.0))
+    # r is a lower (upper) bound when r*r <= x (>= x) for certain (Dekker, exact bounds)
+    lo = np.where(_square_bounds(r_lo)[1] <= a.lo, r_lo, np.maximum(_down(r_lo), 0.0))
+    hi = np.where(_square_bounds(r_hi)[0] >= a.hi, r_hi, _up(r_hi))
+    lo = np.where(a.lo <= 0, 0.0, lo)
+    empty = ~(a.hi >= 0)  # also true for NaN (empty input)
+    return Interval._make(np.where(empty, np.nan, lo), np.where(empty, np.nan, hi))
 
 
 # The float just above ln(MAX) = 709.782712893383996843...: exp of any x >= it exceeds

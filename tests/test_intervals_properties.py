@@ -26,6 +26,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from robustpiezo import intervals
 from robustpiezo.intervals import Interval, extended_div
 
 MAX = np.finfo(np.float64).max
@@ -37,8 +38,28 @@ SPECIAL = [
 ]  # fmt: skip
 finite_or_inf = st.one_of(st.sampled_from(SPECIAL), st.floats(allow_nan=False), st.floats(-1e3, 1e3))
 
-SETTINGS = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=100,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 N = 24  # intervals per example (one vectorised call per example)
+
+
+@pytest.fixture(params=["whole-array", "blockwise"], autouse=True)
+def kernel_path(request: pytest.FixtureRequest):
+    """Run every property on both implementations of + - * / sqrt.
+
+    The kernel evaluates small arrays with whole-array formulas and large ones with
+    blockwise kernels (``intervals._SMALL``); the threshold is moved so each test
+    sees one path exclusively.
+    """
+    old = intervals._SMALL
+    intervals._SMALL = 10**18 if request.param == "whole-array" else -1
+    try:
+        yield request.param
+    finally:
+        intervals._SMALL = old
 
 
 @st.composite

@@ -36,6 +36,7 @@ import numpy as np
 import pytest
 from itf1788 import Case, Literal, outward, parse_file
 
+from robustpiezo import intervals
 from robustpiezo.intervals import Interval, extended_div
 
 DATA = Path(__file__).parent / "data" / "itf1788"
@@ -200,13 +201,28 @@ def results() -> dict[str, dict[str, list]]:
         if case.op not in OPS:
             table[case.op]["unsupported"].append(case)
             continue
-        try:
-            outcome = run_case(case)
-        except Exception as exc:  # a crash is a failure, reported with the line
-            outcome = f"raised {type(exc).__name__}: {exc}"
+        outcome = _run_guarded(case)
+        # the same line through the blockwise kernels used for large arrays
+        blockwise = _run_guarded(case, small=-1)
+        if blockwise not in ("tight", "contained", "n/a", "raises"):
+            outcome = f"blockwise path: {blockwise}"
+        elif blockwise == "tight":
+            table[case.op]["tight (blockwise)"].append(case)
         key = outcome if outcome in ("tight", "contained", "n/a", "raises") else "FAIL"
         table[case.op][key].append((case, outcome) if key == "FAIL" else case)
     return table
+
+
+def _run_guarded(case: Case, small: int | None = None) -> str:
+    old = intervals._SMALL
+    if small is not None:
+        intervals._SMALL = small
+    try:
+        return run_case(case)
+    except Exception as exc:  # a crash is a failure, reported with the line
+        return f"raised {type(exc).__name__}: {exc}"
+    finally:
+        intervals._SMALL = old
 
 
 SUPPORTED = sorted(OPS)
@@ -244,18 +260,21 @@ def test_summary(capsys: pytest.CaptureFixture[str]) -> None:
     lines = [
         "",
         "ITF1788 minimal_* cases (contained = sound, tight = equal to the tightest binary64 result)",
-        f"{'operation':14s} {'run':>5s} {'contained':>9s} {'tight':>6s} {'n/a':>5s} {'raises':>6s}",
+        "(every line is also run through the blockwise kernels used for large arrays: tight (blk))",
+        f"{'operation':14s} {'run':>5s} {'contained':>9s} {'tight':>6s} {'tight (blk)':>11s}"
+        f" {'n/a':>5s} {'raises':>6s}",
     ]
-    tot = [0, 0, 0, 0, 0]
+    tot = [0, 0, 0, 0, 0, 0]
     for op in SUPPORTED:
         r = table[op]
         tight, cont, na, raises = (len(r.get(k, [])) for k in ("tight", "contained", "n/a", "raises"))
         fail = len(r.get("FAIL", []))
         run = tight + cont + fail + raises
-        for i, v in enumerate((run, tight + cont + raises, tight, na, raises)):
+        blk = len(r.get("tight (blockwise)", []))
+        for i, v in enumerate((run, tight + cont + raises, tight, blk, na, raises)):
             tot[i] += v
-        lines.append(f"{op:14s} {run:5d} {tight + cont + raises:9d} {tight:6d} {na:5d} {raises:6d}")
-    lines.append(f"{'total':14s} {tot[0]:5d} {tot[1]:9d} {tot[2]:6d} {tot[3]:5d} {tot[4]:6d}")
+        lines.append(f"{op:14s} {run:5d} {tight + cont + raises:9d} {tight:6d} {blk:11d} {na:5d} {raises:6d}")
+    lines.append(f"{'total':14s} {tot[0]:5d} {tot[1]:9d} {tot[2]:6d} {tot[3]:11d} {tot[4]:5d} {tot[5]:6d}")
     skipped = sorted(op for op, r in table.items() if "unsupported" in r)
     lines.append(f"decorated (not applicable): {len(table['(decorated)']['n/a'])} lines")
     lines.append("operations without a kernel counterpart: " + ", ".join(skipped))
