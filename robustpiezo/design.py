@@ -351,6 +351,16 @@ def load(path: str | os.PathLike[str] | None = None) -> DesignSpec:
     return from_mapping(data, str(p))
 
 
+def _dec(x: Fraction) -> str:
+    """An exact decimal string of a rational with a terminating expansion (else 40 digits)."""
+    import decimal
+
+    with decimal.localcontext() as ctx:
+        ctx.prec = 60
+        d = decimal.Decimal(x.numerator) / decimal.Decimal(x.denominator)
+    return format(d.normalize(), "E") if d else "0"
+
+
 def to_toml(spec: DesignSpec) -> str:
     """TOML text of ``spec`` (variables, constraints, uncertain parameters as intervals)."""
 
@@ -386,7 +396,9 @@ def to_toml(spec: DesignSpec) -> str:
         lines += ["", "[parameters]", "defaults = false"]
         for name, u in spec.tolerances.items():
             if not u.is_exact:
-                lines.append(f'{name} = {{ interval = ["{u.lo}", "{u.hi}"], nominal = "{u.nominal}" }}')
+                lines.append(
+                    f'{name} = {{ interval = ["{_dec(u.lo)}", "{_dec(u.hi)}"], nominal = "{_dec(u.nominal)}" }}'
+                )
     if spec.param_splits:
         lines += [
             "",

@@ -1,0 +1,279 @@
+# ruff: noqa: N806  (L, D, H are the paper symbols)
+"""Benchmark: codac.sivia against robustpiezo.paving on the same design queries, same eps.
+
+Run:  .venv/bin/python benchmarks/bench_sivia.py [--codac-python /tmp/venv-codac/bin/python] [--quick]
+
+codac 2.1 (PyPI ``codac``, an optional bench dependency: install it in its own venv,
+e.g. ``python -m venv /tmp/venv-codac && /tmp/venv-codac/bin/pip install codac``) runs in
+its own subprocess: importing codac switches the process to upward rounding. Every run
+(codac and robustpiezo) is a fresh subprocess, so peak memory (max RSS) is per run.
+
+Queries (units of the table: L, w in mm, thicknesses in um, areas in mm*um):
+* actuator 2-D, plain: L in [5, 30] mm, h in [50, 300] um (hah = hal = h, hs = 50 um,
+  w = 2 mm), y(100 V) >= 100 um, f_r >= 400 Hz, eps = 0.1 (mm, um);
+* actuator 2-D, robust: the same for every d31a in +-10 %, s11a in +-5 % (codac: the
+  parameters as interval constants);
+* 4-D robust: L in [5, 30] mm, w in [1, 4] mm, hah, hal in [50, 300] um, the full
+  default tolerance box (d31a, s11a, d31s, s11s, hs +-2 um), same specs, eps = 2 in
+  (mm, 0.1 mm, um, um).
+The exact robust area of the 2-D query is computed independently on a fine grid at the
+parameter box's corners (y and f_r are monotone in d31a and s11a).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+
+# The model in closed form (MODEL-NOTES, three-layer stack), written once as text so that
+# codac (its expression language) and robustpiezo (Interval kind) run the same formula.
+FORMULA = """
+def stack(L, w, hah, hal, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi, cube=lambda e: e**3):
+    Ea = 1 / s11a
+    Es = 1 / s11s
+    z1 = hal
+    z2 = hal + hs
+    H = hal + hs + hah
+    zb = (Ea * z1 * z1 + Es * (z2 * z2 - z1 * z1) + Ea * (H * H - z2 * z2)) / (2 * (Ea * hal + Es * hs + Ea * hah))
+    D = (w / 3) * (Ea * (cube(z1 - zb) + cube(zb)) + Es * (cube(z2 - zb) - cube(z1 - zb))
+                   + Ea * (cube(H - zb) - cube(z2 - zb)))
+    m = w * (-d31a) * Ea * (hal / 2 + hs + hah / 2)
+    y = m * L * L * u / (2 * D)
+    mu = w * (rho_a * hah + rho_s * hs + rho_a * hal)
+    fr = lam2 / (2 * pi * L * L) * sqrt(D / mu)
+    return y, fr
+
+
+def stack_sym(L, w, h, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi, cube=lambda e: e**3):
+    # symmetric stack hah = hal = h: zb at mid-height, so D needs no zb (no dependency)
+    Ea = 1 / s11a
+    Es = 1 / s11s
+    a = h + hs / 2
+    b = hs / 2
+    D = (w / 3) * (2 * Ea * (cube(a) - cube(b)) + 2 * Es * cube(b))
+    m = w * (-d31a) * Ea * (h + hs)
+    y = m * L * L * u / (2 * D)
+    mu = w * (rho_a * 2 * h + rho_s * hs)
+    fr = lam2 / (2 * pi * L * L) * sqrt(D / mu)
+    return y, fr
+"""
+
+QUERIES = {
+    # name: (variables [(name, lo, hi, unit scale to SI)], uncertain?, eps in design units)
+    "2d-plain": ([("L", 5, 30, 1e-3), ("h", 50, 300, 1e-6)], "none", 0.1),
+    "2d-robust": ([("L", 5, 30, 1e-3), ("h", 50, 300, 1e-6)], "d31a,s11a", 0.1),
+    "4d-robust": ([("L", 5, 30, 1e-3), ("w", 10, 40, 1e-4), ("hah", 50, 300, 1e-6), ("hal", 50, 300, 1e-6)],
+                  "full", 2.0),
+}
+
+CODAC = textwrap.dedent(
+    """
+    import json, resource, sys, time
+    from codac import *
+    """
+) + FORMULA + textwrap.dedent(
+    """
+    q = json.loads(sys.argv[1])
+    names = [v[0] for v in q["vars"]]
+    x = VectorVar(len(names))
+    v = {n: x[i] * q["vars"][i][3] for i, n in enumerate(names)}
+    P = q["params"]
+    def par(k):
+        lo, hi = P[k]
+        return Interval(lo, hi) if lo != hi else lo
+    if "h" in v:
+        y, fr = stack_sym(v["L"], par("w"), v["h"], par("hs"), par("d31a"), par("s11a"), par("s11s"), 100.0,
+                          7800.0, 1780.0, sqrt, 1.87510406871196 ** 2, 3.141592653589793, lambda e: e * e * e)
+    else:
+        y, fr = stack(v["L"], v.get("w", par("w")), v["hah"], v["hal"], par("hs"), par("d31a"), par("s11a"),
+                      par("s11s"), 100.0, 7800.0, 1780.0, sqrt, 1.87510406871196 ** 2, 3.141592653589793,
+                      lambda e: e * e * e)
+    f = AnalyticFunction([x], vec(y * 1e6, fr))
+    X = IntervalVector([[a, b] for (_, a, b, _) in q["vars"]])
+    t = time.perf_counter()
+    p = sivia(X, f, IntervalVector([[100, oo], [400, oo]]), q["eps"])
+    t = time.perf_counter() - t
+    def area(boxes):
+        s = 0.0
+        for b in boxes:
+            a = 1.0
+            for i in range(len(names)):
+                a *= b[i].diam()
+            s += a
+        return s
+    ins = p.boxes(PavingInOut.inner)
+    bnd = p.boxes(PavingInOut.bound)
+    print(json.dumps({"time": t, "inside": area(ins), "boundary": area(bnd), "n_inside": len(ins),
+                      "n_boundary": len(bnd), "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+    """
+)
+
+RP = textwrap.dedent(
+    """
+    import json, resource, sys, time, warnings
+    import numpy as np
+    from robustpiezo import numeric
+    from robustpiezo.intervals import Interval, interval
+    from robustpiezo.paving import Constraint, Problem, Uncertain, Variable, pave
+    from robustpiezo.physics.actuation import lambda1_bracket
+    """
+) + FORMULA + textwrap.dedent(
+    """
+    q = json.loads(sys.argv[1])
+    lam = Interval(*lambda1_bracket())
+    lam2 = lam ** 2
+    pi = Interval(3.141592653589793, np.nextafter(3.141592653589793, 4))
+    def quantity(which):
+        def f(p):
+            if "h" in p:
+                y, fr = stack_sym(p["L"], p["w"], p["h"], p["hs"], p["d31a"], p["s11a"], p["s11s"], p["u"],
+                                  p["rho_a"], p["rho_s"], numeric.sqrt, lam2, pi)
+            else:
+                y, fr = stack(p["L"], p["w"], p["hah"], p["hal"], p["hs"], p["d31a"], p["s11a"], p["s11s"], p["u"],
+                              p["rho_a"], p["rho_s"], numeric.sqrt, lam2, pi)
+            return y if which == "y" else fr
+        return f
+    if q["model"] == "library":
+        from robustpiezo import model
+        def quantity(which):  # noqa: F811 - the library's model instead of the closed form
+            func = model.QUANTITIES["y" if which == "y" else "f_r"].func
+            def f(p):
+                full = dict(p)
+                if "h" in full:
+                    full["hah"] = full["hal"] = full["h"]
+                return func(full)
+            return f
+        warnings.simplefilter("ignore")
+    vs = tuple(Variable(n, a * s, b * s, q["eps"] * s) for (n, a, b, s) in q["vars"])
+    fixed = {k: interval(v) for k, v in q["fixed"].items()}
+    if q["model"] == "library":
+        from robustpiezo.parameters import PARAMETERS
+        names = {v.name for v in vs} | ({"hah", "hal"} if "h" in {v.name for v in vs} else set()) | set(q["params"])
+        for k, spec in PARAMETERS.items():
+            if k not in names:
+                fixed.setdefault(k, interval(spec.nominal))
+    unc = []
+    for k, (lo, hi) in q["params"].items():
+        if lo == hi:
+            fixed.setdefault(k, Interval(lo))
+        else:
+            unc.append(Uncertain(k, lo, hi))
+    cs = (Constraint("y", quantity("y"), lo=100e-6), Constraint("f_r", quantity("fr"), lo=400.0))
+    prob = Problem(vs, cs, tuple(unc), fixed, q.get("splits", {}))
+    t = time.perf_counter()
+    pv = pave(prob, nominal=q["nominal"], workers=q.get("workers", 1))
+    t = time.perf_counter() - t
+    scale = np.prod([s for (_, _, _, s) in q["vars"]])
+    print(json.dumps({"time": t, "inside": pv.inside_volume / scale, "boundary": pv.boundary_volume / scale,
+                      "n_inside": len(pv.inside), "n_boundary": len(pv.boundary), "complete": pv.complete,
+                      "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+    """
+)
+
+
+def _params(kind: str) -> dict[str, tuple[float, float]]:
+    """Uncertain box as outward float pairs (the tolerance decimals of parameters.PARAMETERS)."""
+    nominal = {"d31a": -320e-12, "s11a": 16e-12, "s11s": 3.65e-10, "hs": 50e-6, "w": 2e-3}
+    p = {k: (v, v) for k, v in nominal.items()}
+    if kind in ("d31a,s11a", "full"):
+        p["d31a"] = (-352e-12, -288e-12)
+        p["s11a"] = (15.2e-12, 16.8e-12)
+    if kind == "full":
+        p["s11s"] = (3.285e-10, 4.015e-10)
+        p["hs"] = (48e-6, 52e-6)
+    return {k: (min(a, b), max(a, b)) for k, (a, b) in p.items()}
+
+
+def _exact_area_2d(n: int = 4000) -> tuple[float, float]:
+    """Exact nominal and robust areas (mm*um) of the 2-D query on an n x n midpoint grid."""
+    import numpy as np
+
+    lam2 = 1.87510406871196**2
+    L = (np.arange(n) + 0.5) / n * 25e-3 + 5e-3
+    h = (np.arange(n) + 0.5) / n * 250e-6 + 50e-6
+    LL, HH = np.meshgrid(L, h, indexing="ij")
+    ns = {}
+    exec(FORMULA, ns)  # the same closed form, in floats
+    cell = 25 * 250 / n**2
+
+    def ok(d31, s11):
+        y, fr = ns["stack"](LL, 2e-3, HH, HH, 50e-6, d31, s11, 3.65e-10, 100.0, 7800.0, 1780.0, np.sqrt, lam2, np.pi)
+        return (y >= 100e-6) & (fr >= 400)
+
+    nominal = ok(-320e-12, 16e-12).sum() * cell
+    robust = np.ones_like(LL, dtype=bool)
+    for d in (-288e-12, -352e-12):
+        for s in (15.2e-12, 16.8e-12):
+            robust &= ok(d, s)
+    return float(nominal), float(robust.sum() * cell)
+
+
+def _run(python: str, script: str, q: dict, timeout: float) -> dict | None:
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    try:
+        r = subprocess.run([python, "-c", script, json.dumps(q)], capture_output=True, text=True, timeout=timeout,
+                           env=env, check=False)
+    except subprocess.TimeoutExpired:
+        return {"error": f"timeout {timeout:.0f} s"}
+    if r.returncode != 0:
+        return {"error": r.stderr.strip().splitlines()[-1] if r.stderr.strip() else f"exit {r.returncode}"}
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--codac-python", default="/tmp/venv-codac/bin/python")
+    ap.add_argument("--skip-codac-4d", action="store_true")
+    ap.add_argument("--timeout", type=float, default=600)
+    args = ap.parse_args()
+    have_codac = os.path.exists(args.codac_python)
+    nominal_area, robust_area = _exact_area_2d()
+    print(f"exact areas (fine grid 4000^2, at P's corners): nominal {nominal_area:.1f}, robust {robust_area:.1f} mm*um")
+    rows = []
+    fixed = {"u": "100", "rho_a": "7800", "rho_s": "1780"}
+    for name, (vars_, kind, eps) in QUERIES.items():
+        q = {"vars": vars_, "params": _params(kind), "eps": eps, "fixed": fixed}
+        if have_codac and not (name == "4d-robust" and args.skip_codac_4d):
+            rows.append((name, "codac.sivia", _run(args.codac_python, CODAC, q, args.timeout)))
+        splits = {"s11a": 4} if kind != "none" else {}
+        variants = [("robustpiezo (closed form)", dict(model="closed", nominal=False, splits=splits)),
+                    ("robustpiezo +nominal set", dict(model="closed", nominal=True, splits=splits)),
+                    ("robustpiezo model.QUANTITIES", dict(model="library", nominal=False, splits=splits))]
+        for label, extra in variants:
+            rows.append((name, label, _run(sys.executable, RP, {**q, **extra}, args.timeout)))
+    print()
+    hdr = f"{'query':10s} {'engine':30s} {'time s':>8s} {'inside':>9s} {'boundary':>9s} {'#inside':>8s} " \
+          f"{'#bound':>8s} {'RSS MB':>7s} {'codac/x':>8s}"
+    print(hdr)
+    print("-" * len(hdr))
+    codac_time = {}
+    for name, label, r in rows:
+        if r is None or "error" in r:
+            print(f"{name:10s} {label:30s} {(r or {}).get('error', 'not run')}")
+            continue
+        if label == "codac.sivia":
+            codac_time[name] = r["time"]
+        ratio = codac_time.get(name, float("nan")) / r["time"] if label != "codac.sivia" else float("nan")
+        print(f"{name:10s} {label:30s} {r['time']:8.3f} {r['inside']:9.1f} {r['boundary']:9.2f} {r['n_inside']:8d} "
+              f"{r['n_boundary']:8d} {r['rss_mb']:7.0f} {ratio:8.1f}")
+    print()
+    get = {(n, lbl): r for n, lbl, r in rows if r and "error" not in r}
+    rp = get.get(("2d-robust", "robustpiezo (closed form)"))
+    pl = get.get(("2d-plain", "robustpiezo (closed form)"))
+    if rp and pl:
+        print(f"goal inside >= 99 % of exact robust area: {rp['inside']:.1f} / {robust_area:.1f} = "
+              f"{100 * rp['inside'] / robust_area:.2f} %")
+        print(f"goal robust boundary <= 1.5 x plain: {rp['boundary']:.2f} / {pl['boundary']:.2f} = "
+              f"{rp['boundary'] / pl['boundary']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""Three design queries answered by robust set inversion (robustpiezo.design / paving).
+
+Run:  .venv/bin/python examples/design_queries.py [--out DIR] [--max-seconds S]
+
+(a) actuator specs: y(100 V) >= 100 um and f_r >= 400 Hz over (L, h) for a symmetric
+    stack (hah = hal = h), robust to d31a +-10 %, s11a +-5 %;
+(b) the sensor problem: which (hah, hal) give |dp| >= 5e-8 C/m and keep the amplifier
+    output |uo| <= 10 V for every drive u in [-100, 100] V and t in [0, 1] s, robust to
+    the default tolerances of the materials and the circuit;
+(c) the full robust design: (L, hah, hal) and the PVDF film among the commercial
+    thicknesses 9/28/52/110 um, with the actuator specs, |dp| >= 5e-8 C/m and the observer
+    error |yhat - y| <= 5 um over t in [0, 1] s and |y| <= 100 um.
+Each query prints its volumes and best design and writes a PNG projection; a query
+that hits --max-seconds reports a PARTIAL paving (unfinished boxes as boundary).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from robustpiezo import design
+from robustpiezo.design import DesignSpec, Requirement, VariableSpec
+from robustpiezo.uncertainty import ToleranceSet
+
+MM, UM = 1e-3, 1e-6
+
+
+def query_a() -> DesignSpec:
+    return design.load()  # the embedded default spec is query (a)
+
+
+def query_b() -> DesignSpec:
+    tol = ToleranceSet.defaults(observer=False)
+    return DesignSpec(
+        "(b) sensor: |dp| and |uo| <= 10 V over (hah, hal)",
+        (VariableSpec("hah", (50 * UM, 300 * UM), 2 * UM, display="um"),
+         VariableSpec("hal", (50 * UM, 300 * UM), 2 * UM, display="um")),
+        (Requirement("dp", at_least=5e-8, abs=True),
+         Requirement("uo", at_least=-10.0, at_most=10.0, inputs={"F": 0.0},
+                     over={"u": (-100.0, 100.0), "t": (0.0, 1.0)})),
+        tol,
+    )
+
+
+def query_c() -> DesignSpec:
+    tol = ToleranceSet.defaults(observer=False)
+    return DesignSpec(
+        "(c) full robust design with observer error <= 5 um over 1 s",
+        (VariableSpec("L", (10 * MM, 30 * MM), 0.5 * MM, display="mm"),
+         VariableSpec("hah", (100 * UM, 300 * UM), 5 * UM, display="um"),
+         VariableSpec("hal", (100 * UM, 300 * UM), 5 * UM, display="um"),
+         VariableSpec("hs", choices=(9 * UM, 28 * UM, 52 * UM, 110 * UM), display="um")),
+        (Requirement("y", at_least=100 * UM, abs=True, inputs={"u": 100.0}),
+         Requirement("f_r", at_least=400.0),
+         Requirement("dp", at_least=5e-8, abs=True),
+         Requirement("observer_error", at_most=5 * UM, abs=True, inputs={"F": 0.0, "u": 0.0},
+                     over={"t": (0.0, 1.0), "y": (-100 * UM, 100 * UM)})),
+        tol,
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=".")
+    ap.add_argument("--max-seconds", type=float, default=120.0)
+    ap.add_argument("--only", choices=("a", "b", "c"))
+    args = ap.parse_args()
+    for key, make, axes in (("a", query_a, ("L", "h")), ("b", query_b, ("hah", "hal")), ("c", query_c, ("hah", "hal"))):
+        if args.only and key != args.only:
+            continue
+        spec = make()
+        pv = design.solve(spec, max_seconds=args.max_seconds)
+        cont = [v for v in pv.variables if not v.discrete]
+        scale = 1.0
+        for v in cont:
+            scale *= v.display_scale
+        unit = "*".join(v.display_unit or v.unit for v in cont)
+        print(f"{spec.name}")
+        print(f"  inside {pv.inside_volume / scale:.6g} {unit}, boundary {pv.boundary_volume / scale:.6g}, "
+              f"nominal inside {pv.nominal_inside_volume / scale:.6g}; boxes {pv.counts}; "
+              f"{'complete' if pv.complete else 'PARTIAL: ' + pv.stop_reason}; {pv.elapsed:.1f} s")
+        best = pv.best_inside_box()
+        if best:
+            print("  best design box: " + ", ".join(
+                f"{v.name} [{best[v.name][0] / v.display_scale:.4g}, {best[v.name][1] / v.display_scale:.4g}] "
+                f"{v.display_unit or v.unit}" for v in pv.variables))
+        else:
+            print("  no design is guaranteed at this resolution")
+        png = os.path.join(args.out, f"design_query_{key}.png")
+        pv.plot(png, x=axes[0], y=axes[1])
+        print(f"  plot: {png}")
+
+
+if __name__ == "__main__":
+    main()
