@@ -86,10 +86,10 @@ def test_small_robust_query_inside_boxes_meet_the_specs():
     assert len(pv.inside)
     # float spot checks at the corners of inside boxes, at the worst tolerance corners
     for b in pv.inside[:50]:
-        for L in b[0]:
+        for length in b[0]:
             for h in b[1]:
                 for d in (-352e-12, -288e-12):
                     for s in (15.2e-12, 16.8e-12):
-                        p = parameters.nominal(L=L, hah=h, hal=h, d31a=d, s11a=s, u=100.0)
+                        p = parameters.nominal(L=length, hah=h, hal=h, d31a=d, s11a=s, u=100.0)
                         assert abs(model.QUANTITIES["y"].func(p)) >= 100e-6 * (1 - 1e-12)
     assert np.isfinite(pv.inside_volume)
