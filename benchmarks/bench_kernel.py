@@ -2,16 +2,19 @@
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_kernel.py [--n 1000000] [--repeats 7]
+    .venv/bin/python benchmarks/bench_kernel.py [--n 1000000] [--repeats 15]
 
 Times ``+``, ``*``, ``/``, ``sqrt`` and a 20-operation expression on arrays of ``n``
 intervals (``robustpiezo.intervals.Interval``) and on the same expression in plain
-numpy float64 arrays, and prints the median of ``--repeats`` runs and the ratio to
-plain numpy. pyinterval (one Python object per interval, rounding mode switched per
-operation) is timed on ``--scalar-n`` (10^4) elements and scaled to ``n``; so is
-python-flint's ``arb`` (ball arithmetic) when it is importable (it is not a project
-dependency: ``pip install --target /tmp/flint python-flint`` and run with
-``PYTHONPATH=/tmp/flint``).
+numpy float64 arrays, and prints the median of ``--repeats`` consecutive runs of each
+and the ratio to plain numpy. (Consecutive runs let numpy reuse its freed output
+buffer, the kindest setting for the plain-float baseline; alternating the two inflates
+the baseline by first-touch page faults and flatters the ratios.)
+
+pyinterval (one Python object per interval, rounding mode switched per operation) is
+timed on ``--scalar-n`` (10^4) elements and scaled to ``n``; so is python-flint's
+``arb`` (ball arithmetic) when it is importable (it is not a project dependency:
+``pip install --target /tmp/flint python-flint`` and run with ``PYTHONPATH=/tmp/flint``).
 
 Goals (issue 2): ``*`` and ``/`` within 10x of plain numpy, ``+`` within 6x.
 Operands are intervals in [1, 2] with relative widths up to 1e-6 (all positive: the
@@ -60,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=10**6, help="elements of the interval arrays")
     ap.add_argument("--scalar-n", type=int, default=10**4, help="elements timed for scalar libraries")
-    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--repeats", type=int, default=15)
     args = ap.parse_args(argv)
     n, sn, reps = args.n, args.scalar_n, args.repeats
 

@@ -718,8 +718,9 @@ def _mul_kernel(out_lo, out_hi, m, scr, a_lo, a_hi, b_lo, b_hi) -> None:
         np.maximum(hi, p0, out=hi)
         np.minimum(lo, p1, out=lo)
         np.maximum(hi, p1, out=hi)
-    if np.isnan(np.add.reduce(lo)) or np.isnan(np.add.reduce(hi)):
-        # 0*inf or an empty operand (rare): exact case analysis
+    # 0*inf or an empty operand (rare): exact case analysis. A NaN sum means a NaN
+    # element; one check over the contiguous [lo | hi] buffer covers both halves.
+    if np.isnan(np.add.reduce(c[: 2 * m])):
         lo[:], hi[:] = _mul_special(a_lo, a_hi, b_lo, b_hi, m)
     # -0 + 0 = +0 and x + 0 = x otherwise: a zero lower bound becomes +0, whose outward
     # step takes the special-value path below (where the exact signs are applied)
