@@ -608,42 +608,26 @@ def _round_out(
     ci, ti = c[: 2 * m].view(_I64), tmp[: 2 * m].view(_I64)
     lo_c, hi_c = c[:m], c[m : 2 * m]
     out_lo_i, out_hi_i = out_lo.view(_I64), out_hi.view(_I64)
-    special = False
-    # Blocks of one sign skip the computation of s (a NaN extreme compares False):
-    # lower bounds all > 0: pred = i - 1 (pred(tiny) = +0, pred(+inf) = MAX);
-    # all finite and < 0: pred = i + 1 (pred(-MAX) = -inf).
-    lo_min = np.minimum.reduce(lo_c)
-    if lo_min > 0:
+    if np.minimum.reduce(c[: 2 * m]) > 0:
+        # Every value positive (and none NaN: a NaN minimum compares False): then
+        # s = +1 throughout, so pred = i - 1 (pred(tiny) = +0, pred(+inf) = MAX) and
+        # succ = i + 1 (succ(MAX) = +inf); only succ(+inf) needs the reference value.
         np.subtract(ci[:m], 1, out=out_lo_i)
-    elif lo_min > -_INF and np.maximum.reduce(lo_c) < 0:
-        np.add(ci[:m], 1, out=out_lo_i)
-    else:
-        special |= _step_any_sign(lo_c, ci[:m], out_lo, ti[:m], -1, exact_zero_lo)
-    # upper bounds all > 0: succ = i + 1 (succ(MAX) = +inf; only succ(+inf) needs
-    # fixing); all < 0: succ = i - 1 (succ(-inf) = -MAX, succ(-tiny) = -0).
-    hi_min = np.minimum.reduce(hi_c)
-    if hi_min > 0:
         np.add(ci[m:], 1, out=out_hi_i)
         if np.maximum.reduce(hi_c) == _INF:
             np.copyto(out_hi, _INF, where=hi_c == _INF)
-            special = True
-    elif np.maximum.reduce(hi_c) < 0:
-        np.subtract(ci[m:], 1, out=out_hi_i)
-    else:
-        special |= _step_any_sign(hi_c, ci[m:], out_hi, ti[m:], +1, False)
-    return special
-
-
-def _step_any_sign(
-    c: np.ndarray, ci: np.ndarray, out: np.ndarray, ti: np.ndarray, direction: int, exact_zero: bool
-) -> bool:
-    """One float down (``direction=-1``) or up (+1) for values of any sign, see _round_out."""
+            return True
+        return False
     np.right_shift(ci, 63, out=ti)
     np.bitwise_or(ti, 1, out=ti)  # s = +1 for c >= +0, -1 for c <= -0
-    if direction < 0:
-        np.subtract(ci, ti, out=out.view(_I64))
-    else:
-        np.add(ci, ti, out=out.view(_I64))
+    np.subtract(ci[:m], ti[:m], out=out_lo_i)
+    np.add(ci[m:], ti[m:], out=out_hi_i)
+    special = _fix_nan(out_lo, lo_c, -1, exact_zero_lo)
+    return _fix_nan(out_hi, hi_c, +1, False) or special
+
+
+def _fix_nan(out: np.ndarray, c: np.ndarray, direction: int, exact_zero: bool) -> bool:
+    """Recompute NaN results of the bit-level step with ``np.nextafter`` (see _round_out)."""
     # A sum is NaN iff some element is NaN (or +inf meets -inf: a harmless false alarm).
     if not np.isnan(np.add.reduce(out)):
         return False
