@@ -52,7 +52,9 @@ def test_nothing_is_silently_repaired() -> None:
         Interval([0.0, 3.0], [1.0, 2.0])  # the second element is reversed
 
 
-@pytest.mark.parametrize("value", ["320e-12", Fraction(320, 10**12), Decimal("320e-12"), "-0.1", "1e-400", "1e300"])
+@pytest.mark.parametrize(
+    "value", ["320e-12", Fraction(320, 10**12), Decimal("320e-12"), "-0.1", "1e-400", "1e300", "1e400", "-1e400"]
+)
 def test_decimal_input_is_enclosed_exactly(value) -> None:
     x = Interval(value)
     exact = Fraction(value)
