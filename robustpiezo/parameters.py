@@ -70,6 +70,35 @@ PARAMETERS: dict[str, Parameter] = {
     ]
 }
 
+#: Plausible ranges (SI units) of values a user types: anything outside is almost surely
+#: a unit mistake (150 for 150 um, 4.7 for 4.7 pF) and is refused where configurations
+#: are read. Orders of magnitude beyond any cantilever actuator, not design limits.
+PLAUSIBLE_RANGES: dict[str, tuple[str, str]] = {
+    "L": ("1e-5", "10"),
+    "w": ("1e-6", "1"),
+    "hah": ("1e-8", "1e-2"),
+    "hal": ("1e-8", "1e-2"),
+    "hs": ("1e-8", "1e-2"),
+    "d31a": ("-1e-8", "-1e-13"),
+    "s11a": ("1e-13", "1e-7"),
+    "rho_a": ("100", "30000"),
+    "d31s": ("1e-13", "1e-8"),
+    "s11s": ("1e-13", "1e-7"),
+    "rho_s": ("100", "30000"),
+    "C": ("1e-15", "1e-3"),
+    "Cp": ("1e-15", "1e-3"),
+    "Rp": ("1e3", "1e18"),
+    "ibias": ("-1e-6", "1e-6"),
+    "rail": ("0.1", "1e4"),
+    "Rc": ("0", "1e12"),
+    "Cc": ("0", "1e-3"),
+    "zeta": ("0", "1"),
+    "u": ("-1e5", "1e5"),
+    "t": ("0", "1e7"),
+    "F": ("-1e3", "1e3"),
+    "y": ("-1", "1"),
+}
+
 #: Commercial PVDF film thicknesses, a natural discrete design choice (m).
 PVDF_THICKNESSES: tuple[str, ...] = ("9e-6", "28e-6", "52e-6", "110e-6")
 

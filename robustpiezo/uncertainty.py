@@ -44,7 +44,7 @@ from typing import Any
 
 from .errors import InputError
 from .intervals import Interval, interval
-from .parameters import PARAMETERS
+from .parameters import PARAMETERS, PLAUSIBLE_RANGES
 
 __all__ = ["OBSERVER_OVERRIDES", "ToleranceSet", "Uncertain", "exact_number"]
 
@@ -179,6 +179,15 @@ class Uncertain:
                 spec.unit,
                 f"the box {rng} ({self._declared()}) reaches values >= 0, but {spec.description} must be < 0",
             )
+        plo, phi = (Fraction(v) for v in PLAUSIBLE_RANGES[self.name])
+        if self.lo < plo or self.hi > phi:
+            raise InputError(
+                self.name,
+                _show(self.nominal),
+                spec.unit,
+                f"the box {rng} leaves the plausible range [{_show(plo)}, {_show(phi)}] {spec.unit} of "
+                f"{spec.description}: values are in SI units (150 um is 150e-6)",
+            )
         return self
 
     def _declared(self) -> str:
@@ -291,10 +300,20 @@ class ToleranceSet(Mapping[str, Uncertain]):
         here; other tables (e.g. ``[observer]``) belong to the analyses.
         """
         data = load_toml(source)
+        unknown = set(data) - set(TOML_TABLES)
+        if unknown:
+            raise InputError(
+                _where(source, "config"), sorted(unknown), "", f"unknown table(s); known: {sorted(TOML_TABLES)}"
+            )
         params = data.get("parameters", {})
         if not isinstance(params, Mapping):
-            raise InputError("parameters", params, "", "must be a TOML table of name = spec")
-        return cls.from_mapping(params, base)
+            raise InputError(_where(source, "parameters"), params, "", "must be a TOML table of name = spec")
+        try:
+            return cls.from_mapping(params, base)
+        except InputError as exc:
+            if not _is_path(source):
+                raise
+            raise InputError(f"{source}: [parameters].{exc.name}", exc.value, exc.unit, exc.reason) from None
 
     # -- derived sets ----------------------------------------------------------------
     def with_(self, u: Uncertain) -> ToleranceSet:
@@ -381,9 +400,22 @@ def _entry_from_spec(name: str, spec: Any, base: ToleranceSet) -> Uncertain:
     return Uncertain.between(name, bounds[0], bounds[1], spec.get("nominal"))
 
 
+#: The top-level tables a robustpiezo TOML file may hold (each read by its analysis).
+TOML_TABLES = ("parameters", "observer", "variables", "constraints", "paving")
+
+
+def _is_path(source: str | Path) -> bool:
+    return isinstance(source, Path) or ("\n" not in source and "=" not in source)
+
+
+def _where(source: str | Path, key: str) -> str:
+    """``FILE: key`` for a file, ``key`` for TOML text (the field named in errors)."""
+    return f"{source}: {key}" if _is_path(source) else key
+
+
 def load_toml(source: str | Path) -> dict[str, Any]:
     """Parse TOML from a path or from text; floats become exact ``Decimal`` s."""
-    if isinstance(source, Path) or ("\n" not in source and "=" not in source):
+    if _is_path(source):
         path = Path(source)
         try:
             with path.open("rb") as fh:

@@ -70,7 +70,6 @@ def test_toml_missing_file(tmp_path):
     assert str(missing) in str(err.value)
 
 
-@pytest.mark.xfail(strict=True, reason="uncertainty.py: a TOML value error names the key but not the file")
 def test_toml_error_names_the_file(tmp_path):
     # The issue asks for "file and key" in TOML errors; the key is named, the file is not.
     path = tmp_path / "tol.toml"
@@ -80,13 +79,11 @@ def test_toml_error_names_the_file(tmp_path):
     assert str(path) in str(err.value)
 
 
-@pytest.mark.xfail(strict=True, reason="uncertainty.py: a misspelt [paramters] table is silently ignored")
 def test_toml_misspelt_table():
     with pytest.raises(InputError, match="paramters"):
         ToleranceSet.from_toml('[paramters]\nhal = "150e-6"\n')
 
 
-@pytest.mark.xfail(strict=True, reason="uncertainty.py: hal = 150 +- 2 (um meant) is accepted as 150 m")
 def test_toml_wrong_unit_magnitude():
     # a 150 m thick PZT layer is a unit mistake (um typed as m); no plausibility check yet
     with pytest.raises(InputError, match="hal"):
