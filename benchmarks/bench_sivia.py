@@ -161,6 +161,8 @@ RP = textwrap.dedent(
                 fixed.setdefault(k, interval(spec.nominal))
     unc = []
     for k, (lo, hi) in q["params"].items():
+        if k in {v.name for v in vs}:
+            continue  # a design variable, not a parameter
         if lo == hi:
             fixed.setdefault(k, Interval(lo))
         else:
@@ -232,13 +234,14 @@ def main() -> int:
     ap.add_argument("--codac-python", default="/tmp/venv-codac/bin/python")
     ap.add_argument("--skip-codac-4d", action="store_true")
     ap.add_argument("--timeout", type=float, default=600)
+    ap.add_argument("--only", choices=sorted(QUERIES))
     args = ap.parse_args()
     have_codac = os.path.exists(args.codac_python)
-    nominal_area, robust_area = _exact_area_2d()
-    print(f"exact areas (fine grid 4000^2, at P's corners): nominal {nominal_area:.1f}, robust {robust_area:.1f} mm*um")
     rows = []
     fixed = {"u": "100", "rho_a": "7800", "rho_s": "1780"}
     for name, (vars_, kind, eps) in QUERIES.items():
+        if args.only and name != args.only:
+            continue
         q = {"vars": vars_, "params": _params(kind), "eps": eps, "fixed": fixed}
         if have_codac and not (name == "4d-robust" and args.skip_codac_4d):
             rows.append((name, "codac.sivia", _run(args.codac_python, CODAC, q, args.timeout)))
@@ -248,6 +251,9 @@ def main() -> int:
                     ("robustpiezo model.QUANTITIES", dict(model="library", nominal=False, splits=splits))]
         for label, extra in variants:
             rows.append((name, label, _run(sys.executable, RP, {**q, **extra}, args.timeout)))
+    # after the runs: a child's max RSS on Linux starts from the parent's at fork time
+    nominal_area, robust_area = _exact_area_2d()
+    print(f"exact areas (fine grid 4000^2, at P's corners): nominal {nominal_area:.1f}, robust {robust_area:.1f} mm*um")
     print()
     hdr = f"{'query':10s} {'engine':30s} {'time s':>8s} {'inside':>9s} {'boundary':>9s} {'#inside':>8s} " \
           f"{'#bound':>8s} {'RSS MB':>7s} {'codac/x':>8s}"
