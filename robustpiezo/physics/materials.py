@@ -15,6 +15,7 @@ Stiffness is ``E = 1/s11`` (MODEL-NOTES): Table 1's printed Young's moduli
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 from robustpiezo import numeric
@@ -38,9 +39,9 @@ class Material:
         require_positive(f"{self.name}.s11", self.s11, "m^2/N")
         require_nonnegative(f"{self.name}.rho", self.rho, "kg/m^3")
 
-    @property
+    @cached_property
     def E(self) -> Any:  # noqa: N802 - the physics symbol
-        """Young's modulus ``E = 1/s11`` (Pa)."""
+        """Young's modulus ``E = 1/s11`` (Pa); computed once per material (a cached value)."""
         return 1 / self.s11
 
     @property

@@ -23,6 +23,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
+from functools import cached_property
 from typing import Any
 
 from robustpiezo.physics._checks import require_positive
@@ -100,7 +101,17 @@ class Stack:
 
     def axial_stiffness_per_width(self) -> Any:
         """``sum_i E_i t_i`` (N/m per m of width, i.e. Pa m)."""
+        return self._axial_stiffness
+
+    # The stack is immutable: sub-results shared by several formulas are computed once
+    # (a cached_property stores into the instance dict, which a frozen dataclass allows).
+    @cached_property
+    def _axial_stiffness(self) -> Any:
         return sum(layer.material.E * layer.thickness for layer in self.layers)
+
+    @cached_property
+    def _offsets(self) -> tuple[Any, ...]:
+        return tuple(self._offset(i) for i in range(len(self.layers)))
 
     def neutral_axis(self) -> Any:
         """Height of the neutral axis above the bottom face, Eq. 5 (m).
@@ -119,6 +130,9 @@ class Stack:
         ``-sum_k E_k t_k (z_mid_k - z_mid_i) / sum_k E_k t_k`` so that a symmetric stack
         gives exactly 0 in floating point for its middle layer.
         """
+        return self._offsets[i]
+
+    def _offset(self, i: int) -> Any:
         num = sum(
             layer.material.E * layer.thickness * self.mid_offset(k, i) for k, layer in enumerate(self.layers) if k != i
         )
