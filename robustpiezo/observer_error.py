@@ -35,7 +35,6 @@ import argparse
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -46,6 +45,7 @@ import numpy as np
 
 from .bounds import Enclosure, bound, bound_many
 from .errors import InputError, SensorInsensitive
+from .files import save_figure
 from .intervals import Interval, interval
 from .uncertainty import ToleranceSet, exact_number, load_toml
 
@@ -513,15 +513,8 @@ def plot_envelope(report: ObserverReport, path: str | os.PathLike[str]) -> Path:
     ax.set_title("observer error envelope: guaranteed (band) and attained (lines)")
     ax.legend(loc="best")
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent if str(path.parent) else ".")
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        save_figure(fig, path, dpi=110)
     finally:
         plt.close(fig)
     return path

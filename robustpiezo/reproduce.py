@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
@@ -28,6 +26,7 @@ import numpy as np
 
 from robustpiezo import parameters
 from robustpiezo.errors import DepolarizationWarning
+from robustpiezo.files import save_figure, write_bytes
 from robustpiezo.physics import actuation, circuit, sensing
 from robustpiezo.physics.stack import cantilever_from_parameters
 
@@ -38,26 +37,6 @@ PAPER_VALUES: dict[str, float] = {
     "uo_max": -0.310,  # "... to -310 mV"
     "lambda1": 1.8751,  # Eq. 6
 }
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _save_figure(fig: Any, path: Path, dpi: int) -> None:
-    import io
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
-    _atomic_write_bytes(path, buf.getvalue())
 
 
 def _p(**kw: Any) -> dict[str, Any]:
@@ -157,7 +136,7 @@ def _plot_sweeps(
     ax.set_title(title, fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    _save_figure(fig, path, dpi)
+    save_figure(fig, path, dpi=dpi, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -182,7 +161,7 @@ def _plot_uo(sims: dict[str, dict[str, np.ndarray]], path: Path, dpi: int) -> No
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc="lower left", framealpha=0.8)
-    _save_figure(fig, path, dpi)
+    save_figure(fig, path, dpi=dpi, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -372,7 +351,7 @@ def main(out_dir: Path, quick: bool = False) -> dict[str, Any]:
         "dp_hal_180_w_endpoints": first_last(a180),
     }
     summary["files"] = [*files, "summary.json"]
-    _atomic_write_bytes(out_dir / "summary.json", (json.dumps(summary, indent=2, sort_keys=True) + "\n").encode())
+    write_bytes(out_dir / "summary.json", (json.dumps(summary, indent=2, sort_keys=True) + "\n").encode())
     return summary
 
 

@@ -56,7 +56,6 @@ import hashlib
 import json
 import math
 import os
-import tempfile
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -67,6 +66,7 @@ import numpy as np
 
 from . import __version__
 from .errors import RobustPiezoError
+from .files import write_text
 from .intervals import Interval
 
 __all__ = [
@@ -232,19 +232,7 @@ def write_result(path: str | os.PathLike[str], result: Mapping[str, Any]) -> Pat
     data = dict(result)
     data["sha256"] = content_hash(data)
     text = json.dumps(data, indent=1, sort_keys=True, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent if str(path.parent) else ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_text(path, text)
     return path
 
 
@@ -270,7 +258,7 @@ def load_result(path: str | os.PathLike[str], *, check_hash: bool = True) -> dic
 
 
 def _refuse_constant(path: Path, c: str) -> Any:
-    raise ResultError(f"{path}: {c} is not allowed in a result (use \"inf\"/\"-inf\")")
+    raise ResultError(f'{path}: {c} is not allowed in a result (use "inf"/"-inf")')
 
 
 def check_envelope(data: Any, where: str = "result") -> None:
@@ -427,9 +415,7 @@ def verify(result: Mapping[str, Any], *, max_evaluations: int = 4096, where: str
 
     check_envelope(result, where)
     report = VerifyReport(hash_ok=result["sha256"] == content_hash(result))
-    tolerances = {
-        k: decode_interval(v, f"{where}.tolerances.{k}") for k, v in result["tolerances"].items()
-    }
+    tolerances = {k: decode_interval(v, f"{where}.tolerances.{k}") for k, v in result["tolerances"].items()}
     for i, claim in enumerate(result.get("claims", [])):
         w = f"{where}.claims[{i}]"
         if not isinstance(claim, dict) or "quantity" not in claim or "within" not in claim:
