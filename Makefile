@@ -33,8 +33,18 @@ test: $(VENV)/.installed-test
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check robustpiezo tests benchmarks examples
 
-bench: $(VENV)/.installed-test
+# codac (the SIVIA reference) lives in its own venv: importing it switches the whole
+# process to upward rounding, so it never shares a process with robustpiezo.
+CODAC_VENV := .venv-codac
+
+$(CODAC_VENV)/bin/python:
+	$(PYTHON) -m venv $(CODAC_VENV)
+	$(CODAC_VENV)/bin/python -m pip install --quiet 'codac>=2.1,<2.2'
+
+bench: $(VENV)/.installed-test $(CODAC_VENV)/bin/python
 	$(BIN)/python benchmarks/bench_kernel.py
+	$(BIN)/python benchmarks/bench_bounds.py
+	$(BIN)/python benchmarks/bench_sivia.py --codac-python $(CODAC_VENV)/bin/python --timeout 120
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) $(CODAC_VENV) build *.egg-info
