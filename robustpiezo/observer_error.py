@@ -339,6 +339,47 @@ class ObserverAnalysis:
 
         return bound(gap, self.box(), max_time=max_time)
 
+    def result(self, report: ObserverReport) -> dict[str, Any]:
+        """``report`` as a re-checkable result envelope (:mod:`robustpiezo.results`).
+
+        Claims (each re-evaluated from scratch by ``robustpiezo verify``): the outer
+        enclosure of every headline quantity over its box, and ``|e| <= spec`` on every
+        t-slab that proves the horizon ``T*``. The observer-error claims name the model
+        quantity ``yhat_error``, whose observer is ``model.default_observer()``; for a
+        tolerance set with other nominal values they are kept in the payload only.
+        """
+        from . import results
+
+        box = self.box()
+        checkable = self.observer == self._model.default_observer()
+        claims: list[dict[str, Any]] = []
+        for name, enc in report.headline.items():
+            if name == "yhat_error" and not checkable:
+                continue
+            over = {k: v for k, v in _only(box, name, self).items() if not bool(v.set_equal(box[k]))}
+            claims.append({"label": f"{name} enclosure", "quantity": name, "box": over, "within": enc.outer})
+        if checkable:
+            spec = float(interval(self.settings.spec).lo)
+            for a, b in report.horizon.proof:
+                claims.append(
+                    {
+                        "label": f"|e| <= spec on t in [{a:g}, {b:g}] s (horizon proof)",
+                        "quantity": "yhat_error",
+                        "box": {"t": Interval(a, b)},
+                        "within": Interval(-spec, spec),
+                    }
+                )
+        uncertain = set(self.tolerances.uncertain_names())
+        return results.make_result(
+            "observer_error",
+            parameters=self.nominal,
+            tolerances={k: v for k, v in box.items() if k in uncertain},
+            resolution=self.settings.as_dict(),
+            box=box,
+            claims=claims,
+            payload={**report.as_dict(), "yhat_error_claims_checkable": checkable},
+        )
+
     def report(self, envelope: bool = True) -> ObserverReport:
         """Every analysis above, collected."""
         dp = self.check_sensitive()
@@ -543,7 +584,13 @@ def load_config(path: str | os.PathLike[str] | None) -> tuple[ToleranceSet, Obse
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``robustpiezo observer``."""
     parser.add_argument("--config", metavar="FILE", help="TOML file with [parameters] and [observer] tables")
-    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+    parser.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        metavar="PATH",
+        help="write the re-checkable JSON result to PATH (default: stdout); check it with robustpiezo verify",
+    )
     parser.add_argument(
         "--plot", metavar="PNG", default="observer-envelope.png", help="envelope figure (default: %(default)s)"
     )
@@ -553,22 +600,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """``robustpiezo observer``: table of enclosures, observer error, ``T*``, envelope PNG."""
     ts, settings = load_config(args.config)
-    report = ObserverAnalysis(ts, settings).report(envelope=not args.no_plot)
+    analysis = ObserverAnalysis(ts, settings)
+    report = analysis.report(envelope=not args.no_plot)
     written = None if args.no_plot else plot_envelope(report, args.plot)
     if args.json:
-        out = report.as_dict()
-        out["envelope_png"] = str(written) if written else None
-        print(json.dumps(out, indent=2, default=_json_default))
+        from .results import write_result
+
+        result = analysis.result(report)
+        if args.json == "-":
+            print(json.dumps(result, indent=1, sort_keys=True, allow_nan=False))
+        else:
+            write_result(args.json, result)
+            print(f"result written to {args.json} (check it with: robustpiezo verify {args.json})")
     else:
         print(report.table())
         if written:
             print(f"\nenvelope e(t) written to {written}")
     return 0
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, Fraction):
-        return float(x)
-    raise TypeError(f"not JSON serialisable: {type(x).__name__}")

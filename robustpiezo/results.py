@@ -344,6 +344,47 @@ def verify_claim(
 ) -> tuple[str, str, int]:
     """Re-check ``func(box) in within`` from scratch: ``(status, detail, evaluations)``.
 
+    First by plain bisection (:func:`_verify_by_bisection`, which shares no code with
+    the engines beyond the interval kernel); a claim it leaves unproved, typically a
+    tight enclosure over many parameters, is then re-derived with the enclosure engine
+    (:func:`robustpiezo.bounds.bound_many`: monotonicity, centred forms, bisection),
+    whose own soundness is tested separately. A value the engine attains outside the
+    claim is confirmed at 50 digits before the claim is called refuted.
+    """
+    status, detail, evals = _verify_by_bisection(func, box, within, max_evaluations)
+    if status != "unproved":
+        return status, detail, evals
+    from .bounds import bound_many
+    from .errors import RobustPiezoError as _Refused
+
+    wlo, whi = float(within.lo), float(within.hi)
+    try:
+        enc = bound_many(func, [box], ratio_goal=1.0, decide=(wlo, whi), samples=32)[0]
+    except _Refused as exc:
+        return "unproved", f"{detail}; the engine refused the box: {exc}", evals
+    if float(enc.outer.lo) >= wlo and float(enc.outer.hi) <= whi:
+        return "holds", f"proved by the enclosure engine (outer {enc.outer}) after {evals} bisection evaluations", evals
+    try:
+        from .testing import classify, reference_value
+    except ImportError:
+        classify = reference_value = None
+    for point in (enc.argmin, enc.argmax):
+        if reference_value is None or not point:
+            continue
+        ref = reference_value(func, point)
+        if classify(ref, wlo, whi) == "escape":
+            return "refuted", f"at the point {point} the value is {ref}, outside [{wlo!r}, {whi!r}]", evals
+    return "unproved", f"{detail}; the enclosure engine reached {enc.outer}", evals
+
+
+def _verify_by_bisection(
+    func: Any,
+    box: Mapping[str, Interval],
+    within: Interval,
+    max_evaluations: int,
+) -> tuple[str, str, int]:
+    """Re-check ``func(box) in within`` by bisection alone: ``(status, detail, evaluations)``.
+
     Vectorised branch and bound: the pending pieces of the box are evaluated as one
     interval array per round; a piece is done when its enclosure lies within
     ``within``; otherwise its midpoint is evaluated rigorously (50 digits) and, if it

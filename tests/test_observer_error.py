@@ -192,10 +192,33 @@ def test_cli_observer_json(tmp_path, capsys):
     assert main(["observer", "--config", str(cfg), "--json", "--plot", str(png)]) == 0
     out = json.loads(capsys.readouterr().out)
     assert png.exists() and png.read_bytes()[:4] == b"\x89PNG"
-    assert set(out["headline"]) == {"y", "f_r", "F_b", "dp", "uo", "yhat_error"}
-    lo, hi = out["yhat_error_m"]["outer"]
+    assert out["format"] == "robustpiezo-result" and out["kind"] == "observer_error"
+    payload = out["payload"]
+    assert set(payload["headline"]) == {"y", "f_r", "F_b", "dp", "uo", "yhat_error"}
+    lo, hi = payload["yhat_error_m"]["outer"]
     assert lo < 0 < hi
+    assert {c["quantity"] for c in out["claims"]} == {"y", "f_r", "F_b", "dp", "uo", "yhat_error"}
     assert not list(tmp_path.glob("*.png.*")) and len(list(tmp_path.glob("*.png"))) == 1
+
+
+def test_observer_result_verifies_and_a_tampered_claim_is_refuted(tmp_path, capsys):
+    from robustpiezo import results
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[observer]\nT = 2\nhorizon_max = 40\nslabs = 4\n")
+    path = tmp_path / "obs.json"
+    assert main(["observer", "--config", str(cfg), "--no-plot", "--json", str(path)]) == 0
+    assert main(["verify", str(path)]) == 0
+    assert "VERIFIED" in capsys.readouterr().out
+    # halve the observer-error enclosure (and re-hash, as a forger would): refuted
+    r = results.load_result(path)
+    claim = next(c for c in r["claims"] if c["label"] == "yhat_error enclosure")
+    lo, hi = claim["within"]
+    claim["within"] = [lo, lo + 0.5 * (hi - lo)]
+    r["claims"] = [claim]
+    results.write_result(path, r)
+    assert main(["verify", str(path)]) == 1
+    assert "1 refuted" in capsys.readouterr().out
 
 
 def test_cli_bad_config_exits_2(tmp_path, capsys):
