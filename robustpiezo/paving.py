@@ -496,6 +496,9 @@ def _centred(gc: Interval, flo: np.ndarray, fhi: np.ndarray, c: np.ndarray, grad
     return acc
 
 
+#: rows (box x P-piece) per model call at most; larger batches are classified in halves
+_MAX_ROWS = 65536
+
 #: levels after which inherited derivative enclosures are recomputed on the smaller box
 #: when some sign is still unknown (every level while an x-sign is unknown)
 _REFRESH = 3
@@ -515,217 +518,232 @@ def _classify_constraint(
     test (lower bound over the minimising face >= lo) and the outside test (upper bound
     over the box at one real point p* < lo) are sound.
     """
-    n, d = lo.shape
+    n0, d = lo.shape
+    nq = len(pc.pieces)
+    if n0 > 1 and n0 * nq > _MAX_ROWS:  # bound the transient memory: two halves
+        h = n0 // 2
+        r1 = _classify_constraint(pc, lo[:h], hi[:h], [tuple(a[:h] for a in ck) for ck in cache])
+        r2 = _classify_constraint(pc, lo[h:], hi[h:], [tuple(a[h:] for a in ck) for ck in cache])
+        merged = [
+            tuple(np.concatenate([x, y]) for x, y in zip(c1, c2, strict=True))
+            for c1, c2 in zip(r1[4], r2[4], strict=True)
+        ]
+        return (*(np.concatenate([r1[t], r2[t]]) for t in range(3)), r1[3] + r2[3], merged)  # type: ignore[return-value]
     c = pc.c
     mu = len(pc.unc)
-    inside = np.ones(n, dtype=bool)
-    outside = np.zeros(n, dtype=bool)
-    margin = np.full(n, np.inf)
     evals = 0
     ilo, ihi = pc.inner
-    new_cache = []
-    for q, (plo, phi) in enumerate(pc.pieces):
-        wide = [j for j in range(mu) if plo[j] < phi[j]]
-        cols = list(pc.cont) + [d + j for j in wide]  # derivative columns that matter
-        glo, ghi, age = cache[q]
-        glo, ghi, age = glo.copy(), ghi.copy(), age + 1
-        # 1. (re)compute derivative enclosures where a sign is unknown
-        nat_lo = np.full(n, -np.inf)
-        nat_hi = np.full(n, np.inf)
-        if pc.grad is not None and cols:
-            known = (glo[:, cols] >= 0) | (ghi[:, cols] <= 0)
-            xknown = known[:, : len(pc.cont)].all(axis=1)
-            need = ~known.all(axis=1) & ((age >= _REFRESH) | ~xknown)
-            idx = np.flatnonzero(need)
-            if idx.size:
-                box = dict(pc.fixed)
-                for i, name in enumerate(pc.var_names):
-                    box[name] = Interval._make(lo[idx, i], hi[idx, i])
-                for j, u in enumerate(pc.unc):
-                    box[u.name] = Interval._make(np.full(idx.size, plo[j]), np.full(idx.size, phi[j]))
-                wrt = [pc.var_names[i] for i in pc.cont] + [pc.unc[j].name for j in wide]
-                try:
-                    val, grads = pc.grad(c.func, box, wrt)
-                except (ArithmeticError, ValueError):
-                    val, grads = None, {}
-                evals += idx.size
-                if val is not None:
-                    vl, vh = _as_bounds(val, idx.size)
-                    ok = ~(np.isnan(vl) | np.isnan(vh))
-                    nat_lo[idx[ok]] = vl[ok]
-                    nat_hi[idx[ok]] = vh[ok]
-                for col, name in zip(cols, wrt, strict=True):
-                    if name not in grads:
-                        continue
-                    gl, gh = _as_bounds(grads[name], idx.size)
-                    ok = ~(np.isnan(gl) | np.isnan(gh))
-                    # intersect with the inherited enclosure (both hold on this box)
-                    old_l, old_h = glo[idx, col], ghi[idx, col]
-                    nl = np.where(ok, np.fmax(gl, old_l), old_l)
-                    nh = np.where(ok, np.fmin(gh, old_h), old_h)
-                    glo[idx, col], ghi[idx, col] = nl, nh
-                age[idx] = 0
-        new_cache.append((glo, ghi, age))
-        have = ~(np.isnan(glo) | np.isnan(ghi))
-        with np.errstate(invalid="ignore"):
-            sign_all = np.where(have & (glo >= 0), 1, np.where(have & (ghi <= 0), -1, 0)).astype(np.int8)
-            mid_sign = np.where(have, np.sign(0.5 * np.nan_to_num(glo) + 0.5 * np.nan_to_num(ghi)), 0.0)
-        sx = np.zeros((n, d), dtype=np.int8)
-        sx[:, pc.cont] = sign_all[:, pc.cont]
-        sp = np.zeros((n, mu), dtype=np.int8)
-        hint = np.zeros((n, mu))
-        for j in wide:
-            sp[:, j] = sign_all[:, d + j]
-            hint[:, j] = mid_sign[:, d + j]
-        gall = [
-            Interval._make(np.where(have[:, k], glo[:, k], -np.inf), np.where(have[:, k], ghi[:, k], np.inf))
-            for k in range(d + mu)
-        ]
-        # 2. the faces, the points p* and the centres of wide faces, in one call.
-        # p* for the outside tests: the worst corner of (piece meet inner box) where g is
-        # monotone in p_j (the sign of the derivative's midpoint steers the choice where
-        # it is not guaranteed: any p* of P is sound). The inner bounds lie in the true
-        # box, so p* is a real parameter value; it also lies in the piece, where the
-        # x-derivative signs (hence the x-faces) hold. `meets` disables the outside tests
-        # for a piece that misses the inner box.
-        lo_ok, hi_ok = np.maximum(ilo, plo), np.minimum(ihi, phi)
-        meets = bool(np.all(lo_ok <= hi_ok))
-        pmid = _centre(lo_ok, hi_ok) if meets else _centre(plo, phi)
-        p_lo_face = (
-            np.where(sp > 0, plo, np.where(sp < 0, phi, plo)),
-            np.where(sp > 0, plo, np.where(sp < 0, phi, phi)),
-        )
-        p_hi_face = (
-            np.where(sp > 0, phi, np.where(sp < 0, plo, plo)),
-            np.where(sp > 0, phi, np.where(sp < 0, plo, phi)),
-        )
-        sgn = np.where(sp != 0, sp, hint)
-        star_min = np.where(sgn > 0, lo_ok, np.where(sgn < 0, hi_ok, pmid))
-        star_max = np.where(sgn > 0, hi_ok, np.where(sgn < 0, lo_ok, pmid))
-        x_min_face = (np.where(sx < 0, hi, lo), np.where(sx > 0, lo, hi))
-        x_max_face = (np.where(sx > 0, hi, lo), np.where(sx < 0, lo, hi))
-        faces = []  # [bound face, p* face] per finite side
-        if math.isfinite(c.lo):
-            faces += [(x_min_face, p_lo_face), (x_max_face, (star_min, star_min))]
-        if math.isfinite(c.hi):
-            faces += [(x_max_face, p_hi_face), (x_min_face, (star_max, star_max))]
-        rows = []  # (face index, row indices, xlo, xhi, plo, phi, is_centre)
-        for k, (xf, pf) in enumerate(faces):
-            pfl, pfh = np.broadcast_to(pf[0], (n, mu)), np.broadcast_to(pf[1], (n, mu))
-            rows.append((k, None, xf[0], xf[1], pfl, pfh, False))
-            # a face with a wide coordinate also gets its centre, for the mean-value form
-            wide_row = (xf[0] < xf[1]).any(axis=1) | (pfl < pfh).any(axis=1)
-            ridx = np.flatnonzero(wide_row)
-            if ridx.size:
-                cx, cp = _centre(xf[0][ridx], xf[1][ridx]), _centre(pfl[ridx], pfh[ridx])
-                rows.append((k, ridx, cx, cx, cp, cp, True))
-        xl = np.concatenate([r[2] for r in rows])
-        xh = np.concatenate([r[3] for r in rows])
-        pl = np.concatenate([r[4] for r in rows])
-        ph = np.concatenate([r[5] for r in rows])
-        m = xl.shape[0]
-        args = dict(pc.fixed)
-        for i, name in enumerate(pc.var_names):
-            args[name] = Interval._make(xl[:, i], xh[:, i])
-        for j, u in enumerate(pc.unc):
-            args[u.name] = Interval._make(pl[:, j], ph[:, j])
-        try:
-            r_lo, r_hi = _as_bounds(c.func(args), m)
-            r_lo, r_hi = r_lo.copy(), r_hi.copy()
-        except (ArithmeticError, ValueError):
-            # an undefined quantity on part of the batch: nothing decided for this piece
-            r_lo, r_hi = np.full(m, -np.inf), np.full(m, np.inf)
-        evals += m
-        # empty enclosure (NaN): the quantity is undefined somewhere -> undecided
-        bad = np.isnan(r_lo) | np.isnan(r_hi)
-        r_lo[bad], r_hi[bad] = -np.inf, np.inf
-        # derivative enclosures ON the wide faces (thin in the monotone coordinates): much
-        # tighter than those on box x piece, which the mean-value form then exploits.
-        # One AD call for all wide faces; intersected with the box-level enclosures.
-        face_g: dict[int, list[Any]] = {}
-        if pc.grad is not None:
-            reqs = [(k, ridx) for (k, ridx, *_rest, is_c) in rows if is_c]
-            if reqs:
-                zl = np.concatenate(
-                    [
-                        np.concatenate([faces[k][0][0][ridx], np.broadcast_to(faces[k][1][0], (n, mu))[ridx]], axis=1)
-                        for k, ridx in reqs
-                    ]
-                )
-                zh = np.concatenate(
-                    [
-                        np.concatenate([faces[k][0][1][ridx], np.broadcast_to(faces[k][1][1], (n, mu))[ridx]], axis=1)
-                        for k, ridx in reqs
-                    ]
-                )
-                wcols = [col for col in range(d + mu) if (zl[:, col] < zh[:, col]).any()]
-                names = pc.var_names + [u.name for u in pc.unc]
-                fbox = dict(pc.fixed)
+    # All P-pieces in ONE batch: row r = q * n0 + i is box i times piece q (piece-major),
+    # so each level costs three model calls per constraint whatever the number of pieces.
+    n = n0 * nq
+    lo = np.tile(lo, (nq, 1))
+    hi = np.tile(hi, (nq, 1))
+    plo = np.repeat(np.stack([p[0] for p in pc.pieces]), n0, axis=0).reshape(n, mu)
+    phi = np.repeat(np.stack([p[1] for p in pc.pieces]), n0, axis=0).reshape(n, mu)
+    wide = [j for j in range(mu) if any(p[0][j] < p[1][j] for p in pc.pieces)]
+    cols = list(pc.cont) + [d + j for j in wide]  # derivative columns that matter
+    glo = np.concatenate([ck[0] for ck in cache])
+    ghi = np.concatenate([ck[1] for ck in cache])
+    age = np.concatenate([ck[2] for ck in cache]) + 1
+    # 1. (re)compute derivative enclosures where a sign is unknown
+    nat_lo = np.full(n, -np.inf)
+    nat_hi = np.full(n, np.inf)
+    if pc.grad is not None and cols:
+        # a parameter that is thin in a row's piece needs no sign there
+        thin = np.zeros((n, len(cols)), dtype=bool)
+        thin[:, len(pc.cont) :] = plo[:, wide] == phi[:, wide]
+        known = (glo[:, cols] >= 0) | (ghi[:, cols] <= 0) | thin
+        xknown = known[:, : len(pc.cont)].all(axis=1)
+        need = ~known.all(axis=1) & ((age >= _REFRESH) | ~xknown)
+        idx = np.flatnonzero(need)
+        if idx.size:
+            box = dict(pc.fixed)
+            for i, name in enumerate(pc.var_names):
+                box[name] = Interval._make(lo[idx, i], hi[idx, i])
+            for j, u in enumerate(pc.unc):
+                box[u.name] = Interval._make(plo[idx, j], phi[idx, j])
+            wrt = [pc.var_names[i] for i in pc.cont] + [pc.unc[j].name for j in wide]
+            try:
+                val, grads = pc.grad(c.func, box, wrt)
+            except (ArithmeticError, ValueError):
+                val, grads = None, {}
+            evals += idx.size
+            if val is not None:
+                vl, vh = _as_bounds(val, idx.size)
+                ok = ~(np.isnan(vl) | np.isnan(vh))
+                nat_lo[idx[ok]] = vl[ok]
+                nat_hi[idx[ok]] = vh[ok]
+            for col, name in zip(cols, wrt, strict=True):
+                if name not in grads:
+                    continue
+                gl, gh = _as_bounds(grads[name], idx.size)
+                ok = ~(np.isnan(gl) | np.isnan(gh))
+                # intersect with the inherited enclosure (both hold on this box)
+                old_l, old_h = glo[idx, col], ghi[idx, col]
+                nl = np.where(ok, np.fmax(gl, old_l), old_l)
+                nh = np.where(ok, np.fmin(gh, old_h), old_h)
+                glo[idx, col], ghi[idx, col] = nl, nh
+            age[idx] = 0
+    new_cache = [tuple(a[q * n0 : (q + 1) * n0] for a in (glo, ghi, age)) for q in range(nq)]
+    have = ~(np.isnan(glo) | np.isnan(ghi))
+    with np.errstate(invalid="ignore"):
+        sign_all = np.where(have & (glo >= 0), 1, np.where(have & (ghi <= 0), -1, 0)).astype(np.int8)
+        mid_sign = np.where(have, np.sign(0.5 * np.nan_to_num(glo) + 0.5 * np.nan_to_num(ghi)), 0.0)
+    sx = np.zeros((n, d), dtype=np.int8)
+    sx[:, pc.cont] = sign_all[:, pc.cont]
+    sp = np.zeros((n, mu), dtype=np.int8)
+    hint = np.zeros((n, mu))
+    for j in wide:
+        sp[:, j] = sign_all[:, d + j]
+        hint[:, j] = mid_sign[:, d + j]
+    gall = [
+        Interval._make(np.where(have[:, k], glo[:, k], -np.inf), np.where(have[:, k], ghi[:, k], np.inf))
+        for k in range(d + mu)
+    ]
+    # 2. the faces, the points p* and the centres of wide faces, in one call.
+    # p* for the outside tests: the worst corner of (piece meet inner box) where g is
+    # monotone in p_j (the sign of the derivative's midpoint steers the choice where
+    # it is not guaranteed: any p* of P is sound). The inner bounds lie in the true
+    # box, so p* is a real parameter value; it also lies in the piece, where the
+    # x-derivative signs (hence the x-faces) hold. `meets` disables the outside tests
+    # for a piece that misses the inner box.
+    lo_ok, hi_ok = np.maximum(ilo, plo), np.minimum(ihi, phi)
+    meets = np.all(lo_ok <= hi_ok, axis=1)  # per row (its piece)
+    pmid = np.where(meets[:, None], _centre(lo_ok, hi_ok), _centre(plo, phi))
+    p_lo_face = (
+        np.where(sp > 0, plo, np.where(sp < 0, phi, plo)),
+        np.where(sp > 0, plo, np.where(sp < 0, phi, phi)),
+    )
+    p_hi_face = (
+        np.where(sp > 0, phi, np.where(sp < 0, plo, plo)),
+        np.where(sp > 0, phi, np.where(sp < 0, plo, phi)),
+    )
+    sgn = np.where(sp != 0, sp, hint)
+    star_min = np.where(sgn > 0, lo_ok, np.where(sgn < 0, hi_ok, pmid))
+    star_max = np.where(sgn > 0, hi_ok, np.where(sgn < 0, lo_ok, pmid))
+    x_min_face = (np.where(sx < 0, hi, lo), np.where(sx > 0, lo, hi))
+    x_max_face = (np.where(sx > 0, hi, lo), np.where(sx < 0, lo, hi))
+    faces = []  # [bound face, p* face] per finite side
+    if math.isfinite(c.lo):
+        faces += [(x_min_face, p_lo_face), (x_max_face, (star_min, star_min))]
+    if math.isfinite(c.hi):
+        faces += [(x_max_face, p_hi_face), (x_min_face, (star_max, star_max))]
+    rows = []  # (face index, row indices, xlo, xhi, plo, phi, is_centre)
+    for k, (xf, pf) in enumerate(faces):
+        pfl, pfh = np.broadcast_to(pf[0], (n, mu)), np.broadcast_to(pf[1], (n, mu))
+        rows.append((k, None, xf[0], xf[1], pfl, pfh, False))
+        # a face with a wide coordinate also gets its centre, for the mean-value form
+        wide_row = (xf[0] < xf[1]).any(axis=1) | (pfl < pfh).any(axis=1)
+        ridx = np.flatnonzero(wide_row)
+        if ridx.size:
+            cx, cp = _centre(xf[0][ridx], xf[1][ridx]), _centre(pfl[ridx], pfh[ridx])
+            rows.append((k, ridx, cx, cx, cp, cp, True))
+    xl = np.concatenate([r[2] for r in rows])
+    xh = np.concatenate([r[3] for r in rows])
+    pl = np.concatenate([r[4] for r in rows])
+    ph = np.concatenate([r[5] for r in rows])
+    m = xl.shape[0]
+    args = dict(pc.fixed)
+    for i, name in enumerate(pc.var_names):
+        args[name] = Interval._make(xl[:, i], xh[:, i])
+    for j, u in enumerate(pc.unc):
+        args[u.name] = Interval._make(pl[:, j], ph[:, j])
+    try:
+        r_lo, r_hi = _as_bounds(c.func(args), m)
+        r_lo, r_hi = r_lo.copy(), r_hi.copy()
+    except (ArithmeticError, ValueError):
+        # an undefined quantity on part of the batch: nothing decided for this piece
+        r_lo, r_hi = np.full(m, -np.inf), np.full(m, np.inf)
+    evals += m
+    # empty enclosure (NaN): the quantity is undefined somewhere -> undecided
+    bad = np.isnan(r_lo) | np.isnan(r_hi)
+    r_lo[bad], r_hi[bad] = -np.inf, np.inf
+    # derivative enclosures ON the wide faces (thin in the monotone coordinates): much
+    # tighter than those on box x piece, which the mean-value form then exploits.
+    # One AD call for all wide faces; intersected with the box-level enclosures.
+    face_g: dict[int, list[Any]] = {}
+    if pc.grad is not None:
+        reqs = [(k, ridx) for (k, ridx, *_rest, is_c) in rows if is_c]
+        if reqs:
+            zl = np.concatenate(
+                [
+                    np.concatenate([faces[k][0][0][ridx], np.broadcast_to(faces[k][1][0], (n, mu))[ridx]], axis=1)
+                    for k, ridx in reqs
+                ]
+            )
+            zh = np.concatenate(
+                [
+                    np.concatenate([faces[k][0][1][ridx], np.broadcast_to(faces[k][1][1], (n, mu))[ridx]], axis=1)
+                    for k, ridx in reqs
+                ]
+            )
+            wcols = [col for col in range(d + mu) if (zl[:, col] < zh[:, col]).any()]
+            names = pc.var_names + [u.name for u in pc.unc]
+            fbox = dict(pc.fixed)
+            for col, name in enumerate(names):
+                fbox[name] = Interval._make(zl[:, col], zh[:, col])
+            try:
+                _v, fgr = pc.grad(c.func, fbox, [names[col] for col in wcols])
+            except (ArithmeticError, ValueError):
+                fgr = {}
+            evals += zl.shape[0]
+            off2 = 0
+            for k, ridx in reqs:
+                gl_list: list[Any] = []
                 for col, name in enumerate(names):
-                    fbox[name] = Interval._make(zl[:, col], zh[:, col])
-                try:
-                    _v, fgr = pc.grad(c.func, fbox, [names[col] for col in wcols])
-                except (ArithmeticError, ValueError):
-                    fgr = {}
-                evals += zl.shape[0]
-                off2 = 0
-                for k, ridx in reqs:
-                    gl_list: list[Any] = []
-                    for col, name in enumerate(names):
-                        base = gall[col][ridx]
-                        if col in wcols and name in fgr:
-                            gl, gh = _as_bounds(fgr[name], zl.shape[0])
-                            gl, gh = gl[off2 : off2 + ridx.size], gh[off2 : off2 + ridx.size]
-                            okg = ~(np.isnan(gl) | np.isnan(gh))
-                            base = Interval._make(
-                                np.where(okg, np.fmax(gl, base.lo), base.lo),
-                                np.where(okg, np.fmin(gh, base.hi), base.hi),
-                            )
-                        gl_list.append(base)
-                    face_g[k] = gl_list
-                    off2 += ridx.size
-        enc = [[np.full(n, -np.inf), np.full(n, np.inf)] for _ in faces]
-        off = 0
-        for k, ridx, cxl, _cxh, cpl, _cph, is_centre in rows:
-            size = n if ridx is None else ridx.size
-            blo, bhi = r_lo[off : off + size], r_hi[off : off + size]
-            off += size
-            if not is_centre:
-                enc[k][0] = np.maximum(enc[k][0], blo)
-                enc[k][1] = np.minimum(enc[k][1], bhi)
-                continue
-            (xf, pf) = faces[k]
-            zlo = np.concatenate([xf[0][ridx], np.broadcast_to(pf[0], (n, mu))[ridx]], axis=1)
-            zhi = np.concatenate([xf[1][ridx], np.broadcast_to(pf[1], (n, mu))[ridx]], axis=1)
-            zc = np.concatenate([cxl, cpl], axis=1)
-            grads_k = face_g.get(k) or [g[ridx] for g in gall]
-            cf = _centred(Interval._make(blo, bhi), zlo, zhi, zc, grads_k)
-            with np.errstate(invalid="ignore"):
-                enc[k][0][ridx] = np.fmax(enc[k][0][ridx], cf.lo)
-                enc[k][1][ridx] = np.fmin(enc[k][1][ridx], cf.hi)
-        low = np.full(n, -np.inf)
-        up = np.full(n, np.inf)
-        out_piece = np.zeros(n, dtype=bool)
-        k = 0
-        if math.isfinite(c.lo):
-            low = np.maximum(enc[k][0], nat_lo)
-            if meets:
-                out_piece |= enc[k + 1][1] < c.lo
-            k += 2
-        if math.isfinite(c.hi):
-            up = np.minimum(enc[k][1], nat_hi)
-            if meets:
-                out_piece |= enc[k + 1][0] > c.hi
-        # natural enclosure over box x P-piece entirely outside the target: fails for
-        # every p of the piece, hence for some p of P when the piece meets the true box
-        if meets:
-            out_piece |= (nat_hi < c.lo) | (nat_lo > c.hi)
-        ok = (low >= c.lo) & (up <= c.hi)
-        inside &= ok
-        outside |= out_piece
-        slack_lo = low - c.lo if math.isfinite(c.lo) else np.full(n, np.inf)
-        slack_hi = c.hi - up if math.isfinite(c.hi) else np.full(n, np.inf)
-        margin = np.minimum(margin, np.minimum(slack_lo, slack_hi) / c.scale)
+                    base = gall[col][ridx]
+                    if col in wcols and name in fgr:
+                        gl, gh = _as_bounds(fgr[name], zl.shape[0])
+                        gl, gh = gl[off2 : off2 + ridx.size], gh[off2 : off2 + ridx.size]
+                        okg = ~(np.isnan(gl) | np.isnan(gh))
+                        base = Interval._make(
+                            np.where(okg, np.fmax(gl, base.lo), base.lo),
+                            np.where(okg, np.fmin(gh, base.hi), base.hi),
+                        )
+                    gl_list.append(base)
+                face_g[k] = gl_list
+                off2 += ridx.size
+    enc = [[np.full(n, -np.inf), np.full(n, np.inf)] for _ in faces]
+    off = 0
+    for k, ridx, cxl, _cxh, cpl, _cph, is_centre in rows:
+        size = n if ridx is None else ridx.size
+        blo, bhi = r_lo[off : off + size], r_hi[off : off + size]
+        off += size
+        if not is_centre:
+            enc[k][0] = np.maximum(enc[k][0], blo)
+            enc[k][1] = np.minimum(enc[k][1], bhi)
+            continue
+        (xf, pf) = faces[k]
+        zlo = np.concatenate([xf[0][ridx], np.broadcast_to(pf[0], (n, mu))[ridx]], axis=1)
+        zhi = np.concatenate([xf[1][ridx], np.broadcast_to(pf[1], (n, mu))[ridx]], axis=1)
+        zc = np.concatenate([cxl, cpl], axis=1)
+        grads_k = face_g.get(k) or [g[ridx] for g in gall]
+        cf = _centred(Interval._make(blo, bhi), zlo, zhi, zc, grads_k)
+        with np.errstate(invalid="ignore"):
+            enc[k][0][ridx] = np.fmax(enc[k][0][ridx], cf.lo)
+            enc[k][1][ridx] = np.fmin(enc[k][1][ridx], cf.hi)
+    low = np.full(n, -np.inf)
+    up = np.full(n, np.inf)
+    out_piece = np.zeros(n, dtype=bool)
+    k = 0
+    if math.isfinite(c.lo):
+        low = np.maximum(enc[k][0], nat_lo)
+        out_piece |= meets & (enc[k + 1][1] < c.lo)
+        k += 2
+    if math.isfinite(c.hi):
+        up = np.minimum(enc[k][1], nat_hi)
+        out_piece |= meets & (enc[k + 1][0] > c.hi)
+    # natural enclosure over box x P-piece entirely outside the target: fails for
+    # every p of the piece, hence for some p of P when the piece meets the true box
+    out_piece |= meets & ((nat_hi < c.lo) | (nat_lo > c.hi))
+    ok = (low >= c.lo) & (up <= c.hi)
+    slack_lo = low - c.lo if math.isfinite(c.lo) else np.full(n, np.inf)
+    slack_hi = c.hi - up if math.isfinite(c.hi) else np.full(n, np.inf)
+    mg = np.minimum(slack_lo, slack_hi) / c.scale
+    # a box is inside when it is inside for every piece, outside when outside for one
+    inside = ok.reshape(nq, n0).all(axis=0)
+    outside = out_piece.reshape(nq, n0).any(axis=0)
+    margin = mg.reshape(nq, n0).min(axis=0)
     return inside & ~outside, outside, margin, evals, new_cache
 
 
