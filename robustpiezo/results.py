@@ -213,6 +213,10 @@ def make_result(
             "box": {k: encode_interval(v, f"{where}.box.{k}") for k, v in dict(c.get("box", {})).items()},
             "within": encode_interval(c["within"], f"{where}.within"),
         }
+        if c.get("abs"):
+            claim["abs"] = True
+        if c.get("tie"):
+            claim["tie"] = {str(k): str(v) for k, v in dict(c["tie"]).items()}
         out["claims"].append(claim)
     out["sha256"] = content_hash(out)
     return out
@@ -450,13 +454,42 @@ def _verify_by_bisection(
     return "holds", f"proved with {evals} box evaluations", evals
 
 
-def verify(result: Mapping[str, Any], *, max_evaluations: int = 4096, where: str = "result") -> VerifyReport:
-    """Check the content hash and re-evaluate every claim (module docstring)."""
+def claim_function(quantity: str, abs_value: bool = False, tie: Mapping[str, str] | None = None) -> Any:
+    """The function a claim is about: ``QUANTITIES[quantity]``, of ``|.|`` when
+    ``abs_value``, with each parameter ``target`` of ``tie`` set to the value of its
+    source parameter (a design variable that sets several parameters, ``hah = hal``)."""
+    from . import numeric
     from .model import QUANTITIES
+
+    func = QUANTITIES[quantity].func
+    ties = dict(tie or {})
+
+    def claimed(p: Mapping[str, Any]) -> Any:
+        if ties:
+            p = {**p, **{target: p[source] for target, source in ties.items()}}
+        out = func(p)
+        return numeric.abs(out) if abs_value else out
+
+    return claimed
+
+
+def verify(result: Mapping[str, Any], *, max_evaluations: int = 4096, where: str = "result") -> VerifyReport:
+    """Check the content hash and re-evaluate every claim (module docstring).
+
+    Claims with the same quantity, ``abs``, ``tie`` and ``within`` (the inside boxes of
+    a paving) are first decided together, in shared batches of the enclosure engine;
+    what that leaves open is re-checked claim by claim with :func:`verify_claim`.
+    """
+    from .bounds import bound_many
+    from .errors import RobustPiezoError as _Refused
+    from .model import QUANTITIES
+    from .parameters import PARAMETERS
 
     check_envelope(result, where)
     report = VerifyReport(hash_ok=result["sha256"] == content_hash(result))
     tolerances = {k: decode_interval(v, f"{where}.tolerances.{k}") for k, v in result["tolerances"].items()}
+    groups: dict[tuple[Any, ...], list[tuple[int, str, dict[str, Interval], Interval]]] = {}
+    verdicts: dict[int, ClaimVerdict] = {}
     for i, claim in enumerate(result.get("claims", [])):
         w = f"{where}.claims[{i}]"
         if not isinstance(claim, dict) or "quantity" not in claim or "within" not in claim:
@@ -464,18 +497,39 @@ def verify(result: Mapping[str, Any], *, max_evaluations: int = 4096, where: str
         name = claim["quantity"]
         label = str(claim.get("label", ""))
         if name not in QUANTITIES:
-            report.verdicts.append(ClaimVerdict(i, label, str(name), "unproved", f"unknown quantity {name!r}"))
+            verdicts[i] = ClaimVerdict(i, label, str(name), "unproved", f"unknown quantity {name!r}")
             continue
+        tie = claim.get("tie", {})
+        if not isinstance(tie, dict) or any(k not in PARAMETERS or v not in PARAMETERS for k, v in tie.items()):
+            raise ResultError(f"{w}.tie = {tie!r}: must map parameter names to parameter names")
         box = _claim_box(result, claim, w)
+        for target in tie:
+            box[target] = Interval(PARAMETERS[target].nominal)  # set from its source by the claim
         narrow = [k for k, t in tolerances.items() if k in box and not bool(t.subset(box[k]))]
         if narrow:
-            report.verdicts.append(
-                ClaimVerdict(i, label, name, "unproved", f"box narrower than the declared tolerances for {narrow}")
-            )
+            msg = f"box narrower than the declared tolerances for {narrow}"
+            verdicts[i] = ClaimVerdict(i, label, name, "unproved", msg)
             continue
         within = decode_interval(claim["within"], f"{w}.within")
-        status, detail, n = verify_claim(QUANTITIES[name].func, box, within, max_evaluations)
-        report.verdicts.append(ClaimVerdict(i, label, name, status, detail, n))
+        key = (name, bool(claim.get("abs")), tuple(sorted(tie.items())), float(within.lo), float(within.hi))
+        groups.setdefault(key, []).append((i, label, box, within))
+    for (name, abs_value, tie, wlo, whi), members in groups.items():
+        func = claim_function(name, abs_value, dict(tie))
+        proved: set[int] = set()
+        if len(members) > 1:
+            try:
+                encs = bound_many(func, [m[2] for m in members], ratio_goal=1.0, decide=(wlo, whi), samples=16)
+            except _Refused:
+                encs = []
+            for (i, label, _, _), enc in zip(members, encs, strict=False):
+                if float(enc.outer.lo) >= wlo and float(enc.outer.hi) <= whi:
+                    verdicts[i] = ClaimVerdict(i, label, name, "holds", f"proved by the enclosure engine: {enc.outer}")
+                    proved.add(i)
+        for i, label, box, within in members:
+            if i not in proved:
+                status, detail, n = verify_claim(func, box, within, max_evaluations)
+                verdicts[i] = ClaimVerdict(i, label, name, status, detail, n)
+    report.verdicts = [verdicts[i] for i in sorted(verdicts)]
     return report
 
 
