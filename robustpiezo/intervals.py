@@ -121,6 +121,65 @@ _SAFE_HI = 2.0**510
 
 
 def _product_bounds(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tight directed bounds of ``x*y`` (``x, y >= 0``), see :func:`_product_bounds_plain`.
+
+    Large arrays run blockwise (:func:`_prod_kernel`, the same arithmetic in cache).
+    """
+    if max(np.size(x), np.size(y)) > _SMALL:
+        return _blockwise(_prod_kernel, 6, np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+    return _product_bounds_plain(x, y)
+
+
+def _prod_kernel(out_lo, out_hi, m, scr, x, y) -> None:
+    """Blockwise :func:`_product_bounds_plain` with preallocated scratch buffers.
+
+    The common block (every rounded product in the safe range ``[2**-960, 2**1020]``,
+    factors <= 2**995, no NaN) uses Dekker's product exactly as the plain formula: the
+    rounded ``p`` is a bound on the side of the exact error ``e``, otherwise one float
+    outward; for ``p > 0`` finite, pred/succ are the neighbouring int64 bit patterns
+    (see :func:`_round_out`). Any other block (zeros, tiny/huge values, infinities,
+    empties) takes the plain formula, so results are identical to it element by element.
+    """
+    p, t1, u, t2, v, e = (scr[k][:m] for k in range(6))
+    np.multiply(x, y, out=p)
+    pmin, pmax = np.minimum.reduce(p), np.maximum.reduce(p)
+    if not (
+        pmin >= _SAFE_LO * _SAFE_LO
+        and pmax <= _SAFE_HI * _SAFE_HI
+        and np.maximum.reduce(x, axis=None) <= 2.0**995
+        and np.maximum.reduce(y, axis=None) <= 2.0**995
+    ):  # NaN compares False: the plain path handles it
+        lo, hi = _product_bounds_plain(np.broadcast_to(x, (m,)), np.broadcast_to(y, (m,)))
+        out_lo[:], out_hi[:] = lo, hi
+        return
+    np.multiply(x, _SPLITTER, out=t1)  # Veltkamp split x = xh + xl
+    np.subtract(t1, x, out=u)
+    np.subtract(t1, u, out=t1)  # t1 = xh
+    np.subtract(x, t1, out=u)  # u = xl
+    np.multiply(y, _SPLITTER, out=t2)  # y = yh + yl
+    np.subtract(t2, y, out=v)
+    np.subtract(t2, v, out=t2)  # t2 = yh
+    np.subtract(y, t2, out=v)  # v = yl
+    np.multiply(t1, t2, out=e)
+    np.subtract(e, p, out=e)
+    np.multiply(t1, v, out=t1)
+    np.add(e, t1, out=e)
+    np.multiply(u, t2, out=t2)
+    np.add(e, t2, out=e)
+    np.multiply(u, v, out=u)
+    np.add(e, u, out=e)  # e = (((xh*yh - p) + xh*yl) + xl*yh) + xl*yl, exact here
+    # lo = p where e >= 0, else pred(p); hi = p where e <= 0, else succ(p). For p > 0
+    # finite these are the int64 patterns p - [e < 0] and p + [e > 0] (branch-free:
+    # a masked copy is several times slower on random masks)
+    pi = p.view(_I64)
+    mask = t1.view(np.bool_)[:m]
+    np.less(e, 0.0, out=mask)
+    np.subtract(pi, mask, out=out_lo.view(_I64))
+    np.greater(e, 0.0, out=mask)
+    np.add(pi, mask, out=out_hi.view(_I64))
+
+
+def _product_bounds_plain(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tight directed bounds of ``x*y`` (``x, y >= 0``).
 
     Dekker's product gives the exact error ``e = x*y - fl(x*y)`` when no intermediate
@@ -163,24 +222,34 @@ def _diff_upper(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(err <= 0, s, _up(s))
 
 
-def _pow_nonneg_bounds(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Directed bounds of ``a**n`` for ``a >= 0`` and integer ``n >= 1``.
+def _pow_nonneg_side(a: np.ndarray, n: int, upper: bool) -> np.ndarray:
+    """A lower (``upper=False``) or upper bound of ``a**n`` for ``a >= 0``, integer ``n >= 1``.
 
-    Square-and-multiply with each product rounded outward: for non-negative factors
-    multiplication is monotone, so chaining lower (upper) bounds gives a lower (upper)
-    bound.
+    Square-and-multiply with each product rounded in the one direction asked for: for
+    non-negative factors multiplication is monotone, so chaining lower (upper) bounds
+    gives a lower (upper) bound. Only that side is computed (half the work of both).
     """
+    side = 1 if upper else 0
+    if n == 1:
+        return a.copy()
+    if n == 2:
+        r = _square_bounds(a)[side]
+    else:
+        half = _pow_nonneg_side(a, n // 2, upper)
+        with np.errstate(over="ignore", under="ignore"):
+            r = _square_bounds(half)[side]
+            if n % 2:
+                r = _product_bounds(r, a)[side]
+    zero = a == 0
+    r = np.where(zero, 0.0, r)
+    return r if upper else np.maximum(r, 0.0)
+
+
+def _pow_nonneg_bounds(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Directed bounds ``(lo, hi)`` of ``a**n`` for ``a >= 0`` and integer ``n >= 1``."""
     if n == 1:
         return a.copy(), a.copy()
-    if n == 2:
-        return _square_bounds(a)
-    half_lo, half_hi = _pow_nonneg_bounds(a, n // 2)
-    with np.errstate(over="ignore", under="ignore"):
-        lo, hi = _square_bounds(half_lo)[0], _square_bounds(half_hi)[1]
-        if n % 2:
-            lo, hi = _product_bounds(lo, a)[0], _product_bounds(hi, a)[1]
-    zero = a == 0
-    return np.maximum(np.where(zero, 0.0, lo), 0.0), np.where(zero, 0.0, hi)
+    return _pow_nonneg_side(a, n, False), _pow_nonneg_side(a, n, True)
 
 
 # ---------------------------------------------------------------------------------
@@ -1008,13 +1077,22 @@ def pown(a: Any, n: Any) -> Interval:
         return sqr(a)
     if n % 2 == 0:
         mig, mag = _mig_mag(a)
-        return Interval._make(_pow_nonneg_bounds(mig, n)[0], _pow_nonneg_bounds(mag, n)[1])
-    # odd n: increasing on the reals; x**n = sign(x) * |x|**n
-    lo_abs_lo, lo_abs_hi = _pow_nonneg_bounds(np.abs(a.lo), n)
-    hi_abs_lo, hi_abs_hi = _pow_nonneg_bounds(np.abs(a.hi), n)
-    lo = np.where(a.lo < 0, -lo_abs_hi, lo_abs_lo)
-    hi = np.where(a.hi < 0, -hi_abs_lo, hi_abs_hi)
-    return Interval._make(lo, hi)
+        return Interval._make(_pow_nonneg_side(mig, n, False), _pow_nonneg_side(mag, n, True))
+    # odd n: increasing on the reals; x**n = sign(x) * |x|**n, so a lower bound of x**n
+    # is a lower bound of |x|**n for x >= 0 and minus an upper bound of it for x < 0
+    # (likewise for the upper bound). Only the sides that some element needs are
+    # computed; NaN (empty) elements fail both "all" tests and get both sides (NaN).
+    return Interval._make(_odd_pow_bound(a.lo, n, False), _odd_pow_bound(a.hi, n, True))
+
+
+def _odd_pow_bound(x: np.ndarray, n: int, upper: bool) -> np.ndarray:
+    """A lower (upper) bound of ``x**n`` for odd ``n >= 3``, elementwise (see :func:`pown`)."""
+    if (x >= 0).all():
+        return _pow_nonneg_side(x, n, upper)
+    if (x < 0).all():
+        return -_pow_nonneg_side(-x, n, not upper)
+    ax = np.abs(x)
+    return np.where(x < 0, -_pow_nonneg_side(ax, n, not upper), _pow_nonneg_side(ax, n, upper))
 
 
 def _sqrt_kernel(out_lo, out_hi, m, scr, a_lo, a_hi) -> None:
