@@ -80,6 +80,23 @@ class SpecError(ValueError):
     """A bad design specification; the message names the source, the key and the value."""
 
 
+def _exact(value: Any, where: str) -> Fraction:
+    """The exact rational value of a TOML decimal (string/int) or a float; error names ``where``.
+
+    Thresholds and inputs stay exact until :meth:`DesignSpec.problem` rounds each on its
+    safe side (``at_least`` up, ``at_most`` down, ``over`` ranges outward, inputs
+    enclosed): a design is never certified against a threshold the float nearest to
+    ``"0.3"`` would have loosened.
+    """
+    if isinstance(value, bool):
+        raise SpecError(f"{where} = {value!r}: not a number")
+    try:
+        x = Fraction(value.strip()) if isinstance(value, str) else Fraction(value)
+    except (ValueError, TypeError, ZeroDivisionError, OverflowError):
+        raise SpecError(f"{where} = {value!r}: not a finite number") from None
+    return x
+
+
 def _num(value: Any, where: str) -> float:
     """A finite float from an exact decimal (string/int) or a float; error names ``where``."""
     if isinstance(value, bool):
@@ -149,8 +166,8 @@ class Requirement:
     input in ``over`` and every uncertain parameter, with the fixed ``inputs``."""
 
     quantity: str
-    at_least: float | None = None
-    at_most: float | None = None
+    at_least: float | Fraction | None = None  # exact (Fraction) when read from TOML
+    at_most: float | Fraction | None = None
     abs: bool = False
     inputs: Mapping[str, float] = field(default_factory=dict)
     over: Mapping[str, tuple[float, float]] = field(default_factory=dict)
@@ -245,11 +262,15 @@ class DesignSpec:
                 paving.Constraint(
                     name=("|" + r.quantity + "|") if r.abs else r.quantity,
                     func=_wrap(func, designed, r.abs),
-                    lo=-math.inf if r.at_least is None else r.at_least,
-                    hi=math.inf if r.at_most is None else r.at_most,
+                    # each exact threshold and range rounded on its safe side
+                    lo=-math.inf if r.at_least is None else numeric.exact_bounds(Fraction(r.at_least))[1],
+                    hi=math.inf if r.at_most is None else numeric.exact_bounds(Fraction(r.at_most))[0],
                     unit=unit,
                     given={k: interval(Fraction(x)) for k, x in r.inputs.items()},
-                    forall={k: (a, b) for k, (a, b) in r.over.items()},
+                    forall={
+                        k: (numeric.exact_bounds(Fraction(a))[0], numeric.exact_bounds(Fraction(b))[1])
+                        for k, (a, b) in r.over.items()
+                    },
                 )
             )
         splits = {k: n for k, n in self.param_splits.items() if k in {u.name for u in uncertain}}
@@ -270,6 +291,12 @@ def _wrap(func: Any, designed: Mapping[str, str], absolute: bool) -> Any:
 
 
 # -------------------------------------------------------------------- TOML
+def _exact_pair(value: Any, where: str) -> tuple[Fraction, Fraction]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise SpecError(f"{where} = {value!r}: expected [lo, hi]")
+    return _exact(value[0], f"{where}[0]"), _exact(value[1], f"{where}[1]")
+
+
 def _pair(value: Any, where: str) -> tuple[float, float]:
     if not isinstance(value, (list, tuple)) or len(value) != 2:
         raise SpecError(f"{where} = {value!r}: expected [lo, hi]")
@@ -312,18 +339,18 @@ def from_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> DesignSp
             raise SpecError(f"{where}: unknown key(s) {sorted(bad)}")
         if "quantity" not in c:
             raise SpecError(f"{where}: missing 'quantity'")
-        lo = _num(c["at_least"], f"{where}.at_least") if "at_least" in c else None
-        hi = _num(c["at_most"], f"{where}.at_most") if "at_most" in c else None
+        lo = _exact(c["at_least"], f"{where}.at_least") if "at_least" in c else None
+        hi = _exact(c["at_most"], f"{where}.at_most") if "at_most" in c else None
         if "within" in c:
-            lo, hi = _pair(c["within"], f"{where}.within")
+            lo, hi = _exact_pair(c["within"], f"{where}.within")
         reqs.append(
             Requirement(
                 c["quantity"],
                 lo,
                 hi,
                 bool(c.get("abs", False)),
-                {k: _num(x, f"{where}.inputs.{k}") for k, x in dict(c.get("inputs", {})).items()},
-                {k: _pair(x, f"{where}.over.{k}") for k, x in dict(c.get("over", {})).items()},
+                {k: _exact(x, f"{where}.inputs.{k}") for k, x in dict(c.get("inputs", {})).items()},
+                {k: _exact_pair(x, f"{where}.over.{k}") for k, x in dict(c.get("over", {})).items()},
             )
         )
     params = dict(data.get("parameters", {}))
@@ -356,7 +383,7 @@ def _dec(x: Fraction) -> str:
     import decimal
 
     with decimal.localcontext() as ctx:
-        ctx.prec = 60
+        ctx.prec = 800  # enough for the exact expansion of any binary64 value
         d = decimal.Decimal(x.numerator) / decimal.Decimal(x.denominator)
     return format(d.normalize(), "E") if d else "0"
 
@@ -364,8 +391,8 @@ def _dec(x: Fraction) -> str:
 def to_toml(spec: DesignSpec) -> str:
     """TOML text of ``spec`` (variables, constraints, uncertain parameters as intervals)."""
 
-    def q(x: float) -> str:
-        return f'"{x!r}"'
+    def q(x: float | Fraction) -> str:
+        return f'"{_dec(Fraction(x))}"' if isinstance(x, Fraction) else f'"{x!r}"'
 
     lines = [f'name = "{spec.name}"', "", "[variables]"]
     for v in spec.variables:

@@ -607,11 +607,6 @@ def test_forall_input_and_touching_boundary_exact():
 
 
 # ------------------------------------------------------------------ spec translation
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: design._num rounds TOML decimal thresholds, inputs and over ranges to the NEAREST "
-    "float; at_least must round up, at_most down, over ranges outward, inputs be enclosed",
-)
 def test_toml_decimals_are_rounded_conservatively():
     """A TOML spec's exact decimals reach the engine on the safe side.
 
