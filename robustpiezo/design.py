@@ -33,6 +33,7 @@ tolerance is not applied). Bad input raises ``ValueError`` naming the file and k
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -44,7 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from . import numeric, paving
-from .intervals import interval
+from .intervals import Interval, interval
 from .parameters import PARAMETERS, PVDF_THICKNESSES
 
 __all__ = [
@@ -453,6 +454,48 @@ def solve(spec: DesignSpec, **kw: Any) -> paving.Paving:
 
 
 # -------------------------------------------------------------------- CLI
+def paving_result(spec: DesignSpec, pv: paving.Paving) -> dict[str, Any]:
+    """The paving as a re-checkable result envelope (:mod:`robustpiezo.results`).
+
+    One claim per inside box and requirement: the quantity (``|quantity|`` for an
+    ``abs`` requirement) lies in ``[at_least, at_most]`` over the box, the whole
+    uncertain box and the requirement's ``over`` ranges, with a variable that sets
+    several parameters expressed as a ``tie``. ``robustpiezo verify`` re-derives each.
+    The whole paving (every box, the nominal set) is kept in the payload.
+    """
+    from .results import make_result
+
+    prob = spec.problem()
+    shared: dict[str, Any] = {u.name: Interval(u.lo, u.hi) for u in prob.uncertain}
+    shared.update({k: v for k, v in prob.fixed.items()})
+    columns = [(j, v.targets()) for j, v in enumerate(spec.variables)]
+    claims = []
+    for r, c in zip(spec.requirements, prob.constraints, strict=True):
+        extra = {**c.given, **{k: Interval(a, b) for k, (a, b) in c.forall.items()}}
+        tie = {t: targets[0] for _, targets in columns for t in targets[1:]}
+        for n, b in enumerate(pv.inside):
+            box = {targets[0]: Interval(b[j, 0], b[j, 1]) for j, targets in columns}
+            claims.append(
+                {
+                    "label": f"inside box {n}: {c.name}",
+                    "quantity": r.quantity,
+                    "abs": r.abs,
+                    "tie": tie,
+                    "box": {**box, **extra},
+                    "within": Interval(c.lo, c.hi),
+                }
+            )
+    return make_result(
+        "paving",
+        parameters={k: float(v.mid()) if isinstance(v, Interval) else v for k, v in prob.fixed.items()},
+        tolerances={u.name: Interval(u.lo, u.hi) for u in prob.uncertain},
+        resolution={v.name: v.eps for v in prob.variables},
+        box=shared,
+        claims=claims,
+        payload=json.loads(pv.to_json()),
+    )
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``robustpiezo design``."""
     parser.add_argument("spec", nargs="?", help="design spec (TOML); default: the embedded actuator query")
@@ -523,10 +566,15 @@ def run(args: argparse.Namespace) -> int:
         )
         print(f"  best inside box (largest margin): {txt}", file=out)
     print(f"  {'complete' if pv.complete else 'PARTIAL'}: {pv.stop_reason}; {pv.elapsed:.2f} s", file=out)
-    if args.json == "-":
-        print(pv.to_json())
-    elif args.json:
-        pv.to_json(args.json)
+    if args.json:
+        from .results import write_result
+
+        result = paving_result(spec, pv)
+        if args.json == "-":
+            print(json.dumps(result, sort_keys=True, allow_nan=False))
+        else:
+            write_result(args.json, result)
+            print(f"  result: {args.json} (check it with: robustpiezo verify {args.json})", file=out)
     if args.npz:
         pv.save_npz(args.npz)
     if args.plot:

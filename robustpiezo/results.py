@@ -552,8 +552,18 @@ def run(args: argparse.Namespace) -> int:
     if args.max_evaluations <= 0:
         raise ResultError(f"--max-evaluations = {args.max_evaluations}: must be > 0")
     data = load_result(args.result, check_hash=False)
-    report = verify(data, max_evaluations=args.max_evaluations, where=str(args.result))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        report = verify(data, max_evaluations=args.max_evaluations, where=str(args.result))
     print(f"{args.result}: {data['kind']} result, robustpiezo {data['robustpiezo_version']}")
+    # the model's warnings (e.g. a drive field beyond the coercive field) hold for the
+    # claims' boxes: reported once each, not once per evaluation
+    seen: dict[str, int] = {}
+    for w in caught:
+        key = f"{w.category.__name__}: {str(w.message).split(' (')[0]}"
+        seen[key] = seen.get(key, 0) + 1
+    for key, n in seen.items():
+        print(f"  note: {key} ({n} times while re-evaluating)")
     if report.hash_ok:
         print("  content hash: ok")
     else:

@@ -173,3 +173,34 @@ def test_results_written_with_os_replace(monkeypatch, tmp_path):
     monkeypatch.setattr(os, "replace", lambda a, b: (calls.append((a, b)), real(a, b)))
     write_result(tmp_path / "r.json", _fresh([]))
     assert calls and str(calls[0][1]).endswith("r.json") and os.path.dirname(calls[0][0]) == str(tmp_path)
+
+
+@pytest.mark.filterwarnings("ignore::robustpiezo.errors.DepolarizationWarning")
+def test_paving_result_verifies_and_a_tampered_inside_box_is_refuted(tmp_path):
+    """Every inside box of a real paving is re-proved; a forged one is refuted."""
+    import dataclasses
+
+    from robustpiezo import design, results
+
+    spec = design.load()
+    coarse = tuple(dataclasses.replace(v, eps=v.eps * 20) for v in spec.variables)
+    spec = dataclasses.replace(spec, variables=coarse)
+    pv = design.solve(spec)
+    result = design.paving_result(spec, pv)
+    assert len(result["claims"]) == len(pv.inside) * len(spec.requirements) > 0
+    path = results.write_result(tmp_path / "paving.json", result)
+    report = results.verify(results.load_result(path))
+    assert report.ok, report.counts()
+    forged = dict(result)
+    claim = dict(result["claims"][0])
+    claim["within"] = [1.0, "inf"]  # |y| >= 1 m: false everywhere
+    forged["claims"] = [claim]
+    forged = results.make_result(
+        "paving",
+        parameters=forged["parameters"],
+        tolerances=forged["tolerances"],
+        box=forged["box"],
+        claims=forged["claims"],
+    )
+    report = results.verify(forged)
+    assert report.counts()["refuted"] == 1
