@@ -219,6 +219,7 @@ class ObserverAnalysis:
 
     def envelope(self, slabs: int | None = None, max_time: float | None = None) -> list[tuple[float, float, Enclosure]]:
         """``(t_lo, t_hi, enclosure of e)`` on ``slabs`` consecutive slabs of ``[0, T]`` (s, m)."""
+        self.check_sensitive()
         n = self.settings.slabs if slabs is None else slabs
         cuts = [self.settings.T * i / n for i in range(n + 1)]
         boxes = [self.box((cuts[i], cuts[i + 1])) for i in range(n)]
@@ -299,6 +300,7 @@ class ObserverAnalysis:
         ``y_F = F L^3/(3D)``; it does not depend on ``y``. Written this way (rather than
         as the difference of two error evaluations) it is enclosed tightly.
         """
+        self.check_sensitive()
         from .physics import actuation, sensing
         from .physics.stack import cantilever_from_parameters
 
@@ -326,6 +328,7 @@ class ObserverAnalysis:
         ``Qp exp(-x)``, Eq. 12 ``Qp (1 - x)``, ``x = t/(Rp Cp)``; the observer turns the
         difference ``Qp (exp(-x) - 1 + x)`` (``0 <= . <= Qp x^2/2``) into the gap.
         """
+        self.check_sensitive()
         from .physics import sensing
         from .physics.stack import cantilever_from_parameters
 

@@ -314,11 +314,6 @@ def test_straddling_dp_is_refused_not_bounded():
             method()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG (contract): ObserverAnalysis.envelope() never calls check_sensitive(), so a box whose dp "
-    "straddles 0 gets an envelope (after ~20 s of bounding) instead of the typed SensorInsensitive outcome",
-)
 def test_envelope_refuses_straddling_dp(monkeypatch):
     import robustpiezo.observer_error as oe
 
