@@ -639,3 +639,95 @@ defaults = false
     assert Fraction(float(u.lo)) <= Fraction("0.3") <= Fraction(float(u.hi)), "input u does not enclose 0.3"
     t = c_uo.forall["t"]
     assert Fraction(t.hi) >= Fraction("0.3"), "over range t does not cover its exact end 0.3"
+
+
+# ------------------------------------------------------------------ the observer_error quantity
+def _designer_observer_error(p: dict, designed: dict[str, float]):
+    """e = yhat - y for the observer a designer can build: nominal values of everything
+    uncertain, the design's own values of the design variables (independent of design.py)."""
+    from robustpiezo import parameters
+    from robustpiezo.physics import observer
+
+    nom = parameters.nominal(hal=150e-6)
+    nom.update(designed)
+    return observer.observer_error(p, observer.Observer.from_parameters(nom))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="BUG: design._observer_error builds the observer's dp0 from the REAL part's geometry "
+    "(nom = dict(p) keeps the uncertain w, and L/hs/hah/hal when not designed), so the observer "
+    "tracks the tolerance it cannot know and the error is blind to it: INSIDE boxes too optimistic",
+)
+def test_observer_error_quantity_sees_the_width_tolerance():
+    """Width w +-1 % (not a design variable), everything else exact: a part with w = 1.01 w0
+    at y = 100 um, t = 0 is misread by the nominal-w observer by 1 um > the 0.5 um spec, so
+    no design is robust; the paving certifies designs as INSIDE (all of L in [19, 21] mm).
+    (y is a fixed input here: over the whole stroke the engine leaves |yhat - y| undecided.)"""
+    tol = ToleranceSet.exact_nominal(hal=Fraction(150, 10**6)).updated(w={"rel": "0.01"})
+    spec = DesignSpec(
+        "observer error under a width tolerance",
+        (VariableSpec("L", (19 * MM, 21 * MM), 0.5 * MM),),
+        (
+            Requirement(
+                "observer_error",
+                at_most=0.5 * UM,
+                abs=True,
+                inputs={"F": 0.0, "u": 0.0, "y": 100 * UM},
+                over={"t": (0.0, 0.01)},
+            ),
+        ),
+        tol,
+    )
+    pv = design.solve(spec, nominal=False)
+    assert len(pv.inside) + len(pv.outside) > 0  # the engine decides something (not vacuous)
+    w_hi = float(tol["w"].hi)
+    for box in pv.inside:
+        L = float(box[0, 0])  # noqa: N806
+        from robustpiezo import parameters
+
+        p = parameters.nominal(hal=150e-6)
+        p.update(L=L, w=w_hi, y=100e-6, t=0.0, F=0.0, u=0.0)
+        e = _designer_observer_error(p, {"L": L})
+        assert abs(e) <= 0.5e-6, f"INSIDE design L = {L} misreads a real part (w = {w_hi}) by {e:.3g} m"
+    # the engine's own quantity agrees with a designer's observer at an off-nominal width
+    from robustpiezo import parameters
+
+    p = parameters.nominal(hal=150e-6)
+    p.update(w=w_hi, y=100e-6, t=0.0, F=0.0, u=0.0)
+    q = design.quantities()["observer_error"][1]
+    assert q(p) == pytest.approx(_designer_observer_error(p, {}), rel=1e-9, abs=1e-15)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="BUG: design._DESIGNED is never filled, so _observer_error always builds the observer with "
+    "the nominal C, even when C is a design variable: designs are declared OUTSIDE that meet the spec",
+)
+def test_observer_error_with_the_feedback_capacitor_as_a_design_variable():
+    """C in [2, 10] pF designed, every part exact: the observer built for the design (its own C)
+    reads y exactly (first-order leakage, F = 0: e = 0 for every t), so the whole range is robust;
+    an OUTSIDE box is a false rejection."""
+    spec = DesignSpec(
+        "observer error with C designed",
+        (VariableSpec("C", (2e-12, 10e-12), 1e-12, display="pF"),),
+        (
+            Requirement(
+                "observer_error",
+                at_most=0.5 * UM,
+                abs=True,
+                inputs={"F": 0.0, "u": 0.0, "y": 100 * UM},
+                over={"t": (0.0, 0.01)},
+            ),
+        ),
+        ToleranceSet.exact_nominal(hal=Fraction(150, 10**6)),
+    )
+    from robustpiezo import parameters
+
+    for C in (2e-12, 10e-12):  # noqa: N806 - the oracle: e = 0 for the observer designed with C
+        p = parameters.nominal(hal=150e-6)
+        p.update(C=C, y=100e-6, t=0.005, F=0.0, u=0.0)
+        assert abs(_designer_observer_error(p, {"C": C})) < 1e-15
+    pv = design.solve(spec, nominal=False)
+    assert len(pv.inside) + len(pv.outside) > 0  # the engine decides something (not vacuous)
+    assert len(pv.outside) == 0, f"{len(pv.outside)} OUTSIDE boxes, e.g. C in {pv.outside[0, 0].tolist()} F"
