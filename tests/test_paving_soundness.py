@@ -731,3 +731,37 @@ def test_observer_error_with_the_feedback_capacitor_as_a_design_variable():
     pv = design.solve(spec, nominal=False)
     assert len(pv.inside) + len(pv.outside) > 0  # the engine decides something (not vacuous)
     assert len(pv.outside) == 0, f"{len(pv.outside)} OUTSIDE boxes, e.g. C in {pv.outside[0, 0].tolist()} F"
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="BUG: DesignSpec.problem() fixes an uncertain parameter at its nominal value for EVERY "
+    "requirement as soon as one requirement names it in `inputs`/`over` (design.py: "
+    "`if u.is_exact or name in inputs_all`), dropping its tolerance from the others",
+)
+def test_uncertain_parameter_named_as_input_elsewhere_keeps_its_tolerance():
+    """Drive u = 100 V +- 10 % (uncertain). |y| >= 100 um must hold for every u in [90, 110] V;
+    the f_r requirement names u = 100 V as its own input (f_r does not even depend on u).
+    Then |y| is certified at u = 100 V only: INSIDE designs fail at a real drive of 90 V."""
+    from robustpiezo import model
+
+    tol = ToleranceSet.exact_nominal().updated(u={"rel": "0.1"})
+    spec = DesignSpec(
+        "u uncertain, named by another requirement",
+        (
+            VariableSpec("L", (5 * MM, 30 * MM), 1 * MM),
+            VariableSpec("h", (50 * UM, 300 * UM), 10 * UM, sets=("hah", "hal")),
+        ),
+        (Requirement("y", at_least=100 * UM, abs=True), Requirement("f_r", at_least=400.0, inputs={"u": 100.0})),
+        tol,
+    )
+    pv = design.solve(spec, nominal=False)
+    assert len(pv.inside)
+    base = {name: float(u.nominal) for name, u in tol.items()}
+    lo = pv.inside[:, :, 0]  # |y| grows with L and falls with h: the lower-L, upper-h corner is the worst
+    hi = pv.inside[:, :, 1]
+    p = {k: np.full(len(lo), v) for k, v in base.items()}
+    p.update(L=lo[:, 0], hah=hi[:, 1], hal=hi[:, 1], u=np.full(len(lo), 90.0))
+    y = np.abs(model.QUANTITIES["y"].func(p))
+    bad = np.flatnonzero(y < 100e-6 * (1 - 1e-9))
+    assert bad.size == 0, f"{bad.size} INSIDE boxes fail |y| >= 100 um at u = 90 V, e.g. {pv.inside[bad[0]].tolist()}"
