@@ -283,6 +283,22 @@ def test_force_bias_contains_the_difference_of_two_error_evaluations(default):
             assert _rigorous_in(ref, enc.outer) == "inside", f"force bias at {pt} escapes {enc.outer}"
 
 
+def test_force_bias_negative_force(default):
+    """A pulling force (F < 0) at the largest corner search: the enclosure contains every corner."""
+    a, box = default["a"], default["box"]
+    Fm = Fraction(-2, 1000)  # noqa: N806
+    enc = a.force_bias(F=Fm)
+    f = a._error_first
+    pts = box.corners({"y": 0.0})
+    d = _eval(f, box.floats(pts, float(Fm))) - _eval(f, box.floats(pts, 0.0))
+    tol = 1e-13 * np.abs(_eval(f, box.floats(pts, 0.0))).max()
+    assert d.min() >= float(enc.outer.lo) - tol and d.max() <= float(enc.outer.hi) + tol
+    assert float(enc.outer.lo) > 0  # the bias has the sign opposite to that of F > 0
+    i = int(np.argmax(d))
+    ref = reference_value(f, box.mp(_at(pts, i), Fm)) - reference_value(f, box.mp(_at(pts, i), 0))
+    assert _rigorous_in(ref, enc.outer) == "inside"
+
+
 def test_leakage_gap_contains_exact_minus_first_order(default):
     a, box, enc = default["a"], default["box"], default["leak"]
     f1 = model.make_yhat_error(a.observer, "first_order").func

@@ -97,9 +97,9 @@ class Oracle:
             a, b, c, d = self.unc[n]
             lo.append(c if inner else a)
             hi.append(d if inner else b)
-        for a, b in r.over.values():
-            lo.append(a)
-            hi.append(b)
+        for a, b in r.over.values():  # exact (Fraction) from TOML, or floats
+            lo.append(_up(Fraction(a)) if inner else _down(Fraction(a)))
+            hi.append(_down(Fraction(b)) if inner else _up(Fraction(b)))
         return np.array(lo), np.array(hi)
 
     def mapping(self, r: Requirement, x: dict[str, np.ndarray], p: np.ndarray, kind: str = "float") -> dict:
@@ -423,6 +423,22 @@ def test_default_query_boundary_is_thin(default_query):
     robust = s > 0.02
     assert robust.any()
     assert not _in_any(pts[robust], pv.outside).any(), "a clearly robust design lies in an OUTSIDE box"
+
+
+def test_default_query_nominal_inside_meets_the_spec_for_nominal_parts(default_query):
+    """The nominal paving's inside boxes: every sampled design meets the spec with every
+    uncertain parameter at its exact nominal decimal (50-digit check of the tightest)."""
+    spec, pv, oracle = default_query
+    assert pv.nominal_inside is not None and len(pv.nominal_inside)
+    # nominal decimals are not floats: enclose them with the exact rationals in the oracle
+    tol = spec.tolerances
+    nominal = ToleranceSet({name: type(u).exact(name, u.nominal) for name, u in tol.items()})
+    nspec = DesignSpec(spec.name, spec.variables, spec.requirements, nominal, spec.source)
+    noracle = Oracle(nspec, oracle.thresholds)
+    rng = np.random.default_rng(15)
+    _check_inside(nspec, noracle, _pick(pv.nominal_inside, 150, rng), rng, confirm=6)
+    # and the nominal inside set holds the robust one (sampled)
+    assert pv.nominal_inside_volume >= pv.inside_volume
 
 
 def test_param_splits_and_sets_variant_is_sound():
@@ -762,6 +778,8 @@ def test_uncertain_parameter_named_as_input_elsewhere_keeps_its_tolerance():
     hi = pv.inside[:, :, 1]
     p = {k: np.full(len(lo), v) for k, v in base.items()}
     p.update(L=lo[:, 0], hah=hi[:, 1], hal=hi[:, 1], u=np.full(len(lo), 90.0))
-    y = np.abs(model.QUANTITIES["y"].func(p))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # depolarisation warnings of thin layers: not the point here
+        y = np.abs(model.QUANTITIES["y"].func(p))
     bad = np.flatnonzero(y < 100e-6 * (1 - 1e-9))
     assert bad.size == 0, f"{bad.size} INSIDE boxes fail |y| >= 100 um at u = 90 V, e.g. {pv.inside[bad[0]].tolist()}"
