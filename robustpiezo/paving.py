@@ -499,6 +499,10 @@ def _centred(gc: Interval, flo: np.ndarray, fhi: np.ndarray, c: np.ndarray, grad
 #: rows (box x P-piece) per model call at most; larger batches are classified in halves
 _MAX_ROWS = 65536
 
+#: rows from which the outside faces are evaluated in a second call, for the rows
+#: whose inside test failed only (below: one call for all faces)
+_TWO_PHASE_ROWS = 4096
+
 #: levels after which inherited derivative enclosures are recomputed on the smaller box
 #: when some sign is still unknown (every level while an x-sign is unknown)
 _REFRESH = 3
@@ -628,6 +632,78 @@ def _classify_constraint(
         faces += [(x_min_face, p_lo_face), (x_max_face, (star_min, star_min))]
     if math.isfinite(c.hi):
         faces += [(x_max_face, p_hi_face), (x_min_face, (star_max, star_max))]
+    # Inside faces first; the p* faces of the outside tests only for the rows whose
+    # inside test failed: on a row that passes it (lower bound of g on box x piece >=
+    # lo) g(x, p*) >= lo for every x of the box and p* of the piece, so its outside test
+    # cannot fire. Small batches take both in one call (fewer calls, same decisions).
+    sides = [(c.lo, 0)] if math.isfinite(c.lo) else []
+    if math.isfinite(c.hi):
+        sides.append((c.hi, len(sides) * 2))
+    two_phase = n >= _TWO_PHASE_ROWS
+    first = [faces[k] for _b, k in sides] if two_phase else faces
+    enc1, ev = _face_enclosures(pc, first, gall, n)
+    evals += ev
+    enc = [[np.full(n, -np.inf), np.full(n, np.inf)] for _ in faces]
+    if two_phase:
+        for t, (_b, k) in enumerate(sides):
+            enc[k] = enc1[t]
+        row_ok = np.ones(n, dtype=bool)
+        if math.isfinite(c.lo):
+            row_ok &= np.maximum(enc[0][0], nat_lo) >= c.lo
+        if math.isfinite(c.hi):
+            row_ok &= np.minimum(enc[sides[-1][1]][1], nat_hi) <= c.hi
+        sel = np.flatnonzero(meets & ~row_ok)
+        if sel.size:
+            sub = [
+                ((xf[0][sel], xf[1][sel]), (np.broadcast_to(pf[0], (n, mu))[sel], np.broadcast_to(pf[1], (n, mu))[sel]))
+                for xf, pf in (faces[k + 1] for _b, k in sides)
+            ]
+            enc2, ev = _face_enclosures(pc, sub, [g[sel] for g in gall], sel.size)
+            evals += ev
+            for t, (_b, k) in enumerate(sides):
+                enc[k + 1][0][sel] = enc2[t][0]
+                enc[k + 1][1][sel] = enc2[t][1]
+    else:
+        enc = enc1
+    low = np.full(n, -np.inf)
+    up = np.full(n, np.inf)
+    out_piece = np.zeros(n, dtype=bool)
+    k = 0
+    if math.isfinite(c.lo):
+        low = np.maximum(enc[k][0], nat_lo)
+        out_piece |= meets & (enc[k + 1][1] < c.lo)
+        k += 2
+    if math.isfinite(c.hi):
+        up = np.minimum(enc[k][1], nat_hi)
+        out_piece |= meets & (enc[k + 1][0] > c.hi)
+    # natural enclosure over box x P-piece entirely outside the target: fails for
+    # every p of the piece, hence for some p of P when the piece meets the true box
+    out_piece |= meets & ((nat_hi < c.lo) | (nat_lo > c.hi))
+    ok = (low >= c.lo) & (up <= c.hi)
+    slack_lo = low - c.lo if math.isfinite(c.lo) else np.full(n, np.inf)
+    slack_hi = c.hi - up if math.isfinite(c.hi) else np.full(n, np.inf)
+    mg = np.minimum(slack_lo, slack_hi) / c.scale
+    # a box is inside when it is inside for every piece, outside when outside for one
+    inside = ok.reshape(nq, n0).all(axis=0)
+    outside = out_piece.reshape(nq, n0).any(axis=0)
+    margin = mg.reshape(nq, n0).min(axis=0)
+    return inside & ~outside, outside, margin, evals, new_cache
+
+
+def _face_enclosures(
+    pc: _Prepared, faces: list[Any], gall: list[Interval], n: int
+) -> tuple[list[list[np.ndarray]], int]:
+    """Enclosures of ``g`` on each ``(x-face, p-face)`` of ``faces`` (rows of length ``n``).
+
+    One natural evaluation for all faces and their centres, one AD call for the
+    derivative enclosures on the wide faces (intersected with ``gall``, the enclosures
+    on box x piece), then the mean-value form on the wide faces. Returns
+    ``(enc, evaluations)`` with ``enc[k] = [lower, upper]`` bounds of face ``k``.
+    """
+    c = pc.c
+    d = len(pc.var_names)
+    mu = len(pc.unc)
+    evals = 0
     rows = []  # (face index, row indices, xlo, xhi, plo, phi, is_centre)
     for k, (xf, pf) in enumerate(faces):
         pfl, pfh = np.broadcast_to(pf[0], (n, mu)), np.broadcast_to(pf[1], (n, mu))
@@ -722,29 +798,7 @@ def _classify_constraint(
         with np.errstate(invalid="ignore"):
             enc[k][0][ridx] = np.fmax(enc[k][0][ridx], cf.lo)
             enc[k][1][ridx] = np.fmin(enc[k][1][ridx], cf.hi)
-    low = np.full(n, -np.inf)
-    up = np.full(n, np.inf)
-    out_piece = np.zeros(n, dtype=bool)
-    k = 0
-    if math.isfinite(c.lo):
-        low = np.maximum(enc[k][0], nat_lo)
-        out_piece |= meets & (enc[k + 1][1] < c.lo)
-        k += 2
-    if math.isfinite(c.hi):
-        up = np.minimum(enc[k][1], nat_hi)
-        out_piece |= meets & (enc[k + 1][0] > c.hi)
-    # natural enclosure over box x P-piece entirely outside the target: fails for
-    # every p of the piece, hence for some p of P when the piece meets the true box
-    out_piece |= meets & ((nat_hi < c.lo) | (nat_lo > c.hi))
-    ok = (low >= c.lo) & (up <= c.hi)
-    slack_lo = low - c.lo if math.isfinite(c.lo) else np.full(n, np.inf)
-    slack_hi = c.hi - up if math.isfinite(c.hi) else np.full(n, np.inf)
-    mg = np.minimum(slack_lo, slack_hi) / c.scale
-    # a box is inside when it is inside for every piece, outside when outside for one
-    inside = ok.reshape(nq, n0).all(axis=0)
-    outside = out_piece.reshape(nq, n0).any(axis=0)
-    margin = mg.reshape(nq, n0).min(axis=0)
-    return inside & ~outside, outside, margin, evals, new_cache
+    return enc, evals
 
 
 @dataclass
