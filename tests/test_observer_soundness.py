@@ -320,6 +320,35 @@ def test_leakage_gap_contains_exact_minus_first_order(default):
     )
 
 
+# ------------------------------------------------------------------ headline table
+def test_headline_enclosures_contain_every_corner(default):
+    """The table's [inner, outer] of y, f_r, F_b, dp, uo: every corner of the box (static
+    quantities at t = 1 s, y = 0 as documented; uo over t in [0, T] at y = 0) lies in the
+    outer enclosure (the extremes confirmed at 50 digits) and the inner one is attained
+    at its argmin/argmax, points of the real tolerance box."""
+    a, box = default["a"], default["box"]
+    head = a.headline()
+    for name, enc in head.items():
+        if name == "yhat_error":
+            continue
+        f = model.QUANTITIES[name].func
+        fix = {"t": 1.0, "y": 0.0} if name in ("y", "f_r", "F_b", "dp") else {"y": 0.0}
+        pts = box.corners(fix)
+        v = _eval(f, box.floats(pts))
+        tol = 1e-12 * max(abs(float(enc.outer.lo)), abs(float(enc.outer.hi)))
+        assert v.min() >= float(enc.outer.lo) - tol and v.max() <= float(enc.outer.hi) + tol, name
+        for i in (int(np.argmin(v)), int(np.argmax(v))):
+            ref = reference_value(f, box.mp(_at(pts, i)))
+            assert _rigorous_in(ref, enc.outer) == "inside", f"{name} at {_at(pts, i)} escapes {enc.outer}"
+        # the inner estimate is attained: its end points are values at points of the real box
+        for arg, end in ((enc.argmin, float(enc.inner.lo)), (enc.argmax, float(enc.inner.hi))):
+            pt = {nm: float(arg.get(nm, fix.get(nm, np.nan))) for nm in box.names}
+            for nm, (lo, hi) in box.exact_bounds.items():
+                assert lo <= Fraction(pt[nm]) <= hi, f"{name}: inner-estimate point {nm} = {pt[nm]!r} not a real part"
+            ref = reference_value(f, box.mp(pt))
+            assert float(ref.lo) == pytest.approx(end, rel=1e-12), name
+
+
 # ------------------------------------------------------------------ refusal
 def test_straddling_dp_is_refused_not_bounded():
     """hah = 200 um, hal = 199 um with default tolerances: dp changes sign inside the box
