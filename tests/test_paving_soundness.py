@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from robustpiezo import design
 from robustpiezo.design import DesignSpec, Requirement, VariableSpec
@@ -783,3 +785,96 @@ def test_uncertain_parameter_named_as_input_elsewhere_keeps_its_tolerance():
         y = np.abs(model.QUANTITIES["y"].func(p))
     bad = np.flatnonzero(y < 100e-6 * (1 - 1e-9))
     assert bad.size == 0, f"{bad.size} INSIDE boxes fail |y| >= 100 um at u = 90 V, e.g. {pv.inside[bad[0]].tolist()}"
+
+
+# ------------------------------------------------------------------ random multilinear problems
+_VERTS = list(itertools.product((0, 1), repeat=4))
+
+
+def _multilinear(coef):
+    """g = sum over subsets S of {x1, x2, p1, p2} of c_S prod_S (a multilinear polynomial)."""
+
+    def g(m):
+        z = (m["x1"], m["x2"], m["p1"], m["p2"])
+        out = 0
+        for mask, c in coef:
+            if c == 0:
+                continue
+            term = c
+            for j in range(4):
+                if mask[j]:
+                    term = term * z[j]
+            out = out + term
+        return out
+
+    return g
+
+
+def _g_exact(coef, z):
+    out = Fraction(0)
+    for mask, c in coef:
+        term = Fraction(c)
+        for j in range(4):
+            if mask[j]:
+                term *= z[j]
+        out += term
+    return out
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    coef=st.lists(st.integers(-3, 3), min_size=16, max_size=16),
+    side=st.sampled_from(["lo", "hi", "abs"]),
+    thr=st.integers(-4, 4),
+    plo=st.integers(-2, 1),
+)
+def test_random_multilinear_problems_exact(coef, side, thr, plo):
+    """A multilinear g(x1, x2, p1, p2) attains its range over any box at the box's vertices,
+    so INSIDE is checked exactly (rationals, 16 vertices of box x P); OUTSIDE needs one p
+    violating on the whole box: searched on a 9x9 grid of P plus its corners (a miss there
+    is reported with the box, to be decided by hand)."""
+    masks = list(itertools.product((0, 1), repeat=4))
+    cf = list(zip(masks, coef, strict=True))
+    g = _multilinear(cf)
+    p_box = (Fraction(plo), Fraction(plo + 1))
+    if side == "abs":
+        c = Constraint("|g|", lambda m: abs_(g(m)), lo=abs(thr) + 0.5)
+    elif side == "lo":
+        c = Constraint("g", g, lo=float(thr))
+    else:
+        c = Constraint("g", g, hi=float(thr))
+    prob = Problem(
+        (Variable("x1", -1.0, 1.0, 0.25), Variable("x2", -1.0, 1.0, 0.25)),
+        (c,),
+        (Uncertain("p1", float(p_box[0]), float(p_box[1])), Uncertain("p2", float(p_box[0]), float(p_box[1]))),
+    )
+    pv = pave(prob, nominal=False)
+    lo_t = Fraction(c.lo) if math.isfinite(c.lo) else None
+    hi_t = Fraction(c.hi) if math.isfinite(c.hi) else None
+    ps = [p_box[0] + (p_box[1] - p_box[0]) * Fraction(k, 8) for k in range(9)]
+    for box in pv.inside:
+        (a1, b1), (a2, b2) = [(_fr(lo), _fr(hi)) for lo, hi in box]
+        vals = [_g_exact(cf, (x1, x2, q1, q2)) for x1 in (a1, b1) for x2 in (a2, b2) for q1 in p_box for q2 in p_box]
+        if side == "abs":
+            assert min(vals) >= lo_t or max(vals) <= -lo_t, f"INSIDE {box.tolist()}: |g| < {lo_t} somewhere"
+        elif side == "lo":
+            assert min(vals) >= lo_t, f"INSIDE {box.tolist()}: g = {float(min(vals))} < {lo_t}"
+        else:
+            assert max(vals) <= hi_t, f"INSIDE {box.tolist()}: g = {float(max(vals))} > {hi_t}"
+    for box in pv.outside:
+        (a1, b1), (a2, b2) = [(_fr(lo), _fr(hi)) for lo, hi in box]
+        found = False
+        for q1 in ps:
+            for q2 in ps:
+                vals = [_g_exact(cf, (x1, x2, q1, q2)) for x1 in (a1, b1) for x2 in (a2, b2)]
+                if side == "abs":
+                    found = max(vals) < lo_t and min(vals) > -lo_t
+                elif side == "lo":
+                    found = max(vals) < lo_t
+                else:
+                    found = min(vals) > hi_t
+                if found:
+                    break
+            if found:
+                break
+        assert found, f"OUTSIDE {box.tolist()}: no p of the grid violates on the whole box ({side}, {thr}, {coef})"
