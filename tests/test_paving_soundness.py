@@ -427,6 +427,28 @@ def test_default_query_boundary_is_thin(default_query):
     assert not _in_any(pts[robust], pv.outside).any(), "a clearly robust design lies in an OUTSIDE box"
 
 
+def test_default_query_inside_margins_are_guaranteed(default_query):
+    """``inside_margin[i]`` claims every requirement holds with that relative slack over box
+    ``i`` and all of P: the worst slack found in the box (corners, random designs, worst
+    parameters) is never below it; the best box's margin is the largest."""
+    spec, pv, oracle = default_query
+    rng = np.random.default_rng(16)
+    idx = rng.choice(len(pv.inside), min(150, len(pv.inside)), replace=False)
+    boxes, margins = pv.inside[idx], pv.inside_margin[idx]
+    pts = _sample_in_boxes(boxes, 4, rng)
+    owner = np.tile(np.arange(len(boxes)), len(pts) // len(boxes))
+    x = _as_x(spec, pts)
+    worst = np.min([oracle.worst(k, x, inner=False, rng=rng)[0] for k in range(len(spec.requirements))], axis=0)
+    bad = np.flatnonzero(worst < margins[owner] - 1e-12)
+    assert bad.size == 0, (
+        f"box {boxes[owner[bad[0]]].tolist()}: slack {worst[bad[0]]} < claimed {margins[owner[bad[0]]]}"
+    )
+    best = pv.best_inside_box()
+    key = np.array([best[v.name] for v in spec.variables])
+    match = np.flatnonzero(np.all(pv.inside == key[None], axis=(1, 2)))
+    assert match.size and pv.inside_margin[match].max() == pv.inside_margin.max()
+
+
 def test_default_query_nominal_inside_meets_the_spec_for_nominal_parts(default_query):
     """The nominal paving's inside boxes: every sampled design meets the spec with every
     uncertain parameter at its exact nominal decimal (50-digit check of the tightest)."""
@@ -628,9 +650,10 @@ def test_forall_input_and_touching_boundary_exact():
 def test_toml_decimals_are_rounded_conservatively():
     """A TOML spec's exact decimals reach the engine on the safe side.
 
-    ``at_least = "0.3"`` becomes 0.29999999999999998890 < 3/10 (a design with
-    |y| in [that float, 3/10) would be certified although it fails the spec), and
-    ``over = { t = ["0", "0.3"] }`` is proved only up to that float, not up to 3/10.
+    Rounded to nearest, ``at_least = "0.3e-3"`` would fall below 3/10000 (a design with
+    |y| just under the exact threshold would be certified) and ``over = { t = ["0", "0.3"] }``
+    would be proved only up to 0.29999999999999998890 (this review's first finding,
+    fixed in c225eeb: at_least rounds up, at_most down, over ranges outward, inputs enclosed).
     """
     text = """
 name = "rounding"
