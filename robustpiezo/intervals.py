@@ -668,8 +668,10 @@ def _round_out(
     ``exact_zero_lo`` (sums and differences): a lower bound that rounded to ``+0`` stays
     0, because in round-to-nearest binary64 with gradual underflow ``fl(x + y) == 0``
     only when ``x + y == 0`` exactly (a sum that small is representable, hence exact).
-    This costs nothing: ``pred(+0)`` is on the NaN path anyway. (An upper bound ``+0``
-    becomes the smallest subnormal: sound, one ulp wide.)
+    This costs nothing: ``pred(+0)`` is on the NaN path anyway. By the same argument an
+    upper bound that rounded to ``+-0`` stays 0 (found by one comparison per block, only
+    in blocks that are not all positive), so sums of exact zeros stay exact zeros (the
+    zero partial derivatives of forward-mode AD keep a known sign).
 
     Returns whether the NaN path was taken (the block had zeros, infinities or empties),
     so that callers can apply exact sign information in that rare case only.
@@ -692,7 +694,10 @@ def _round_out(
     np.subtract(ci[:m], ti[:m], out=out_lo_i)
     np.add(ci[m:], ti[m:], out=out_hi_i)
     special = _fix_nan(out_lo, lo_c, -1, exact_zero_lo)
-    return _fix_nan(out_hi, hi_c, +1, False) or special
+    special = _fix_nan(out_hi, hi_c, +1, exact_zero_lo) or special
+    if exact_zero_lo and not np.all(hi_c):  # some upper bound rounded to +-0: exact
+        np.copyto(out_hi, 0.0, where=hi_c == 0)
+    return special
 
 
 def _fix_nan(out: np.ndarray, c: np.ndarray, direction: int, exact_zero: bool) -> bool:
@@ -931,8 +936,8 @@ def add(a: Any, b: Any) -> Interval:
     if _is_small(a, b):
         with np.errstate(over="ignore"):
             s, t = a.lo + b.lo, a.hi + b.hi
-        # a sum rounds to 0 only when it is exactly 0 (see _round_out)
-        return Interval._make(np.where(s == 0, 0.0, _down(s)), _up(t))
+        # a sum rounds to 0 only when it is exactly 0 (see _round_out), either bound
+        return Interval._make(np.where(s == 0, 0.0, _down(s)), np.where(t == 0, 0.0, _up(t)))
     return Interval._make(*_blockwise(_add_kernel, 2, a.lo, a.hi, b.lo, b.hi))
 
 
@@ -942,7 +947,7 @@ def sub(a: Any, b: Any) -> Interval:
     if _is_small(a, b):
         with np.errstate(over="ignore"):
             s, t = a.lo - b.hi, a.hi - b.lo
-        return Interval._make(np.where(s == 0, 0.0, _down(s)), _up(t))
+        return Interval._make(np.where(s == 0, 0.0, _down(s)), np.where(t == 0, 0.0, _up(t)))
     return Interval._make(*_blockwise(_sub_kernel, 2, a.lo, a.hi, b.lo, b.hi))
 
 

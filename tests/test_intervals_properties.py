@@ -216,7 +216,8 @@ def test_outward_rounding_equals_nextafter(x: float) -> None:
     """The bit-level outward step of + is exactly nextafter (tight and sound)."""
     r = Interval(x) + Interval(0.0)
     if x == 0:
-        assert r.lo == 0 and r.hi == TINY  # an exact zero sum keeps its lower bound
+        # an exact zero sum stays exact: fl(x + y) == 0 only when x + y == 0 (Hauser)
+        assert r.lo == 0 and r.hi == 0
         return
     # x + 0 == x exactly: the exact value is x, one float outward on each side
     with np.errstate(over="ignore"):
@@ -229,7 +230,7 @@ def test_outward_rounding_equals_nextafter(x: float) -> None:
 def test_zero_sums_are_exact() -> None:
     r = Interval([1.0, -2.5, 1e-310]) - Interval([1.0, -2.5, 1e-310])
     assert (r.lo == 0).all()  # fl(x - y) == 0 only when x == y
-    assert (r.hi > 0).all()  # and the upper bound is sound
+    assert (r.hi == 0).all()  # so both bounds stay exact (the exact difference is 0)
 
 
 @st.composite
