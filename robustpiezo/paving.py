@@ -632,62 +632,97 @@ def _classify_constraint(
         faces += [(x_min_face, p_lo_face), (x_max_face, (star_min, star_min))]
     if math.isfinite(c.hi):
         faces += [(x_max_face, p_hi_face), (x_min_face, (star_max, star_max))]
-    # Inside faces first; the p* faces of the outside tests only for the rows whose
-    # inside test failed: on a row that passes it (lower bound of g on box x piece >=
-    # lo) g(x, p*) >= lo for every x of the box and p* of the piece, so its outside test
-    # cannot fire. Small batches take both in one call (fewer calls, same decisions).
-    sides = [(c.lo, 0)] if math.isfinite(c.lo) else []
+    # Pieces a box does not need for its inside test: where the derivative in every
+    # wide p_j has one known sign, the same on every piece, g is monotone in p on the
+    # whole of box x P (every point of P lies in a piece where the signs hold, and P is
+    # convex), so min (max) of g over box x P is attained at the corner of P that the
+    # signs select; the piece holding that corner proves the bound for all of P. Such a
+    # box is inside when that piece passes (all pieces passing, the rule otherwise,
+    # implies it: this decides at least the same boxes), and the other pieces' inside
+    # faces need not be evaluated in large batches.
+    rowbox = np.tile(np.arange(n0), nq)
+    need_lo = np.ones(n, dtype=bool)
+    need_hi = np.ones(n, dtype=bool)
+    mono_box = np.zeros(n0, dtype=bool)
+    if nq > 1 and wide:
+        sw = sp[:, wide].reshape(nq, n0, len(wide))
+        mono_box = np.all(sw != 0, axis=(0, 2)) & np.all(sw == sw[:1], axis=(0, 2))
+        p_lo = np.min(np.stack([pp[0] for pp in pc.pieces]), axis=0)[wide]
+        p_hi = np.max(np.stack([pp[1] for pp in pc.pieces]), axis=0)[wide]
+        s_row = np.broadcast_to(sw[0], (nq, n0, len(wide))).reshape(n, len(wide))
+        at_lo, at_hi = plo[:, wide] == p_lo, phi[:, wide] == p_hi
+        mrow = mono_box[rowbox]
+        need_lo = ~mrow | np.all(np.where(s_row > 0, at_lo, at_hi), axis=1)  # holds the minimising corner
+        need_hi = ~mrow | np.all(np.where(s_row > 0, at_hi, at_lo), axis=1)  # holds the maximising corner
+    sides = []  # (bound face, p* face, rows needed for the inside test)
+    if math.isfinite(c.lo):
+        sides.append((0, 1, need_lo))
     if math.isfinite(c.hi):
-        sides.append((c.hi, len(sides) * 2))
+        sides.append((len(sides) * 2, len(sides) * 2 + 1, need_hi))
+    # Large batches: inside faces first, then the p* faces of the outside tests only
+    # for the rows of boxes not inside whose own inside test failed (a row that passes
+    # it has g >= lo on box x piece, so g(x, p*) >= lo for its p*, and a box proved
+    # inside has no violating p at all: those outside tests cannot fire). Small
+    # batches evaluate every face of every row in one call (fewer calls, same decisions).
     two_phase = n >= _TWO_PHASE_ROWS
-    first = [faces[k] for _b, k in sides] if two_phase else faces
-    enc1, ev = _face_enclosures(pc, first, gall, n)
-    evals += ev
     enc = [[np.full(n, -np.inf), np.full(n, np.inf)] for _ in faces]
+    evaluated = np.ones(n, dtype=bool)
     if two_phase:
-        for t, (_b, k) in enumerate(sides):
-            enc[k] = enc1[t]
-        row_ok = np.ones(n, dtype=bool)
-        if math.isfinite(c.lo):
-            row_ok &= np.maximum(enc[0][0], nat_lo) >= c.lo
-        if math.isfinite(c.hi):
-            row_ok &= np.minimum(enc[sides[-1][1]][1], nat_hi) <= c.hi
-        sel = np.flatnonzero(meets & ~row_ok)
-        if sel.size:
-            sub = [
-                ((xf[0][sel], xf[1][sel]), (np.broadcast_to(pf[0], (n, mu))[sel], np.broadcast_to(pf[1], (n, mu))[sel]))
-                for xf, pf in (faces[k + 1] for _b, k in sides)
-            ]
-            enc2, ev = _face_enclosures(pc, sub, [g[sel] for g in gall], sel.size)
-            evals += ev
-            for t, (_b, k) in enumerate(sides):
-                enc[k + 1][0][sel] = enc2[t][0]
-                enc[k + 1][1][sel] = enc2[t][1]
+        evaluated = np.zeros(n, dtype=bool)
+        for _b, _s, need in sides:
+            evaluated |= need
+        sel = np.flatnonzero(evaluated)
+        enc1, ev = _face_enclosures(
+            pc, _restrict([faces[b] for b, _s, _n in sides], sel, n, mu), [g[sel] for g in gall], sel.size
+        )
+        evals += ev
+        for t, (b, _s, _n) in enumerate(sides):
+            enc[b][0][sel], enc[b][1][sel] = enc1[t]
     else:
-        enc = enc1
+        enc, ev = _face_enclosures(pc, faces, gall, n)
+        evals += ev
     low = np.full(n, -np.inf)
     up = np.full(n, np.inf)
-    out_piece = np.zeros(n, dtype=bool)
-    k = 0
     if math.isfinite(c.lo):
-        low = np.maximum(enc[k][0], nat_lo)
-        out_piece |= meets & (enc[k + 1][1] < c.lo)
-        k += 2
+        low = np.maximum(enc[0][0], nat_lo)
     if math.isfinite(c.hi):
-        up = np.minimum(enc[k][1], nat_hi)
-        out_piece |= meets & (enc[k + 1][0] > c.hi)
+        up = np.minimum(enc[sides[-1][0]][1], nat_hi)
+    lo_pass, hi_pass = low >= c.lo, up <= c.hi  # True on a side without a bound
+    row_ok = lo_pass & hi_pass
+    inside = ((lo_pass | ~need_lo) & (hi_pass | ~need_hi)).reshape(nq, n0).all(axis=0)
+    if two_phase:
+        sel = np.flatnonzero(meets & ~inside[rowbox] & ~(evaluated & row_ok))
+        if sel.size:
+            enc2, ev = _face_enclosures(
+                pc, _restrict([faces[st] for _b, st, _n in sides], sel, n, mu), [g[sel] for g in gall], sel.size
+            )
+            evals += ev
+            for t, (_b, st, _n) in enumerate(sides):
+                enc[st][0][sel], enc[st][1][sel] = enc2[t]
+    out_piece = np.zeros(n, dtype=bool)
+    if math.isfinite(c.lo):
+        out_piece |= meets & (enc[1][1] < c.lo)
+    if math.isfinite(c.hi):
+        out_piece |= meets & (enc[sides[-1][1]][0] > c.hi)
     # natural enclosure over box x P-piece entirely outside the target: fails for
     # every p of the piece, hence for some p of P when the piece meets the true box
     out_piece |= meets & ((nat_hi < c.lo) | (nat_lo > c.hi))
-    ok = (low >= c.lo) & (up <= c.hi)
-    slack_lo = low - c.lo if math.isfinite(c.lo) else np.full(n, np.inf)
-    slack_hi = c.hi - up if math.isfinite(c.hi) else np.full(n, np.inf)
+    # margins from the rows that prove the bounds (every row for a non-monotone box)
+    slack_lo = np.where(need_lo, low - c.lo, np.inf) if math.isfinite(c.lo) else np.full(n, np.inf)
+    slack_hi = np.where(need_hi, c.hi - up, np.inf) if math.isfinite(c.hi) else np.full(n, np.inf)
     mg = np.minimum(slack_lo, slack_hi) / c.scale
-    # a box is inside when it is inside for every piece, outside when outside for one
-    inside = ok.reshape(nq, n0).all(axis=0)
+    # outside when outside for one piece
     outside = out_piece.reshape(nq, n0).any(axis=0)
     margin = mg.reshape(nq, n0).min(axis=0)
     return inside & ~outside, outside, margin, evals, new_cache
+
+
+def _restrict(faces: list[Any], sel: np.ndarray, n: int, mu: int) -> list[Any]:
+    """The ``(x-face, p-face)`` pairs of ``faces`` on the rows ``sel`` only."""
+    return [
+        ((xf[0][sel], xf[1][sel]), (np.broadcast_to(pf[0], (n, mu))[sel], np.broadcast_to(pf[1], (n, mu))[sel]))
+        for xf, pf in faces
+    ]
 
 
 def _face_enclosures(
