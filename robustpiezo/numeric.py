@@ -13,6 +13,7 @@ enclosure ``[lo, hi]`` of a constant becomes a value of that kind).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -113,16 +114,32 @@ def exact_bounds(value: str | int | Fraction | Decimal | float) -> tuple[float, 
             raise ValueError("constant is NaN")
         return value, value
     if isinstance(value, str):
-        try:
-            exact = Fraction(value.strip())
-        except ValueError:
-            raise ValueError(f"constant {value!r} is not a decimal number") from None
-    elif isinstance(value, (int, Fraction, Decimal)):
+        return _exact_bounds_of_text(value)
+    return _exact_bounds(value)
+
+
+@functools.lru_cache(maxsize=4096)
+def _exact_bounds_of_text(value: str) -> tuple[float, float]:
+    """:func:`exact_bounds` of a decimal string, cached (the physics passes the same
+    decimal constants on every call; the result depends on the text only)."""
+    try:
+        exact = Fraction(value.strip())
+    except ValueError:
+        raise ValueError(f"constant {value!r} is not a decimal number") from None
+    return _enclose(exact)
+
+
+def _exact_bounds(value: Any) -> tuple[float, float]:
+    if isinstance(value, (int, Fraction, Decimal)):
         if isinstance(value, Decimal) and not value.is_finite():
             raise ValueError(f"constant {value!r} is not finite")
         exact = Fraction(value)
     else:
         raise TypeError(f"constant {value!r} of type {type(value).__name__} is not a number")
+    return _enclose(exact)
+
+
+def _enclose(exact: Fraction) -> tuple[float, float]:
     # float(Fraction) is correctly rounded (integer true division is), so the exact
     # value lies between the nearest float and its neighbour on the side of the error.
     try:
