@@ -38,7 +38,7 @@ import math
 import os
 import sys
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -47,6 +47,7 @@ from typing import Any
 from . import numeric, paving
 from .intervals import Interval, interval
 from .parameters import PARAMETERS, PVDF_THICKNESSES
+from .parameters import nominal as parameters_nominal
 
 __all__ = [
     "DEFAULT_SPEC",
@@ -112,28 +113,27 @@ def _num(value: Any, where: str) -> float:
 
 
 # -------------------------------------------------------------------- quantities
-def _observer_error(p: Mapping[str, Any]) -> Any:
-    """``yhat - y`` (m) for the observer designed on THIS design at nominal parameters.
+def observer_error_quantity(designed: Collection[str], nominal: Mapping[str, Any]) -> Any:
+    """``p -> yhat - y`` (m): the observer designed on THIS design, with nominal parts.
 
-    The real system takes every value from ``p``; the observer (Eq. 15) uses the nominal
-    ``Rp, Cp, ibias, C`` and the ``dp0`` of the design (``p``'s geometry) with nominal
-    materials. Raises ``SensorInsensitive`` where ``dp0`` contains 0.
+    The observer (Eq. 15) knows the design variables as built (``designed``: their values
+    come from ``p``) and every other parameter at its nominal value (``nominal``, SI): it
+    cannot know the real part's tolerances. The real system takes every value from
+    ``p``. Raises ``SensorInsensitive`` where the observer's ``dp0`` contains 0.
     """
     from .physics import observer, sensing
     from .physics.stack import cantilever_from_parameters
 
-    nom = dict(p)
-    for name in ("d31a", "s11a", "d31s", "s11s", "rho_a", "rho_s", "Rp", "Cp", "ibias"):
-        nom[name] = numeric.constant(PARAMETERS[name].nominal, p["L"])
-    for name in ("C",):
-        if name not in _DESIGNED:
-            nom[name] = numeric.constant(PARAMETERS[name].nominal, p["L"])
-    beam = cantilever_from_parameters(nom)
-    obs = observer.Observer(nom["Rp"], nom["Cp"], nom["ibias"], nom["C"], sensing.dp_voltage(beam), beam)
-    return observer.observer_error(p, obs)
+    designed = frozenset(designed)
 
+    def observer_error(p: Mapping[str, Any]) -> Any:
+        like = p[next(iter(designed))] if designed else p["L"]
+        nom = {k: p[k] if k in designed else numeric.constant(float(v), like) for k, v in nominal.items()}
+        beam = cantilever_from_parameters(nom)
+        obs = observer.Observer(nom["Rp"], nom["Cp"], nom["ibias"], nom["C"], sensing.dp_voltage(beam), beam)
+        return observer.observer_error(p, obs)
 
-_DESIGNED: set[str] = set()  # parameters that are design variables (the observer uses them as built)
+    return observer_error
 
 
 def quantities() -> dict[str, tuple[str, Any]]:
@@ -141,7 +141,8 @@ def quantities() -> dict[str, tuple[str, Any]]:
     from . import model
 
     out = {name: (q.unit, q.func) for name, q in model.QUANTITIES.items()}
-    out["observer_error"] = ("m", _observer_error)
+    # the observer designed for each candidate; DesignSpec.problem builds it per spec
+    out["observer_error"] = ("m", observer_error_quantity((), parameters_nominal(**model.OBSERVER_DESIGN)))
     return out
 
 
@@ -248,7 +249,7 @@ class DesignSpec:
         for name, u in tol.items():
             if name in designed:
                 continue
-            if u.is_exact or name in inputs_all:
+            if u.is_exact or (name in inputs_all and name not in tol.uncertain_names()):
                 fixed[name] = interval(u.nominal)
                 continue
             lo_d, lo_u = numeric.exact_bounds(u.lo)
@@ -259,15 +260,18 @@ class DesignSpec:
         constraints = []
         for r in self.requirements:
             unit, func = q[r.quantity]
+            if r.quantity == "observer_error":
+                func = observer_error_quantity(designed, tol.nominal())
+            given = {k: interval(Fraction(x)) for k, x in r.inputs.items()}
             constraints.append(
                 paving.Constraint(
                     name=("|" + r.quantity + "|") if r.abs else r.quantity,
-                    func=_wrap(func, designed, r.abs),
+                    func=_wrap(func, designed, r.abs, given),
                     # each exact threshold and range rounded on its safe side
                     lo=-math.inf if r.at_least is None else numeric.exact_bounds(Fraction(r.at_least))[1],
                     hi=math.inf if r.at_most is None else numeric.exact_bounds(Fraction(r.at_most))[0],
                     unit=unit,
-                    given={k: interval(Fraction(x)) for k, x in r.inputs.items()},
+                    given=given,
                     forall={
                         k: (numeric.exact_bounds(Fraction(a))[0], numeric.exact_bounds(Fraction(b))[1])
                         for k, (a, b) in r.over.items()
@@ -278,11 +282,16 @@ class DesignSpec:
         return paving.Problem(variables, tuple(constraints), tuple(uncertain), fixed, splits, self.name)
 
 
-def _wrap(func: Any, designed: Mapping[str, str], absolute: bool) -> Any:
-    """The quantity as a function of the paving's mapping (variables renamed to parameters)."""
+def _wrap(func: Any, designed: Mapping[str, str], absolute: bool, given: Mapping[str, Any] | None = None) -> Any:
+    """The quantity as a function of the paving's mapping (variables renamed to parameters).
+
+    ``given`` (this requirement's fixed inputs) overrides the mapping, so a parameter
+    that is uncertain for the other requirements keeps its fixed value here only.
+    """
+    given = dict(given or {})
 
     def g(p: Mapping[str, Any]) -> Any:
-        full = dict(p)
+        full = {**p, **given}
         for target, var in designed.items():
             full[target] = p[var]
         out = func(full)

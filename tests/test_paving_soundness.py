@@ -694,12 +694,6 @@ def _designer_observer_error(p: dict, designed: dict[str, float]):
     return observer.observer_error(p, observer.Observer.from_parameters(nom))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: design._observer_error builds the observer's dp0 from the REAL part's geometry "
-    "(nom = dict(p) keeps the uncertain w, and L/hs/hah/hal when not designed), so the observer "
-    "tracks the tolerance it cannot know and the error is blind to it: INSIDE boxes too optimistic",
-)
 def test_observer_error_quantity_sees_the_width_tolerance():
     """Width w +-1 % (not a design variable), everything else exact: a part with w = 1.01 w0
     at y = 100 um, t = 0 is misread by the nominal-w observer by 1 um > the 0.5 um spec, so
@@ -721,7 +715,9 @@ def test_observer_error_quantity_sees_the_width_tolerance():
         tol,
     )
     pv = design.solve(spec, nominal=False)
-    assert len(pv.inside) + len(pv.outside) > 0  # the engine decides something (not vacuous)
+    # no design is robust (every L misreads the w-corner part by ~1 um > 0.5 um), so a
+    # sound paving has no INSIDE box; before the fix all of L was certified INSIDE
+    assert len(pv.inside) == 0
     w_hi = float(tol["w"].hi)
     for box in pv.inside:
         L = float(box[0, 0])  # noqa: N806
@@ -740,11 +736,6 @@ def test_observer_error_quantity_sees_the_width_tolerance():
     assert q(p) == pytest.approx(_designer_observer_error(p, {}), rel=1e-9, abs=1e-15)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: design._DESIGNED is never filled, so _observer_error always builds the observer with "
-    "the nominal C, even when C is a design variable: designs are declared OUTSIDE that meet the spec",
-)
 def test_observer_error_with_the_feedback_capacitor_as_a_design_variable():
     """C in [2, 10] pF designed, every part exact: the observer built for the design (its own C)
     reads y exactly (first-order leakage, F = 0: e = 0 for every t), so the whole range is robust;
@@ -774,12 +765,6 @@ def test_observer_error_with_the_feedback_capacitor_as_a_design_variable():
     assert len(pv.outside) == 0, f"{len(pv.outside)} OUTSIDE boxes, e.g. C in {pv.outside[0, 0].tolist()} F"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG: DesignSpec.problem() fixes an uncertain parameter at its nominal value for EVERY "
-    "requirement as soon as one requirement names it in `inputs`/`over` (design.py: "
-    "`if u.is_exact or name in inputs_all`), dropping its tolerance from the others",
-)
 def test_uncertain_parameter_named_as_input_elsewhere_keeps_its_tolerance():
     """Drive u = 100 V +- 10 % (uncertain). |y| >= 100 um must hold for every u in [90, 110] V;
     the f_r requirement names u = 100 V as its own input (f_r does not even depend on u).
