@@ -566,7 +566,14 @@ def _classify_constraint(
                 box[name] = Interval._make(lo[idx, i], hi[idx, i])
             for j, u in enumerate(pc.unc):
                 box[u.name] = Interval._make(plo[idx, j], phi[idx, j])
-            wrt = [pc.var_names[i] for i in pc.cont] + [pc.unc[j].name for j in wide]
+            # only the columns whose sign is still unknown on some of these rows: a known
+            # sign stays known on sub-boxes, and a known column's face is thin in that
+            # coordinate, so its enclosure enters neither a test nor a mean-value form
+            # (the AD cost grows with the number of partials)
+            names = [pc.var_names[i] for i in pc.cont] + [pc.unc[j].name for j in wide]
+            todo = [t for t in range(len(cols)) if not known[idx, t].all()]
+            ucols = [cols[t] for t in todo]
+            wrt = [names[t] for t in todo]
             try:
                 val, grads = pc.grad(c.func, box, wrt)
             except (ArithmeticError, ValueError):
@@ -577,7 +584,7 @@ def _classify_constraint(
                 ok = ~(np.isnan(vl) | np.isnan(vh))
                 nat_lo[idx[ok]] = vl[ok]
                 nat_hi[idx[ok]] = vh[ok]
-            for col, name in zip(cols, wrt, strict=True):
+            for col, name in zip(ucols, wrt, strict=True):
                 if name not in grads:
                     continue
                 gl, gh = _as_bounds(grads[name], idx.size)
