@@ -979,6 +979,18 @@ def mul(a: Any, b: Any) -> Interval:
     a, b = _operands(a, b)
     if not _is_small(a, b):
         return Interval._make(*_blockwise(_mul_kernel, 3, a.lo, a.hi, b.lo, b.hi))
+    if a.lo.size and b.lo.size and np.minimum.reduce(a.lo, axis=None) >= 0 and np.minimum.reduce(b.lo, axis=None) >= 0:
+        # both >= 0 (no NaN: a NaN minimum compares False): [a_lo*b_lo, a_hi*b_hi],
+        # the same bounds as the general formula below. A zero lower product stays 0
+        # (x*y >= 0 here); the upper bound is exactly 0 only where an operand is [0, 0]
+        # (a product that underflowed to 0 steps up to the smallest subnormal).
+        # 0*inf (NaN) takes the general path.
+        with np.errstate(over="ignore", invalid="ignore"):
+            lo, hi = a.lo * b.lo, a.hi * b.hi
+            if not np.isnan(np.add.reduce(hi, axis=None) + np.add.reduce(lo, axis=None)):
+                lo = np.where(lo == 0, 0.0, np.nextafter(lo, -_INF))
+                hi = np.where((a.hi == 0) | (b.hi == 0), 0.0, np.nextafter(hi, _INF))
+                return Interval._make(lo, hi)
     with np.errstate(invalid="ignore", over="ignore", under="ignore"):
         p = (a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi)
         lo, hi = _min4(p), _max4(p)
