@@ -1364,6 +1364,7 @@ def _run(
                 out["boundary"].append(np.stack([lo, hi], -1))
                 break
             n = lo.shape[0]
+            cut = None
             try:
                 if workers > 1 and n >= parallel_threshold:
                     if pool is None:
@@ -1378,15 +1379,21 @@ def _run(
                     ]
                     res = pool.map(_work, jobs)
                 else:
-                    res = [
-                        _classify(
-                            prepared,
-                            lo[i : i + chunk],
-                            hi[i : i + chunk],
-                            state.take(np.arange(i, min(n, i + chunk))) if n > chunk else state,
+                    res = []
+                    for i in range(0, n, chunk):
+                        # the time limit is also checked between the chunks of a large
+                        # level, so that a stop does not wait for the whole level
+                        if i and max_seconds is not None and time.perf_counter() - t0 > max_seconds:
+                            cut = i
+                            break
+                        res.append(
+                            _classify(
+                                prepared,
+                                lo[i : i + chunk],
+                                hi[i : i + chunk],
+                                state.take(np.arange(i, min(n, i + chunk))) if n > chunk else state,
+                            )
                         )
-                        for i in range(0, n, chunk)
-                    ]
                 status = np.concatenate([r[0] for r in res])
                 margin = np.concatenate([r[1] for r in res])
                 evals += sum(r[2] for r in res)
@@ -1394,6 +1401,23 @@ def _run(
             except KeyboardInterrupt:
                 reason, complete = "interrupted (Ctrl-C)", False
                 out["boundary"].append(np.stack([lo, hi], -1))
+                break
+            if cut is not None:
+                # stopped inside the level: keep the decided boxes of the classified
+                # chunks; every other box of the level is reported as boundary
+                reason, complete = f"time limit {max_seconds} s", False
+                ins, outs = status == INSIDE, status == OUTSIDE
+                if ins.any():
+                    out["inside"].append(np.stack([lo[:cut][ins], hi[:cut][ins]], -1))
+                    out["margin"].append(margin[ins])
+                if outs.any():
+                    out["outside"].append(np.stack([lo[:cut][outs], hi[:cut][outs]], -1))
+                und = status == BOUNDARY
+                out["boundary"].append(np.stack([lo[:cut][und], hi[:cut][und]], -1))
+                out["boundary"].append(np.stack([lo[cut:], hi[cut:]], -1))
+                for f in finals:
+                    out["boundary"].append(np.stack([f[0], f[1]], -1))
+                finals.clear()
                 break
             processed += n
             ins = status == INSIDE
