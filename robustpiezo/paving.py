@@ -1377,7 +1377,12 @@ def _run(
                         (lo[i : i + step], hi[i : i + step], state.take(np.arange(i, min(n, i + step))))
                         for i in range(0, n, step)
                     ]
-                    res = pool.map(_work, jobs)
+                    res = []
+                    for k, r in enumerate(pool.imap(_work, jobs)):  # in order: slices of `step`
+                        res.append(r)
+                        if k + 1 < len(jobs) and max_seconds is not None and time.perf_counter() - t0 > max_seconds:
+                            cut = (k + 1) * step  # the pool (and its other jobs) is terminated below
+                            break
                 else:
                     res = []
                     for i in range(0, n, chunk):
