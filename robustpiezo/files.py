@@ -50,7 +50,9 @@ def write_text(path: str | os.PathLike[str], text: str) -> Path:
 
 
 def save_figure(fig: Any, path: str | os.PathLike[str], **savefig_kwargs: Any) -> Path:
-    """Render a matplotlib figure to PNG in memory, then write it atomically."""
+    """Render a matplotlib figure in memory (format from the suffix: PNG by default, PDF,
+    SVG, ...), then write it atomically."""
+    savefig_kwargs.setdefault("format", Path(path).suffix.lstrip(".").lower() or "png")
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", **savefig_kwargs)
+    fig.savefig(buf, **savefig_kwargs)
     return write_bytes(path, buf.getvalue())

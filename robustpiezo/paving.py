@@ -58,13 +58,12 @@ classified on several processes (fork; ``workers``).
 
 from __future__ import annotations
 
-import contextlib
+import io
 import itertools
 import json
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -73,6 +72,7 @@ from typing import Any
 import numpy as np
 
 from . import numeric
+from .files import save_figure, write_bytes
 from .intervals import Interval
 
 __all__ = [
@@ -1110,7 +1110,7 @@ class Paving:
             data["inside_margin"] = [m if math.isfinite(m) else None for m in self.inside_margin.tolist()]
         text = json.dumps(data, indent=1 if not boxes else None, allow_nan=False)
         if path is not None:
-            _atomic_write(path, text.encode())
+            write_bytes(path, text.encode())
         return text
 
     def save_npz(self, path: str | os.PathLike[str]) -> None:
@@ -1120,16 +1120,9 @@ class Paving:
             if getattr(self, k) is not None:
                 arrays[k] = getattr(self, k)
         arrays["summary_json"] = np.array(self.to_json(boxes=False))
-        d = os.path.dirname(os.path.abspath(path)) or "."
-        fd, tmp = tempfile.mkstemp(dir=d, suffix=".npz.tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
+        buf = io.BytesIO()
+        np.savez_compressed(buf, **arrays)
+        write_bytes(path, buf.getvalue())
 
     # -- plot -----------------------------------------------------------------
     def plot(
@@ -1213,17 +1206,7 @@ class Paving:
         ax.set_title(title or self.name)
         ax.legend(loc="best", fontsize=8)
         if path is not None:
-            d = os.path.dirname(os.path.abspath(path)) or "."
-            ext = os.path.splitext(str(path))[1] or ".png"
-            fd, tmp = tempfile.mkstemp(dir=d, suffix=ext)
-            os.close(fd)
-            try:
-                fig.savefig(tmp, dpi=130, bbox_inches="tight", format=ext.lstrip("."))
-                os.replace(tmp, path)
-            except BaseException:
-                with contextlib.suppress(OSError):
-                    os.unlink(tmp)
-                raise
+            save_figure(fig, path, dpi=130, bbox_inches="tight")
             if own:
                 plt.close(fig)
         return ax
@@ -1233,19 +1216,6 @@ def _gap(v: Variable) -> float:
     if not v.choices or len(v.choices) < 2:
         return max(abs(v.lo), 1e-300) * 0.1 / v.display_scale
     return float(np.min(np.diff(v.choices))) / v.display_scale
-
-
-def _atomic_write(path: str | os.PathLike[str], data: bytes) -> None:
-    d = os.path.dirname(os.path.abspath(path)) or "."
-    fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 # ------------------------------------------------------------------------ the engine
