@@ -229,3 +229,42 @@ def test_cli_verify_not_an_envelope(tmp_path):
     path.write_text(json.dumps({"hello": 1}))
     status, _, err = _cli("verify", str(path))
     assert status == 2 and "Traceback" not in err and "format" in err
+
+
+# ------------------------------------------------------------------ design, observer, paper commands
+
+
+def test_cli_design_bad_spec_exits_2_naming_file_and_key(tmp_path):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        'name = "bad"\n[variables]\nL = { range = ["30e-3", "5e-3"], eps = "1e-3" }\n'
+        '[[constraints]]\nquantity = "f_r"\nat_least = "400"\n'
+    )
+    out = tmp_path / "paving.json"
+    status, _, err = _cli("design", str(spec), "--json", str(out))
+    assert status == 2 and "Traceback" not in err
+    assert str(spec) in err and "variables.L" in err
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["spec.toml"]
+
+
+def test_cli_design_unknown_eps_variable_exits_2():
+    status, _, err = _cli("design", "--eps", "Q=1e-3")
+    assert status == 2 and "Traceback" not in err and "Q" in err and "known" in err
+
+
+def test_cli_design_too_fine_eps_refused_before_work():
+    status, _, err = _cli("design", "--eps", "L=1e-12", "--eps", "h=1e-13")
+    assert status == 2 and "Traceback" not in err and "eps" in err
+
+
+def test_cli_observer_missing_config_exits_2(tmp_path):
+    status, _, err = _cli("observer", "--config", str(tmp_path / "none.toml"), "--no-plot")
+    assert status == 2 and "Traceback" not in err and "none.toml" in err
+
+
+def test_cli_paper_unwritable_output_exits_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    status, _, err = _cli("paper", "--quick", "--out", str(blocker / "sub"))
+    assert status == 2 and "Traceback" not in err
+    assert blocker.read_text() == "not a directory"
