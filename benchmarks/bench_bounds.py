@@ -80,9 +80,7 @@ def main() -> int:
     rng = np.random.default_rng(0)
     bound(model.QUANTITIES["y"].func, boxes()["y"], max_time=0.2)  # warm-up (imports, caches)
 
-    head = (
-        f"{'quantity':<11} {'naive':>14} {'pyinterval':>16} {'engine':>22} {f'MC n={args.mc}':>24}"
-    )
+    head = f"{'quantity':<11} {'naive':>14} {'pyinterval':>16} {'engine':>22} {f'MC n={args.mc}':>24}"
     sub = (
         f"{'':<11} {'ratio':>7} {'time':>6} {'ratio':>7} {'time':>8} {'ratio':>9} {'time':>6} ok"
         f" {'shortfall':>10} {'time':>6}"

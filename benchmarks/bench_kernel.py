@@ -112,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     scalar_inputs = {}
     for name, (make, _) in scalar_libs.items():
+
         def mk(lo: np.ndarray, hi: np.ndarray, make=make) -> list:
             return [make(float(lo[i]), float(hi[i])) for i in range(sn)]
 

@@ -69,17 +69,23 @@ QUERIES = {
     # name: (variables [(name, lo, hi, unit scale to SI)], uncertain?, eps in design units)
     "2d-plain": ([("L", 5, 30, 1e-3), ("h", 50, 300, 1e-6)], "none", 0.1),
     "2d-robust": ([("L", 5, 30, 1e-3), ("h", 50, 300, 1e-6)], "d31a,s11a", 0.1),
-    "4d-robust": ([("L", 5, 30, 1e-3), ("w", 10, 40, 1e-4), ("hah", 50, 300, 1e-6), ("hal", 50, 300, 1e-6)],
-                  "full", 2.0),
+    "4d-robust": (
+        [("L", 5, 30, 1e-3), ("w", 10, 40, 1e-4), ("hah", 50, 300, 1e-6), ("hal", 50, 300, 1e-6)],
+        "full",
+        2.0,
+    ),
 }
 
-CODAC = textwrap.dedent(
-    """
+CODAC = (
+    textwrap.dedent(
+        """
     import json, resource, sys, time
     from codac import *
     """
-) + FORMULA + textwrap.dedent(
-    """
+    )
+    + FORMULA
+    + textwrap.dedent(
+        """
     q = json.loads(sys.argv[1])
     names = [v[0] for v in q["vars"]]
     x = VectorVar(len(names))
@@ -113,10 +119,12 @@ CODAC = textwrap.dedent(
     print(json.dumps({"time": t, "inside": area(ins), "boundary": area(bnd), "n_inside": len(ins),
                       "n_boundary": len(bnd), "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
     """
+    )
 )
 
-RP = textwrap.dedent(
-    """
+RP = (
+    textwrap.dedent(
+        """
     import json, resource, sys, time, warnings
     import numpy as np
     from robustpiezo import numeric
@@ -124,8 +132,10 @@ RP = textwrap.dedent(
     from robustpiezo.paving import Constraint, Problem, Uncertain, Variable, pave
     from robustpiezo.physics.actuation import lambda1_bracket
     """
-) + FORMULA + textwrap.dedent(
-    """
+    )
+    + FORMULA
+    + textwrap.dedent(
+        """
     q = json.loads(sys.argv[1])
     lam = Interval(*lambda1_bracket())
     lam2 = lam ** 2
@@ -177,6 +187,7 @@ RP = textwrap.dedent(
                       "n_inside": len(pv.inside), "n_boundary": len(pv.boundary), "complete": pv.complete,
                       "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
     """
+    )
 )
 
 
@@ -220,8 +231,9 @@ def _exact_area_2d(n: int = 4000) -> tuple[float, float]:
 def _run(python: str, script: str, q: dict, timeout: float) -> dict | None:
     env = dict(os.environ, PYTHONPATH=ROOT)
     try:
-        r = subprocess.run([python, "-c", script, json.dumps(q)], capture_output=True, text=True, timeout=timeout,
-                           env=env, check=False)
+        r = subprocess.run(
+            [python, "-c", script, json.dumps(q)], capture_output=True, text=True, timeout=timeout, env=env, check=False
+        )
     except subprocess.TimeoutExpired:
         return {"error": f"timeout {timeout:.0f} s"}
     if r.returncode != 0:
@@ -246,17 +258,21 @@ def main() -> int:
         if have_codac and not (name == "4d-robust" and args.skip_codac_4d):
             rows.append((name, "codac.sivia", _run(args.codac_python, CODAC, q, args.timeout)))
         splits = {"s11a": 4} if kind != "none" else {}
-        variants = [("robustpiezo (closed form)", dict(model="closed", nominal=False, splits=splits)),
-                    ("robustpiezo +nominal set", dict(model="closed", nominal=True, splits=splits)),
-                    ("robustpiezo model.QUANTITIES", dict(model="library", nominal=False, splits=splits))]
+        variants = [
+            ("robustpiezo (closed form)", dict(model="closed", nominal=False, splits=splits)),
+            ("robustpiezo +nominal set", dict(model="closed", nominal=True, splits=splits)),
+            ("robustpiezo model.QUANTITIES", dict(model="library", nominal=False, splits=splits)),
+        ]
         for label, extra in variants:
             rows.append((name, label, _run(sys.executable, RP, {**q, **extra}, args.timeout)))
     # after the runs: a child's max RSS on Linux starts from the parent's at fork time
     nominal_area, robust_area = _exact_area_2d()
     print(f"exact areas (fine grid 4000^2, at P's corners): nominal {nominal_area:.1f}, robust {robust_area:.1f} mm*um")
     print()
-    hdr = f"{'query':10s} {'engine':30s} {'time s':>8s} {'inside':>9s} {'boundary':>9s} {'#inside':>8s} " \
-          f"{'#bound':>8s} {'RSS MB':>7s} {'codac/x':>8s}"
+    hdr = (
+        f"{'query':10s} {'engine':30s} {'time s':>8s} {'inside':>9s} {'boundary':>9s} {'#inside':>8s} "
+        f"{'#bound':>8s} {'RSS MB':>7s} {'codac/x':>8s}"
+    )
     print(hdr)
     print("-" * len(hdr))
     codac_time = {}
@@ -267,17 +283,23 @@ def main() -> int:
         if label == "codac.sivia":
             codac_time[name] = r["time"]
         ratio = codac_time.get(name, float("nan")) / r["time"] if label != "codac.sivia" else float("nan")
-        print(f"{name:10s} {label:30s} {r['time']:8.3f} {r['inside']:9.1f} {r['boundary']:9.2f} {r['n_inside']:8d} "
-              f"{r['n_boundary']:8d} {r['rss_mb']:7.0f} {ratio:8.1f}")
+        print(
+            f"{name:10s} {label:30s} {r['time']:8.3f} {r['inside']:9.1f} {r['boundary']:9.2f} {r['n_inside']:8d} "
+            f"{r['n_boundary']:8d} {r['rss_mb']:7.0f} {ratio:8.1f}"
+        )
     print()
     get = {(n, lbl): r for n, lbl, r in rows if r and "error" not in r}
     rp = get.get(("2d-robust", "robustpiezo (closed form)"))
     pl = get.get(("2d-plain", "robustpiezo (closed form)"))
     if rp and pl:
-        print(f"goal inside >= 99 % of exact robust area: {rp['inside']:.1f} / {robust_area:.1f} = "
-              f"{100 * rp['inside'] / robust_area:.2f} %")
-        print(f"goal robust boundary <= 1.5 x plain: {rp['boundary']:.2f} / {pl['boundary']:.2f} = "
-              f"{rp['boundary'] / pl['boundary']:.2f}")
+        print(
+            f"goal inside >= 99 % of exact robust area: {rp['inside']:.1f} / {robust_area:.1f} = "
+            f"{100 * rp['inside'] / robust_area:.2f} %"
+        )
+        print(
+            f"goal robust boundary <= 1.5 x plain: {rp['boundary']:.2f} / {pl['boundary']:.2f} = "
+            f"{rp['boundary'] / pl['boundary']:.2f}"
+        )
     return 0
 
 

@@ -34,11 +34,16 @@ def query_b() -> DesignSpec:
     tol = ToleranceSet.defaults(observer=False)
     return DesignSpec(
         "(b) sensor: |dp| and |uo| <= 10 V over (hah, hal)",
-        (VariableSpec("hah", (50 * UM, 300 * UM), 2 * UM, display="um"),
-         VariableSpec("hal", (50 * UM, 300 * UM), 2 * UM, display="um")),
-        (Requirement("dp", at_least=5e-8, abs=True),
-         Requirement("uo", at_least=-10.0, at_most=10.0, inputs={"F": 0.0},
-                     over={"u": (-100.0, 100.0), "t": (0.0, 1.0)})),
+        (
+            VariableSpec("hah", (50 * UM, 300 * UM), 2 * UM, display="um"),
+            VariableSpec("hal", (50 * UM, 300 * UM), 2 * UM, display="um"),
+        ),
+        (
+            Requirement("dp", at_least=5e-8, abs=True),
+            Requirement(
+                "uo", at_least=-10.0, at_most=10.0, inputs={"F": 0.0}, over={"u": (-100.0, 100.0), "t": (0.0, 1.0)}
+            ),
+        ),
         tol,
     )
 
@@ -47,15 +52,24 @@ def query_c() -> DesignSpec:
     tol = ToleranceSet.defaults(observer=False)
     return DesignSpec(
         "(c) full robust design with observer error <= 5 um over 1 s",
-        (VariableSpec("L", (10 * MM, 30 * MM), 0.5 * MM, display="mm"),
-         VariableSpec("hah", (100 * UM, 300 * UM), 5 * UM, display="um"),
-         VariableSpec("hal", (100 * UM, 300 * UM), 5 * UM, display="um"),
-         VariableSpec("hs", choices=(9 * UM, 28 * UM, 52 * UM, 110 * UM), display="um")),
-        (Requirement("y", at_least=100 * UM, abs=True, inputs={"u": 100.0}),
-         Requirement("f_r", at_least=400.0),
-         Requirement("dp", at_least=5e-8, abs=True),
-         Requirement("observer_error", at_most=5 * UM, abs=True, inputs={"F": 0.0, "u": 0.0},
-                     over={"t": (0.0, 1.0), "y": (-100 * UM, 100 * UM)})),
+        (
+            VariableSpec("L", (10 * MM, 30 * MM), 0.5 * MM, display="mm"),
+            VariableSpec("hah", (100 * UM, 300 * UM), 5 * UM, display="um"),
+            VariableSpec("hal", (100 * UM, 300 * UM), 5 * UM, display="um"),
+            VariableSpec("hs", choices=(9 * UM, 28 * UM, 52 * UM, 110 * UM), display="um"),
+        ),
+        (
+            Requirement("y", at_least=100 * UM, abs=True, inputs={"u": 100.0}),
+            Requirement("f_r", at_least=400.0),
+            Requirement("dp", at_least=5e-8, abs=True),
+            Requirement(
+                "observer_error",
+                at_most=5 * UM,
+                abs=True,
+                inputs={"F": 0.0, "u": 0.0},
+                over={"t": (0.0, 1.0), "y": (-100 * UM, 100 * UM)},
+            ),
+        ),
         tol,
     )
 
@@ -77,14 +91,21 @@ def main() -> None:
             scale *= v.display_scale
         unit = "*".join(v.display_unit or v.unit for v in cont)
         print(f"{spec.name}")
-        print(f"  inside {pv.inside_volume / scale:.6g} {unit}, boundary {pv.boundary_volume / scale:.6g}, "
-              f"nominal inside {pv.nominal_inside_volume / scale:.6g}; boxes {pv.counts}; "
-              f"{'complete' if pv.complete else 'PARTIAL: ' + pv.stop_reason}; {pv.elapsed:.1f} s")
+        print(
+            f"  inside {pv.inside_volume / scale:.6g} {unit}, boundary {pv.boundary_volume / scale:.6g}, "
+            f"nominal inside {pv.nominal_inside_volume / scale:.6g}; boxes {pv.counts}; "
+            f"{'complete' if pv.complete else 'PARTIAL: ' + pv.stop_reason}; {pv.elapsed:.1f} s"
+        )
         best = pv.best_inside_box()
         if best:
-            print("  best design box: " + ", ".join(
-                f"{v.name} [{best[v.name][0] / v.display_scale:.4g}, {best[v.name][1] / v.display_scale:.4g}] "
-                f"{v.display_unit or v.unit}" for v in pv.variables))
+            print(
+                "  best design box: "
+                + ", ".join(
+                    f"{v.name} [{best[v.name][0] / v.display_scale:.4g}, {best[v.name][1] / v.display_scale:.4g}] "
+                    f"{v.display_unit or v.unit}"
+                    for v in pv.variables
+                )
+            )
         else:
             print("  no design is guaranteed at this resolution")
         png = os.path.join(args.out, f"design_query_{key}.png")

@@ -2,6 +2,6 @@
 
 __version__ = "0.1.0"
 
-from .intervals import Interval, interval  # noqa: E402  (registers the Interval kind)
+from .intervals import Interval, interval
 
-__all__ = ["Interval", "interval", "__version__"]
+__all__ = ["Interval", "__version__", "interval"]

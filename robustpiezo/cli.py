@@ -17,10 +17,10 @@ from . import __version__
 # name -> (module, help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("robustpiezo.cli", "a short tour of the interval kernel"),
-    "verify": ("robustpiezo.results", "re-check a JSON result from scratch: content hash and every claim"),
     "paper": ("robustpiezo.reproduce", "reproduce the paper's Fig. 3, Fig. 4 and Sec. 4.2 simulation"),
-    "observer": ("robustpiezo.observer_error", "guaranteed observer error under tolerances: table, horizon T*, envelope"),
-    "design": ("robustpiezo.design", "robust design by set inversion: pave the designs meeting a spec for all tolerances"),
+    "observer": ("robustpiezo.observer_error", "guaranteed observer error under tolerances: table, T*, envelope"),
+    "design": ("robustpiezo.design", "robust design by set inversion: the designs meeting a spec for all tolerances"),
+    "verify": ("robustpiezo.results", "re-check a JSON result from scratch: content hash and every claim"),
 }
 
 

@@ -1080,9 +1080,7 @@ def pown(a: Any, n: Any) -> Interval:
         if isinstance(n, float) and n.is_integer():
             n = int(n)
         else:
-            raise TypeError(
-                f"interval power needs an integer exponent, got {n!r}; use sqrt/exp/log for real exponents"
-            )
+            raise TypeError(f"interval power needs an integer exponent, got {n!r}; use sqrt/exp/log for real exponents")
     n = int(n)
     a = _as_interval(a)
     if n == 0:
@@ -1432,9 +1430,7 @@ def _register_pyinterval() -> None:
 
     numeric.register_kind(
         pyi,
-        numeric.Kind(
-            "pyinterval", 5, imath.sqrt, imath.exp, imath.log, abs, lambda lo, hi: pyi[lo, hi], True
-        ),
+        numeric.Kind("pyinterval", 5, imath.sqrt, imath.exp, imath.log, abs, lambda lo, hi: pyi[lo, hi], True),
     )
 
 

@@ -23,9 +23,7 @@ def test_demo_shows_tight_square(capsys):
 
 
 def test_unknown_command_exits_2_without_traceback():
-    proc = subprocess.run(
-        [sys.executable, "-m", "robustpiezo.cli", "no-such-command"], capture_output=True, text=True
-    )
+    proc = subprocess.run([sys.executable, "-m", "robustpiezo.cli", "no-such-command"], capture_output=True, text=True)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert "invalid choice" in proc.stderr

@@ -102,8 +102,8 @@ def _check(r: Interval, exacts: list, what: str, xs: list, ys: list | None = Non
     for i, e in enumerate(exacts):
         if e is None:
             continue
-        assert _inside(r, i, e), (
-            f"{what}: exact {e} escapes [{r.lo[i]!r}, {r.hi[i]!r}] at x={xs[i]!r}" + (f", y={ys[i]!r}" if ys else "")
+        assert _inside(r, i, e), f"{what}: exact {e} escapes [{r.lo[i]!r}, {r.hi[i]!r}] at x={xs[i]!r}" + (
+            f", y={ys[i]!r}" if ys else ""
         )
 
 
