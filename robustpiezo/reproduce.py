@@ -56,6 +56,11 @@ def _dp(loading: str = "voltage", **kw: Any) -> Any:
     return sensing.dp(cantilever_from_parameters(_p(**kw)), loading)
 
 
+def _on(x: np.ndarray, values: Any) -> np.ndarray:
+    """``values`` as an array of ``x``'s shape (y and f_r do not depend on w, exactly)."""
+    return np.broadcast_to(np.asarray(values, dtype=float), x.shape).copy()
+
+
 def fig3_data(n: int) -> dict[str, Any]:
     """Sweeps of Fig. 3 a-f (arrays in SI units)."""
     t = np.linspace(50e-6, 250e-6, n)
@@ -78,11 +83,17 @@ def fig3_data(n: int) -> dict[str, Any]:
         },
         "e": {
             "x": width,
-            "curves": {f"hah = hal = {h * 1e6:g} um": _y(**{**base, "w": width}, hal=h, hah=h) for h in w_pzt_values},
+            "curves": {
+                f"hah = hal = {h * 1e6:g} um": _on(width, _y(**{**base, "w": width}, hal=h, hah=h))
+                for h in w_pzt_values
+            },
         },
         "f": {
             "x": width,
-            "curves": {f"hah = hal = {h * 1e6:g} um": _fr(**{**base, "w": width}, hal=h, hah=h) for h in w_pzt_values},
+            "curves": {
+                f"hah = hal = {h * 1e6:g} um": _on(width, _fr(**{**base, "w": width}, hal=h, hah=h))
+                for h in w_pzt_values
+            },
         },
     }
 

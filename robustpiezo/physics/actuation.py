@@ -144,24 +144,32 @@ def moment_per_volt(beam: Cantilever) -> Any:
     ``m = -w sum_i E_i d31_i drive_i (z_mid_i - zb)``; for the paper's preset
     ``m = w*|d31a|/s11a*(hal/2 + hs + hah/2)`` (MODEL-NOTES, replacing the printed Eq. 2).
     """
+    return beam.width * _moment_per_volt_per_width(beam)
+
+
+def _moment_per_volt_per_width(beam: Cantilever) -> Any:
+    """``m / w`` (N/V). The width cancels between ``m`` and ``D`` in every ratio
+    ``m/D``; writing those ratios with per-width factors makes the cancellation exact in
+    interval arithmetic too, so ``y`` and ``f_r`` enclosures do not widen with ``w``'s
+    tolerance and their derivatives in ``w`` are exactly 0."""
     stack = beam.stack
     total: Any = 0
     for i, layer in enumerate(stack.layers):
         if layer.role is not Role.ACTUATOR:
             continue
         total = total + layer.material.E * layer.material.d31 * layer.drive * stack.offset_from_neutral_axis(i)
-    return -beam.width * total
+    return -total
 
 
 def curvature(beam: Cantilever, u: Any) -> Any:
     """Uniform curvature ``kappa = m u / D`` under the drive ``u`` (V), in 1/m."""
     check_drive_field(beam, u)
-    return moment_per_volt(beam) * u / beam.rigidity()
+    return _moment_per_volt_per_width(beam) * u / beam.stack.rigidity_per_width()
 
 
 def static_gain(beam: Cantilever) -> Any:
     """Tip deflection per volt ``y/u = m L^2 / (2 D)`` (m/V), Eq. 1 as corrected."""
-    return moment_per_volt(beam) * beam.length**2 / (2 * beam.rigidity())
+    return _moment_per_volt_per_width(beam) * beam.length**2 / (2 * beam.stack.rigidity_per_width())
 
 
 def tip_deflection(beam: Cantilever, u: Any) -> Any:
@@ -177,7 +185,7 @@ def tip_deflection(beam: Cantilever, u: Any) -> Any:
 def tip_slope(beam: Cantilever, u: Any) -> Any:
     """Free tip slope ``v'(L) = m L u / D`` (rad) under ``u`` (V): the printed Eq. 1."""
     check_drive_field(beam, u)
-    return moment_per_volt(beam) * beam.length * u / beam.rigidity()
+    return _moment_per_volt_per_width(beam) * beam.length * u / beam.stack.rigidity_per_width()
 
 
 def tip_force_deflection(beam: Cantilever, F: Any) -> Any:
@@ -206,8 +214,9 @@ def first_resonance(beam: Cantilever, mode: str = "exact") -> Any:
     times too small; the Euler-Bernoulli value uses ``lambda1^2``. ``mode`` selects the
     eigenvalue (:func:`lambda1`): ``"exact"`` (rigorous enclosure) or ``"paper"`` (1.8751).
     """
-    D = beam.rigidity()
-    mu = mass_per_length(beam)
+    # D/mu with both per unit width: w cancels exactly (see _moment_per_volt_per_width)
+    D = beam.stack.rigidity_per_width()
+    mu = sum(layer.material.rho * layer.thickness for layer in beam.stack.layers)
     lam = lambda1(beam.length, D, mu, mode=mode)
     pi = numeric.constant("pi", beam.length, D, mu)
     return lam**2 / (2 * pi * beam.length**2) * numeric.sqrt(D / mu)
