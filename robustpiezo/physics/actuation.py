@@ -204,7 +204,12 @@ def blocking_force(beam: Cantilever, u: Any) -> Any:
 
 def mass_per_length(beam: Cantilever) -> Any:
     """Linear mass ``mu = w sum_i rho_i t_i`` (kg/m); the paper's ``w(rho_a hah + rho_s hs + rho_a hal)``."""
-    return beam.width * sum(layer.material.rho * layer.thickness for layer in beam.stack.layers)
+    return beam.width * _mass_per_length_per_width(beam)
+
+
+def _mass_per_length_per_width(beam: Cantilever) -> Any:
+    """``mu / w = sum_i rho_i t_i`` (kg/m^2)."""
+    return sum(layer.material.rho * layer.thickness for layer in beam.stack.layers)
 
 
 def first_resonance(beam: Cantilever, mode: str = "exact") -> Any:
@@ -216,7 +221,7 @@ def first_resonance(beam: Cantilever, mode: str = "exact") -> Any:
     """
     # D/mu with both per unit width: w cancels exactly (see _moment_per_volt_per_width)
     D = beam.stack.rigidity_per_width()
-    mu = sum(layer.material.rho * layer.thickness for layer in beam.stack.layers)
+    mu = _mass_per_length_per_width(beam)
     lam = lambda1(beam.length, D, mu, mode=mode)
     pi = numeric.constant("pi", beam.length, D, mu)
     return lam**2 / (2 * pi * beam.length**2) * numeric.sqrt(D / mu)
