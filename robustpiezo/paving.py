@@ -71,7 +71,6 @@ from typing import Any
 
 import numpy as np
 
-from . import numeric
 from .files import save_figure, write_bytes
 from .intervals import Interval
 
@@ -285,130 +284,10 @@ class Problem:
 
 # ------------------------------------------------------------------ gradient provider
 def _gradient_provider() -> GradientFn:
-    """``robustpiezo.autodiff.value_and_gradient`` if that module exists, else the fallback."""
-    try:
-        from .autodiff import value_and_gradient  # type: ignore[attr-defined]
-    except ImportError:
-        return _fallback_value_and_gradient
+    """Value and partial-derivative enclosures: ``robustpiezo.autodiff.value_and_gradient``."""
+    from .autodiff import value_and_gradient
+
     return value_and_gradient
-
-
-class _Dual:
-    """Private forward-mode AD number: value ``v`` (Interval ``(n,)``) and gradient ``g``
-    (Interval ``(k, n)``). A fallback with the contract of ``robustpiezo.autodiff``, used
-    only while that module is absent. Every derivative rule is the exact chain rule,
-    evaluated in interval arithmetic, so ``g`` encloses the true partials over the box.
-    """
-
-    __slots__ = ("g", "v")
-    __array_ufunc__ = None  # make Interval/ndarray operators defer to us
-
-    def __init__(self, v: Interval, g: Interval) -> None:
-        self.v = v
-        self.g = g
-
-    @staticmethod
-    def _split(o: Any) -> tuple[Any, Any]:
-        return (o.v, o.g) if isinstance(o, _Dual) else (o, None)
-
-    def __add__(self, o: Any) -> _Dual:
-        ov, og = self._split(o)
-        return _Dual(self.v + ov, self.g if og is None else self.g + og)
-
-    __radd__ = __add__
-
-    def __sub__(self, o: Any) -> _Dual:
-        ov, og = self._split(o)
-        return _Dual(self.v - ov, self.g if og is None else self.g - og)
-
-    def __rsub__(self, o: Any) -> _Dual:
-        return _Dual(o - self.v, -self.g)
-
-    def __neg__(self) -> _Dual:
-        return _Dual(-self.v, -self.g)
-
-    def __pos__(self) -> _Dual:
-        return self
-
-    def __mul__(self, o: Any) -> _Dual:
-        ov, og = self._split(o)
-        g = self.g * ov
-        if og is not None:
-            g = g + og * self.v
-        return _Dual(self.v * ov, g)
-
-    __rmul__ = __mul__
-
-    def __truediv__(self, o: Any) -> _Dual:
-        ov, og = self._split(o)
-        q = self.v / ov
-        if og is None:
-            return _Dual(q, self.g / ov)
-        return _Dual(q, (self.g - og * q) / ov)
-
-    def __rtruediv__(self, o: Any) -> _Dual:
-        q = o / self.v
-        return _Dual(q, -(self.g * q) / self.v)
-
-    def __pow__(self, n: Any) -> _Dual:
-        if not isinstance(n, (int, np.integer)) or isinstance(n, bool):
-            raise TypeError(f"_Dual ** {n!r}: only integer exponents")
-        n = int(n)
-        if n == 0:
-            return _Dual(self.v**0, self.g * 0.0)
-        return _Dual(self.v**n, self.g * (n * self.v ** (n - 1)))
-
-    def sqrt(self) -> _Dual:
-        s = np.sqrt(self.v)
-        return _Dual(s, self.g / (2.0 * s))
-
-    def exp(self) -> _Dual:
-        e = np.exp(self.v)
-        return _Dual(e, self.g * e)
-
-    def log(self) -> _Dual:
-        return _Dual(np.log(self.v), self.g / self.v)
-
-    def abs(self) -> _Dual:
-        # d|v|/dv = sign(v), which lies in [-1, 1] where v straddles 0
-        slo = np.where(self.v.lo > 0, 1.0, np.where(self.v.hi < 0, -1.0, -1.0))
-        shi = np.where(self.v.hi < 0, -1.0, np.where(self.v.lo > 0, 1.0, 1.0))
-        return _Dual(np.abs(self.v), self.g * Interval(slo, shi))
-
-
-numeric.register_kind(
-    _Dual,
-    numeric.Kind(
-        "paving-dual",
-        19,
-        _Dual.sqrt,
-        _Dual.exp,
-        _Dual.log,
-        _Dual.abs,
-        lambda lo, hi: Interval(lo, hi),
-        is_interval=True,
-    ),
-)
-
-
-def _fallback_value_and_gradient(
-    f: Callable[[Mapping[str, Any]], Any], box: Mapping[str, Any], wrt: Sequence[str]
-) -> tuple[Any, dict[str, Any]]:
-    """Value and partial-derivative enclosures of ``f`` over ``box`` (forward mode)."""
-    n = max((np.shape(v.lo)[0] for v in box.values() if isinstance(v, Interval) and np.ndim(v.lo) == 1), default=1)
-    k = len(wrt)
-    args: dict[str, Any] = dict(box)
-    for j, name in enumerate(wrt):
-        v = box[name]
-        v = v if isinstance(v, Interval) else Interval(v)
-        v = Interval(np.broadcast_to(v.lo, (n,)), np.broadcast_to(v.hi, (n,)))
-        seed = np.zeros((k, n))
-        seed[j] = 1.0
-        args[name] = _Dual(v, Interval(seed))
-    out = f(args)
-    if not isinstance(out, _Dual):  # f does not depend on wrt
-        return out, {name: Interval(np.zeros(n)) for name in wrt}
-    return out.v, {name: out.g[j] for j, name in enumerate(wrt)}
 
 
 # ---------------------------------------------------------------------- classification
