@@ -23,8 +23,8 @@ fails for *every* ``p``; the designs that fail for *some* ``p`` are never decide
 bisected down to ``eps``. Here the outside test evaluates the constraint at one point
 ``p*`` of ``P`` (the worst corner where ``g`` is monotone in ``p_j``, the midpoint
 otherwise). Monotonicity comes from enclosures of the partial derivatives over the
-box times ``P`` (``robustpiezo.autodiff.value_and_gradient`` when that module exists, a
-private forward-mode fallback otherwise, or a constraint's own ``gradient`` hook). When
+box times ``P`` (``robustpiezo.autodiff.value_and_gradient``, or a constraint's own
+``gradient`` hook). When
 ``dg/dp_j`` has one sign on ``X x P``, ``min_P g(x, p)`` is attained at the ``p_j`` end
 for every ``x`` of the box, so evaluating there removes the dependency problem of ``P``
 entirely; when ``dg/dx_i`` has one sign the range over the box is attained on a face,
