@@ -148,10 +148,8 @@ def moment_per_volt(beam: Cantilever) -> Any:
 
 
 def _moment_per_volt_per_width(beam: Cantilever) -> Any:
-    """``m / w`` (N/V). The width cancels between ``m`` and ``D`` in every ratio
-    ``m/D``; writing those ratios with per-width factors makes the cancellation exact in
-    interval arithmetic too, so ``y`` and ``f_r`` enclosures do not widen with ``w``'s
-    tolerance and their derivatives in ``w`` are exactly 0."""
+    """``m / w`` (N/V). Ratios ``m/D`` go through :func:`_moment_over_rigidity` instead,
+    where the width and the shared PZT compliance cancel exactly."""
     stack = beam.stack
     total: Any = 0
     for i, layer in enumerate(stack.layers):
@@ -161,15 +159,27 @@ def _moment_per_volt_per_width(beam: Cantilever) -> Any:
     return -total
 
 
+def _moment_over_rigidity(beam: Cantilever) -> Any:
+    """``m / D`` (1/(V m)): both divided by ``w E_0`` (``Stack.relative_moduli``), so the
+    width and a compliance shared by the PZT layers cancel exactly, also for intervals."""
+    stack = beam.stack
+    total: Any = 0
+    for i, (layer, r) in enumerate(zip(stack.layers, stack.relative_moduli, strict=True)):
+        if layer.role is not Role.ACTUATOR:
+            continue
+        total = total + r * layer.material.d31 * layer.drive * stack.offset_from_neutral_axis(i)
+    return -total / stack.relative_rigidity_per_width()
+
+
 def curvature(beam: Cantilever, u: Any) -> Any:
     """Uniform curvature ``kappa = m u / D`` under the drive ``u`` (V), in 1/m."""
     check_drive_field(beam, u)
-    return _moment_per_volt_per_width(beam) * u / beam.stack.rigidity_per_width()
+    return _moment_over_rigidity(beam) * u
 
 
 def static_gain(beam: Cantilever) -> Any:
     """Tip deflection per volt ``y/u = m L^2 / (2 D)`` (m/V), Eq. 1 as corrected."""
-    return _moment_per_volt_per_width(beam) * beam.length**2 / (2 * beam.stack.rigidity_per_width())
+    return _moment_over_rigidity(beam) * beam.length**2 / 2
 
 
 def tip_deflection(beam: Cantilever, u: Any) -> Any:
@@ -185,7 +195,7 @@ def tip_deflection(beam: Cantilever, u: Any) -> Any:
 def tip_slope(beam: Cantilever, u: Any) -> Any:
     """Free tip slope ``v'(L) = m L u / D`` (rad) under ``u`` (V): the printed Eq. 1."""
     check_drive_field(beam, u)
-    return _moment_per_volt_per_width(beam) * beam.length * u / beam.stack.rigidity_per_width()
+    return _moment_over_rigidity(beam) * beam.length * u
 
 
 def tip_force_deflection(beam: Cantilever, F: Any) -> Any:

@@ -113,6 +113,28 @@ class Stack:
     def _offsets(self) -> tuple[Any, ...]:
         return tuple(self._offset(i) for i in range(len(self.layers)))
 
+    @cached_property
+    def relative_moduli(self) -> tuple[Any, ...]:
+        """``E_i / E_0`` (dimensionless), ``E_0`` the bottom layer's modulus.
+
+        ``= s11_0 / s11_i``, and exactly ``1`` for layers of the bottom layer's material
+        (the same ``Material`` object). Lever arms and the ratio ``m/D`` depend on the
+        moduli only through these ratios; computing them so lets a compliance shared by
+        several layers cancel exactly in interval arithmetic too (``y`` is then a function
+        of ``s11a/s11s``, not of ``s11a`` twice).
+        """
+        ref = self.layers[0].material
+        return tuple(1 if layer.material is ref else ref.s11 / layer.material.s11 for layer in self.layers)
+
+    def relative_rigidity_per_width(self) -> Any:
+        """``D / (w E_0) = sum_i (E_i/E_0) (t_i^3/12 + t_i d_i^2)`` (m^3), Eqs. 3-4 over ``E_0``."""
+        total: Any = 0
+        for i, (layer, r) in enumerate(zip(self.layers, self.relative_moduli, strict=True)):
+            t = layer.thickness
+            d = self.offset_from_neutral_axis(i)
+            total = total + r * (t**3 / 12 + t * d**2)
+        return total
+
     def neutral_axis(self) -> Any:
         """Height of the neutral axis above the bottom face, Eq. 5 (m).
 
@@ -133,10 +155,11 @@ class Stack:
         return self._offsets[i]
 
     def _offset(self, i: int) -> Any:
-        num = sum(
-            layer.material.E * layer.thickness * self.mid_offset(k, i) for k, layer in enumerate(self.layers) if k != i
-        )
-        return -num / self.axial_stiffness_per_width()
+        # E_k t_k weights, divided through by E_0 (relative_moduli): the same value, and a
+        # modulus shared by all layers cancels exactly
+        r = self.relative_moduli
+        num = sum(r[k] * layer.thickness * self.mid_offset(k, i) for k, layer in enumerate(self.layers) if k != i)
+        return -num / sum(rk * layer.thickness for rk, layer in zip(r, self.layers, strict=True))
 
     def rigidity_per_width(self) -> Any:
         """Flexural rigidity per unit width ``D/w``, Eqs. 3-4 (N m).
