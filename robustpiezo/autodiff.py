@@ -235,6 +235,7 @@ numeric.register_kind(
         # Interval: sound, and a constant has no gradient.
         lambda lo, hi: Interval._make(np.float64(lo), np.float64(hi)),
         True,
+        bounds=lambda d: numeric.bounds(d.value),  # input checks apply to the value
     ),
 )
 numeric.register_kind(
@@ -248,6 +249,7 @@ numeric.register_kind(
         Dual.abs,
         lambda lo, hi: lo if lo == hi else 0.5 * lo + 0.5 * hi,
         False,
+        bounds=lambda d: numeric.bounds(d.value),
     ),
 )
 

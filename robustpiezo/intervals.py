@@ -1416,7 +1416,15 @@ def to_pyinterval(x: Interval) -> Any:
 numeric.register_kind(
     Interval,
     numeric.Kind(
-        "Interval", 10, sqrt, exp, log, fabs, lambda lo, hi: Interval._make(np.float64(lo), np.float64(hi)), True
+        "Interval",
+        10,
+        sqrt,
+        exp,
+        log,
+        fabs,
+        lambda lo, hi: Interval._make(np.float64(lo), np.float64(hi)),
+        True,
+        bounds=lambda x: (x.lo, x.hi),
     ),
 )
 
@@ -1430,7 +1438,17 @@ def _register_pyinterval() -> None:
 
     numeric.register_kind(
         pyi,
-        numeric.Kind("pyinterval", 5, imath.sqrt, imath.exp, imath.log, abs, lambda lo, hi: pyi[lo, hi], True),
+        numeric.Kind(
+            "pyinterval",
+            5,
+            imath.sqrt,
+            imath.exp,
+            imath.log,
+            abs,
+            lambda lo, hi: pyi[lo, hi],
+            True,
+            bounds=lambda x: (lambda h: (h.lo, h.hi))(from_pyinterval(x)),  # the hull of the union
+        ),
     )
 
 

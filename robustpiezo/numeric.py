@@ -41,6 +41,8 @@ class Kind:
     abs: Callable[[Any], Any]
     from_bounds: Callable[[float, float], Any]
     is_interval: bool = False
+    #: ``x -> (lo, hi)``: float arrays enclosing every value ``x`` may take (input checks)
+    bounds: Callable[[Any], tuple[Any, Any]] | None = None
 
 
 def _float_from_bounds(lo: float, hi: float) -> float:
@@ -49,13 +51,18 @@ def _float_from_bounds(lo: float, hi: float) -> float:
     return lo if lo == hi else 0.5 * lo + 0.5 * hi
 
 
-FLOAT = Kind("float", 0, np.sqrt, np.exp, np.log, np.abs, _float_from_bounds)
+def _point_bounds(x: Any) -> tuple[Any, Any]:
+    a = np.asarray(x, dtype=float)
+    return a, a
+
+
+FLOAT = Kind("float", 0, np.sqrt, np.exp, np.log, np.abs, _float_from_bounds, bounds=_point_bounds)
 _KINDS: dict[type, Kind] = {
     float: FLOAT,
     int: FLOAT,
     np.float64: FLOAT,
     np.generic: FLOAT,  # other numpy scalars (float32, int64, ...), via isinstance
-    np.ndarray: Kind("ndarray", 1, np.sqrt, np.exp, np.log, np.abs, _float_from_bounds),
+    np.ndarray: Kind("ndarray", 1, np.sqrt, np.exp, np.log, np.abs, _float_from_bounds, bounds=_point_bounds),
 }
 
 
@@ -81,6 +88,16 @@ def kind_of(x: Any) -> Kind:
 def dominant_kind(*values: Any) -> Kind:
     """The highest-priority kind among ``values`` (used to type constants)."""
     return max((kind_of(v) for v in values), key=lambda k: k.priority, default=FLOAT)
+
+
+def bounds(x: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Float arrays ``(lo, hi)`` enclosing every value ``x`` may take (``lo == hi`` for
+    floats). Used by input checks, never inside a formula."""
+    kind = kind_of(x)
+    if kind.bounds is None:
+        raise TypeError(f"number kind {kind.name!r} does not expose its bounds")
+    lo, hi = kind.bounds(x)
+    return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
 
 
 def sqrt(x: Any) -> Any:

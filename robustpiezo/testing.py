@@ -278,6 +278,7 @@ numeric.register_kind(
         # our precision): one admissible value of the constant (module docstring).
         lambda lo, hi: MPInterval._wrap(_CTX.mpf(lo) if lo == hi else (_CTX.mpf(lo) + _CTX.mpf(hi)) / 2),
         True,
+        bounds=lambda x: (x.lo, x.hi),
     ),
 )
 

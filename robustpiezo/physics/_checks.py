@@ -18,30 +18,9 @@ from robustpiezo.errors import InputError
 
 
 def bounds(x: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Float arrays ``(lo, hi)`` enclosing ``x`` (float, ndarray, interval, pyinterval, AD).
-
-    Uses ``numeric.bounds`` when the math layer provides it; otherwise the kinds'
-    public attributes: ``.lo``/``.hi`` (kernel ``Interval``), ``.components`` with
-    ``.inf``/``.sup`` (pyinterval), ``.value`` (AD numbers: the checks apply to the value).
-    """
-    hook = getattr(numeric, "bounds", None)
-    if hook is not None:
-        lo, hi = hook(x)
-        return np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
-    if hasattr(x, "lo") and hasattr(x, "hi"):
-        return np.asarray(x.lo, dtype=float), np.asarray(x.hi, dtype=float)
-    if hasattr(x, "components") and hasattr(x, "extrema"):
-        comps = list(x)  # pyinterval: a tuple of components with .inf/.sup
-        if not comps:
-            return np.asarray(np.nan), np.asarray(np.nan)
-        return (
-            np.asarray(min(c.inf for c in comps), dtype=float),
-            np.asarray(max(c.sup for c in comps), dtype=float),
-        )
-    if hasattr(x, "value") and not isinstance(x, (float, int, np.ndarray)):
-        return bounds(x.value)
-    arr = np.asarray(x, dtype=float)
-    return arr, arr
+    """Float arrays ``(lo, hi)`` enclosing ``x``, of any registered number kind
+    (:func:`robustpiezo.numeric.bounds`); a type that is no number kind is a ``TypeError``."""
+    return numeric.bounds(x)
 
 
 def _show(x: Any) -> str:
