@@ -14,8 +14,12 @@ Queries (units of the table: L, w in mm, thicknesses in um, areas in mm*um):
 * actuator 2-D, robust: the same for every d31a in +-10 %, s11a in +-5 % (codac: the
   parameters as interval constants);
 * 4-D robust: L in [5, 30] mm, w in [1, 4] mm, hah, hal in [50, 300] um, the full
-  default tolerance box (d31a, s11a, d31s, s11s, hs +-2 um), same specs, eps = 2 in
-  (mm, 0.1 mm, um, um).
+  default tolerance box (d31a, s11a, d31s, s11s, hs +-2 um), same specs plus a blocking
+  force F_b >= 50 mN (so that w matters), eps = 2 in (mm, 0.1 mm, um, um). Its formula
+  is the library's form of Eqs. 2-6 (per unit width, moduli relative to the PZT, the
+  rigidity in Lagrange's form: no cancellation), for both engines: the textbook form
+  with the neutral axis zb and cubes gives derivative enclosures containing 0 or
+  infinite on large boxes, and no interval engine decided anything in 60 s with it.
 The exact robust area of the 2-D query is computed independently on a fine grid at the
 parameter box's corners (y and f_r are monotone in d31a and s11a).
 """
@@ -36,19 +40,20 @@ ROOT = os.path.dirname(HERE)
 # codac (its expression language) and robustpiezo (Interval kind) run the same formula.
 FORMULA = """
 def stack(L, w, hah, hal, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi, cube=lambda e: e**3):
-    Ea = 1 / s11a
-    Es = 1 / s11s
-    z1 = hal
-    z2 = hal + hs
-    H = hal + hs + hah
-    zb = (Ea * z1 * z1 + Es * (z2 * z2 - z1 * z1) + Ea * (H * H - z2 * z2)) / (2 * (Ea * hal + Es * hs + Ea * hah))
-    D = (w / 3) * (Ea * (cube(z1 - zb) + cube(zb)) + Es * (cube(z2 - zb) - cube(z1 - zb))
-                   + Ea * (cube(H - zb) - cube(z2 - zb)))
-    m = w * (-d31a) * Ea * (hal / 2 + hs + hah / 2)
-    y = m * L * L * u / (2 * D)
-    mu = w * (rho_a * hah + rho_s * hs + rho_a * hal)
-    fr = lam2 / (2 * pi * L * L) * sqrt(D / mu)
-    return y, fr
+    # per unit width and per PZT modulus (the library's form: w and s11a cancel), with the
+    # rigidity about the neutral axis in Lagrange's form, a sum of positive terms
+    # D/(w Ea) = sum_i r_i t_i^3/12 + sum_{i<j} r_i t_i r_j t_j (c_i - c_j)^2 / sum_i r_i t_i
+    # (r = E/Ea; c_i - c_j: distances between the layer centres), equal to Eqs. 3-5
+    rs = s11a / s11s
+    arm = hal / 2 + hs + hah / 2  # centre distance of the two PZT layers
+    Drel = (cube(hal) + rs * cube(hs) + cube(hah)) / 12 + (
+        hal * rs * hs * (hal / 2 + hs / 2) ** 2 + hal * hah * arm**2 + rs * hs * hah * (hs / 2 + hah / 2) ** 2
+    ) / (hal + rs * hs + hah)
+    y = (-d31a) * arm * L * L * u / (2 * Drel)
+    mu_w = rho_a * hah + rho_s * hs + rho_a * hal
+    fr = lam2 / (2 * pi * L * L) * sqrt(Drel / (s11a * mu_w))
+    fb = 3 * w * (-d31a) * arm * u / (2 * s11a * L)  # blocking force 3 D y / L^3
+    return y, fr, fb
 
 
 def stack_sym(L, w, h, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi, cube=lambda e: e**3):
@@ -62,7 +67,7 @@ def stack_sym(L, w, h, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi, cu
     y = m * L * L * u / (2 * D)
     mu = w * (rho_a * 2 * h + rho_s * hs)
     fr = lam2 / (2 * pi * L * L) * sqrt(D / mu)
-    return y, fr
+    return y, fr, None
 """
 
 QUERIES = {
@@ -75,6 +80,14 @@ QUERIES = {
         2.0,
     ),
 }
+
+# the 4-D query also asks for a blocking force (N), so that the width w matters
+EXTRA = {"4d-robust": {"fb": 0.05}}
+
+# The symmetric closed form has s11a twice (in m and in D): the sign of dy/ds11a is then
+# unknown on the whole tolerance interval, so robustpiezo splits it into 4 pieces there.
+# The library's form (relative moduli, s11a cancels) and the 4-D form need no splits.
+CLOSED_FORM_SPLITS = {"2d-robust": {"s11a": 4}}
 
 CODAC = (
     textwrap.dedent(
@@ -95,16 +108,21 @@ CODAC = (
         lo, hi = P[k]
         return Interval(lo, hi) if lo != hi else lo
     if "h" in v:
-        y, fr = stack_sym(v["L"], par("w"), v["h"], par("hs"), par("d31a"), par("s11a"), par("s11s"), 100.0,
+        y, fr, fb = stack_sym(v["L"], par("w"), v["h"], par("hs"), par("d31a"), par("s11a"), par("s11s"), 100.0,
                           7800.0, 1780.0, sqrt, 1.87510406871196 ** 2, 3.141592653589793, lambda e: e * e * e)
     else:
-        y, fr = stack(v["L"], v.get("w", par("w")), v["hah"], v["hal"], par("hs"), par("d31a"), par("s11a"),
+        y, fr, fb = stack(v["L"], v.get("w", par("w")), v["hah"], v["hal"], par("hs"), par("d31a"), par("s11a"),
                       par("s11s"), 100.0, 7800.0, 1780.0, sqrt, 1.87510406871196 ** 2, 3.141592653589793,
                       lambda e: e * e * e)
-    f = AnalyticFunction([x], vec(y * 1e6, fr))
+    if q.get("fb"):
+        f = AnalyticFunction([x], vec(y * 1e6, fr, fb * 1e3))
+        Y = IntervalVector([[100, oo], [400, oo], [q["fb"] * 1e3, oo]])
+    else:
+        f = AnalyticFunction([x], vec(y * 1e6, fr))
+        Y = IntervalVector([[100, oo], [400, oo]])
     X = IntervalVector([[a, b] for (_, a, b, _) in q["vars"]])
     t = time.perf_counter()
-    p = sivia(X, f, IntervalVector([[100, oo], [400, oo]]), q["eps"])
+    p = sivia(X, f, Y, q["eps"])
     t = time.perf_counter() - t
     def area(boxes):
         s = 0.0
@@ -143,17 +161,17 @@ RP = (
     def quantity(which):
         def f(p):
             if "h" in p:
-                y, fr = stack_sym(p["L"], p["w"], p["h"], p["hs"], p["d31a"], p["s11a"], p["s11s"], p["u"],
+                y, fr, fb = stack_sym(p["L"], p["w"], p["h"], p["hs"], p["d31a"], p["s11a"], p["s11s"], p["u"],
                                   p["rho_a"], p["rho_s"], numeric.sqrt, lam2, pi)
             else:
-                y, fr = stack(p["L"], p["w"], p["hah"], p["hal"], p["hs"], p["d31a"], p["s11a"], p["s11s"], p["u"],
+                y, fr, fb = stack(p["L"], p["w"], p["hah"], p["hal"], p["hs"], p["d31a"], p["s11a"], p["s11s"], p["u"],
                               p["rho_a"], p["rho_s"], numeric.sqrt, lam2, pi)
-            return y if which == "y" else fr
+            return {"y": y, "fr": fr, "fb": fb}[which]
         return f
     if q["model"] == "library":
         from robustpiezo import model
         def quantity(which):  # noqa: F811 - the library's model instead of the closed form
-            func = model.QUANTITIES["y" if which == "y" else "f_r"].func
+            func = model.QUANTITIES[{"y": "y", "fr": "f_r", "fb": "F_b"}[which]].func
             def f(p):
                 full = dict(p)
                 if "h" in full:
@@ -178,6 +196,8 @@ RP = (
         else:
             unc.append(Uncertain(k, lo, hi))
     cs = (Constraint("y", quantity("y"), lo=100e-6), Constraint("f_r", quantity("fr"), lo=400.0))
+    if q.get("fb"):
+        cs += (Constraint("F_b", quantity("fb"), lo=q["fb"]),)
     prob = Problem(vs, cs, tuple(unc), fixed, q.get("splits", {}))
     t = time.perf_counter()
     pv = pave(prob, nominal=q["nominal"], workers=q.get("workers", 1))
@@ -254,14 +274,14 @@ def main() -> int:
     for name, (vars_, kind, eps) in QUERIES.items():
         if args.only and name != args.only:
             continue
-        q = {"vars": vars_, "params": _params(kind), "eps": eps, "fixed": fixed}
+        q = {"vars": vars_, "params": _params(kind), "eps": eps, "fixed": fixed, **EXTRA.get(name, {})}
         if have_codac and not (name == "4d-robust" and args.skip_codac_4d):
             rows.append((name, "codac.sivia", _run(args.codac_python, CODAC, q, args.timeout)))
-        splits = {"s11a": 4} if kind != "none" else {}
+        splits = CLOSED_FORM_SPLITS.get(name, {})
         variants = [
             ("robustpiezo (closed form)", dict(model="closed", nominal=False, splits=splits)),
             ("robustpiezo +nominal set", dict(model="closed", nominal=True, splits=splits)),
-            ("robustpiezo model.QUANTITIES", dict(model="library", nominal=False, splits=splits)),
+            ("robustpiezo model.QUANTITIES", dict(model="library", nominal=False, splits={})),
         ]
         for label, extra in variants:
             rows.append((name, label, _run(sys.executable, RP, {**q, **extra}, args.timeout)))

@@ -1114,18 +1114,80 @@ def _initial_boxes(variables: Sequence[Variable]) -> tuple[np.ndarray, np.ndarra
     return lo, hi
 
 
+def _bisect(lo: np.ndarray, hi: np.ndarray, state: _State, j: np.ndarray) -> tuple[np.ndarray, np.ndarray, _State]:
+    """Both halves of every box, cut at the midpoint of variable ``j[i]``.
+
+    The midpoint is any float of ``[a, b]`` (rounded, then clipped): the two halves share
+    it, so they cover the box whatever the rounding. Both inherit the parent's state
+    (derivative enclosures on a containing box stay valid).
+    """
+    rows = np.arange(lo.shape[0])
+    a, b = lo[rows, j], hi[rows, j]
+    mid = np.clip(0.5 * a + 0.5 * b, a, b)
+    hi1 = hi.copy()
+    hi1[rows, j] = mid
+    lo2 = lo.copy()
+    lo2[rows, j] = mid
+    return np.concatenate([lo, lo2]), np.concatenate([hi1, hi]), _State.concat([state, state])
+
+
+def _bisection_plan(
+    prepared: list[_Prepared], lo: np.ndarray, hi: np.ndarray, state: _State, eps: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per box: the variable to bisect and whether the box is final (not bisected again).
+
+    The variable is the one with the largest *smear* ``mag(dg_k/dx_i) * width_i /
+    scale_k`` (the largest over the constraints still undecided on the box and over the
+    P-pieces), among the variables wider than their ``eps``: the classic choice of
+    interval branch and bound (Kearfott), which bisects what the constraints actually
+    vary with instead of the widest variable. The derivative enclosures are the
+    inherited ones of the state (valid on the box). Where an enclosure is unknown or
+    unbounded the widest variable relative to its ``eps`` is bisected instead.
+
+    A box is final when every variable is narrower than its ``eps`` or has a derivative
+    enclosure exactly ``[0, 0]`` for every undecided constraint: then no constraint
+    varies with it on the box, its faces are thin in it (sign known), and its halves
+    would be classified exactly like the box, so bisecting it cannot decide anything.
+    """
+    n, d = lo.shape
+    w = hi - lo
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = np.where(np.isfinite(eps), w / eps, 0.0)
+    smear = np.zeros((n, d))
+    unknown = np.zeros((n, d), dtype=bool)
+    depends = np.zeros((n, d), dtype=bool)
+    for k, pc in enumerate(prepared):
+        act = ~state.done[:, k, None]
+        for glo, ghi, _age in state.cache[k]:
+            gl, gh = glo[:, :d], ghi[:, :d]
+            mag = np.fmax(np.abs(gl), np.abs(gh))
+            unk = ~np.isfinite(mag)  # NaN: not computed; inf: no information either
+            with np.errstate(invalid="ignore", over="ignore"):
+                smear = np.where(act & ~unk, np.fmax(smear, mag * w / pc.c.scale), smear)
+            unknown |= act & unk
+            depends |= act & (unk | (mag > 0))
+    candidate = (rel > 1.0) & depends
+    final = ~candidate.any(axis=1)
+    blind = (unknown & candidate).any(axis=1)
+    score = np.where(candidate, np.where(blind[:, None], rel, smear), -1.0)
+    return np.argmax(score, axis=1), final
+
+
 def _refine(
     prepared: list[_Prepared], lo: np.ndarray, hi: np.ndarray, state: _State, eps: np.ndarray, k: int
 ) -> tuple[int, dict[str, np.ndarray]]:
-    """Slice each box into ``k`` slabs along the direction the constraints vary most.
+    """Cut each box into slabs ``1/2**r`` thin across the boundary, ``r = ceil(log2 k)``.
 
     The direction of box ``i`` maximises ``|mid dg/dx_j| * width_j`` over its undecided
     constraints (from the inherited derivative enclosures; the widest relative to eps
-    when unknown). The slabs are classified; consecutive slabs with the same status are
-    merged back into one box. Returns (evaluations, {"inside"|"boundary"|"outside": boxes,
-    "margin": margins of the inside boxes}).
+    when unknown), and stays the same for all rounds: the slabs end up thin along the
+    boundary's normal. Each round bisects the still undecided pieces along it and
+    classifies both halves (every half is decided soundly, so the boundary becomes
+    thinner than eps), which costs about ``2 r`` classifications per box instead of the
+    ``2**r`` of a uniform slicing. Returns (evaluations, {"inside"|"boundary"|"outside":
+    boxes, "margin": margins of the inside boxes}).
     """
-    n, d = lo.shape
+    d = lo.shape[1]
     w = hi - lo
     score = np.where(np.isfinite(eps), w / eps, 0.0) * 1e-300  # tie-breaker only
     for kk in range(len(prepared)):
@@ -1135,39 +1197,27 @@ def _refine(
         score = score + np.where(act[:, None], g * w, 0.0)
     score[:, ~np.isfinite(eps)] = -1.0
     j = np.argmax(score, axis=1)
-    rows = np.arange(n)
-    a, b = lo[rows, j], hi[rows, j]
-    # cut points: a, interior points, b (clipped into [a, b]; the slabs cover [a, b])
-    t = np.arange(k + 1) / k
-    cuts = np.clip(a[:, None] * (1 - t) + b[:, None] * t, a[:, None], b[:, None])
-    cuts[:, 0], cuts[:, -1] = a, b
-    slo = np.repeat(lo, k, axis=0)
-    shi = np.repeat(hi, k, axis=0)
-    rr = np.repeat(rows, k)
-    jj = np.repeat(j, k)
-    ii = np.tile(np.arange(k), n)
-    slo[np.arange(n * k), jj] = cuts[rr, ii]
-    shi[np.arange(n * k), jj] = cuts[rr, ii + 1]
-    st, mg, ev, _ = _classify(prepared, slo, shi, state.take(rr))
-    # merge runs of equal status inside each original box
-    st2 = st.reshape(n, k)
-    start = np.ones((n, k), dtype=bool)
-    start[:, 1:] = st2[:, 1:] != st2[:, :-1]
-    run = np.cumsum(start.ravel()) - 1
-    nrun = int(run[-1]) + 1 if run.size else 0
-    first = np.flatnonzero(start.ravel())
-    last = np.append(first[1:] - 1, n * k - 1)
-    blo = slo[first].copy()
-    bhi = shi[first].copy()
-    bhi[np.arange(nrun), jj[first]] = shi[last, jj[first]]
-    status = st[first]
-    marg = np.minimum.reduceat(mg, first) if nrun else np.zeros(0)
-    boxes = np.stack([blo, bhi], -1)
-    return ev, {
-        "inside": boxes[status == INSIDE],
-        "boundary": boxes[status == BOUNDARY],
-        "outside": boxes[status == OUTSIDE],
-        "margin": marg[status == INSIDE],
+    parts: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
+    evals = 0
+    for _round in range(max(1, math.ceil(math.log2(k)))):
+        lo, hi, state = _bisect(lo, hi, state, j)
+        j = np.concatenate([j, j])
+        st, mg, ev, state = _classify(prepared, lo, hi, state)
+        evals += ev
+        for key, status in (("inside", INSIDE), ("outside", OUTSIDE)):
+            sel = st == status
+            if sel.any():
+                parts[key].append(np.stack([lo[sel], hi[sel]], -1))
+                if status == INSIDE:
+                    parts["margin"].append(mg[sel])
+        und = np.flatnonzero(st == BOUNDARY)
+        lo, hi, state, j = lo[und], hi[und], state.take(und), j[und]
+        if not und.size:
+            break
+    parts["boundary"].append(np.stack([lo, hi], -1))
+    return evals, {
+        key: np.concatenate(v) if v else (np.zeros(0) if key == "margin" else np.zeros((0, d, 2)))
+        for key, v in parts.items()
     }
 
 
@@ -1184,6 +1234,7 @@ def _run(
     should_stop: Callable[[], bool] | None,
     label: str,
     refine_slices: int = 8,
+    min_level: int = 256,
 ) -> dict[str, Any]:
     global _WORKER
     t0 = time.perf_counter()
@@ -1282,9 +1333,7 @@ def _run(
             if outs.any():
                 out["outside"].append(np.stack([lo[outs], hi[outs]], -1))
             und = status == BOUNDARY
-            w = hi - lo
-            rel = np.where(np.isfinite(eps), w / eps, 0.0)
-            small = np.all(rel <= 1.0, axis=1)
+            j_all, small = _bisection_plan(prepared, lo, hi, state, eps)
             fin = und & small
             if fin.any():
                 if refine_slices > 1:
@@ -1293,19 +1342,20 @@ def _run(
                 else:
                     out["boundary"].append(np.stack([lo[fin], hi[fin]], -1))
             split = und & ~small
-            lo_s, hi_s = lo[split], hi[split]
-            j = np.argmax(rel[split], axis=1)
-            rows = np.arange(lo_s.shape[0])
-            a, b = lo_s[rows, j], hi_s[rows, j]
-            mid = np.clip(0.5 * a + 0.5 * b, a, b)  # any float in [a, b]: the halves cover it
-            lo1, hi1 = lo_s, hi_s.copy()
-            hi1[rows, j] = mid
-            lo2, hi2 = lo_s.copy(), hi_s
-            lo2[rows, j] = mid
-            lo = np.concatenate([lo1, lo2])
-            hi = np.concatenate([hi1, hi2])
-            kept = state.take(np.flatnonzero(split))
-            state = _State.concat([kept, kept])  # both halves inherit the parent's state
+            lo, hi, state = _bisect(lo[split], hi[split], state.take(np.flatnonzero(split)), j_all[split])
+            # a small frontier costs a level about as much as a large one (per-call
+            # overhead of the kernel): bisect it again, without classifying in between,
+            # until it has min_level boxes (unsplittable boxes are carried over as they are)
+            while 0 < lo.shape[0] < min_level:
+                j_all, small = _bisection_plan(prepared, lo, hi, state, eps)
+                if small.all():
+                    break
+                keep = np.flatnonzero(small)
+                go = np.flatnonzero(~small)
+                blo, bhi, bst = _bisect(lo[go], hi[go], state.take(go), j_all[go])
+                lo = np.concatenate([lo[keep], blo])
+                hi = np.concatenate([hi[keep], bhi])
+                state = _State.concat([state.take(keep), bst])
             level += 1
             if progress:
                 ni = sum(len(a) for a in out["inside"])
@@ -1375,6 +1425,7 @@ def pave(
     should_stop: Callable[[], bool] | None = None,
     max_memory: int | None = None,
     refine_slices: int = 8,
+    min_level: int = 1024,
 ) -> Paving:
     """Pave the robust feasible set of ``problem`` (see the module docstring).
 
@@ -1385,8 +1436,15 @@ def pave(
     ``max_seconds``/``max_boxes``/``should_stop``: early stop (shared by both pavings;
     unfinished boxes become boundary). ``max_memory`` (bytes): refuse, before any work,
     a query whose estimated box count (:func:`estimate_boxes`) would not fit (default:
-    half the available memory).
+    half the available memory). ``refine_slices``: slabs per final boundary box, cut by
+    bisection across the boundary (0 or 1: no final refinement). ``min_level``: while the
+    frontier holds fewer boxes, it is bisected again before being classified (1: classify
+    after every bisection).
     """
+    if min_level < 1:
+        raise ValueError(f"min_level = {min_level!r} must be >= 1")
+    if refine_slices < 0:
+        raise ValueError(f"refine_slices = {refine_slices!r} must be >= 0")
     if chunk < 1:
         raise ValueError(f"chunk = {chunk!r} must be >= 1")
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
@@ -1401,6 +1459,7 @@ def pave(
         progress=progress,
         should_stop=should_stop,
         refine_slices=int(refine_slices),
+        min_level=int(min_level),
     )
     r = _run(problem, max_seconds=max_seconds, label="robust", **kw)
     nom = None
