@@ -159,6 +159,61 @@ def test_discrete_variable():
     assert pv.total_volume == pytest.approx(3 * 4.0)
 
 
+def test_variable_no_constraint_depends_on_is_not_bisected():
+    # z enters no constraint (its derivative is exactly 0): bisecting it could decide
+    # nothing, so every box keeps z's whole range, and the paving is still right
+    vs = (*_xy(), Variable("z", 0.0, 1.0, 0.01))
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2 + 0.0 * p["z"], hi=1.0)
+    pv = pave(Problem(vs, (c,)), nominal=False)
+    for arr in (pv.inside, pv.boundary, pv.outside):
+        assert np.all(arr[:, 2, 0] == 0.0) and np.all(arr[:, 2, 1] == 1.0)
+    assert np.all((_corners(pv.inside[:, :2]) ** 2).sum(-1) <= 1.0)
+    _check_cover(pv, lambda q: (q[:, :2] ** 2).sum(1) <= 1.0)
+    flat = pave(Problem(_xy(), (Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0),)), nominal=False)
+    assert pv.inside_volume == pytest.approx(flat.inside_volume, rel=1e-12)  # the z range is 1
+
+
+def test_bisection_follows_what_the_constraint_varies_with():
+    # g = x + 1e-3 y: y has the finer eps (1000 cells against 100) but g hardly varies
+    # with it. Bisecting the widest variable relative to eps would cut y 3 times before
+    # x; the smear rule cuts x first, so boxes away from the boundary are decided with
+    # y's whole range, and only the boundary boxes are cut in y (down to its eps)
+    vs = (Variable("x", 0.0, 1.0, 0.01), Variable("y", 0.0, 1.0, 0.001))
+    c = Constraint("g", lambda p: p["x"] + 1e-3 * p["y"], hi=0.5)
+    pv = pave(Problem(vs, (c,)), nominal=False, refine_slices=0, min_level=1)
+    for arr in (pv.inside, pv.outside):
+        full = (arr[:, 1, 0] == 0.0) & (arr[:, 1, 1] == 1.0)
+        assert np.sum(arr[full, 0, 1] - arr[full, 0, 0]) > 0.45  # most of the area, uncut in y
+    exact = 0.5 - 0.5e-3
+    assert pv.inside_volume <= exact <= pv.inside_volume + pv.boundary_volume
+    _check_cover(pv, lambda q: q[:, 0] + 1e-3 * q[:, 1] <= 0.5)
+
+
+@pytest.mark.parametrize("min_level", [1, 64, 4096])
+def test_classifying_every_level_or_a_few_gives_the_same_set(min_level):
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, lo=0.25, hi=1.0)
+    pv = pave(Problem(_xy(), (c,)), nominal=False, min_level=min_level)
+    r2 = lambda q: (q**2).sum(1)  # noqa: E731
+    _check_cover(pv, lambda q: (r2(q) >= 0.25) & (r2(q) <= 1.0))
+    near = np.clip(0.0, pv.inside[:, :, 0], pv.inside[:, :, 1])
+    assert np.all((near**2).sum(1) >= 0.25) and np.all((_corners(pv.inside) ** 2).sum(-1) <= 1.0)
+    base = pave(Problem(_xy(), (c,)), nominal=False, min_level=1)
+    # the boundary is decided at the same resolution whatever the batching (the boxes
+    # differ: without classification in between, no box is decided early)
+    assert 0.5 * base.boundary_volume <= pv.boundary_volume <= 2 * base.boundary_volume
+
+
+def test_final_refinement_thins_the_boundary():
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
+    coarse = pave(Problem(_xy(), (c,)), nominal=False, refine_slices=0)
+    fine = pave(Problem(_xy(), (c,)), nominal=False, refine_slices=8)
+    # slabs 1/8 thin across the boundary (a circle crosses most of them at a slant)
+    assert fine.boundary_volume < coarse.boundary_volume / 2
+    assert coarse.inside_volume < fine.inside_volume < math.pi < fine.inside_volume + fine.boundary_volume
+    assert np.all((_corners(fine.inside) ** 2).sum(-1) <= 1.0)
+    _check_cover(fine, lambda q: (q**2).sum(1) <= 1.0)
+
+
 def test_determinism():
     a = pave(_robust_linear())
     b = pave(_robust_linear())
