@@ -44,6 +44,8 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import numeric, paving
 from .intervals import Interval, interval
 from .parameters import PARAMETERS, PVDF_THICKNESSES
@@ -130,10 +132,59 @@ def observer_error_quantity(designed: Collection[str], nominal: Mapping[str, Any
         like = p[next(iter(designed))] if designed else p["L"]
         nom = {k: p[k] if k in designed else numeric.constant(float(v), like) for k, v in nominal.items()}
         beam = cantilever_from_parameters(nom)
-        obs = observer.Observer(nom["Rp"], nom["Cp"], nom["ibias"], nom["C"], sensing.dp_voltage(beam), beam)
+        dp0 = sensing.dp_voltage(beam)
+        bad = _insensitive_rows(dp0)
+        if bad is not None:
+            # a batch (paving) where the observer of SOME boxes has dp0 containing 0 (a
+            # box meeting hah = hal): those rows get the whole line as their enclosure
+            # (undecided), the others are evaluated; one such box must not make the
+            # whole batch undefined (the paving would then decide none of its boxes)
+            good = np.flatnonzero(~bad)
+            n = bad.size
+            return _scatter(observer_error({k: _take(v, good, n) for k, v in p.items()}), good, n)
+        obs = observer.Observer(nom["Rp"], nom["Cp"], nom["ibias"], nom["C"], dp0, beam)
         return observer.observer_error(p, obs)
 
     return observer_error
+
+
+def _insensitive_rows(dp0: Any) -> np.ndarray | None:
+    """Rows of a batch (shape ``(n,)``, n > 1) whose ``dp0`` may be 0, when some but not all are."""
+    from .autodiff import Dual
+
+    v = dp0.value if isinstance(dp0, Dual) else dp0
+    if not isinstance(v, Interval) or v.ndim != 1 or v.shape[0] < 2:
+        return None
+    bad = ~((v.lo > 0) | (v.hi < 0))  # contains 0, or NaN
+    return bad if bad.any() and not bad.all() else None
+
+
+def _take(v: Any, rows: np.ndarray, n: int) -> Any:
+    """``v`` restricted to the batch ``rows`` (values of batch shape ``(n,)``; others shared)."""
+    from .autodiff import Dual
+
+    if isinstance(v, Dual):
+        return Dual(v.value[rows], v.grad[rows]) if tuple(v.shape) == (n,) else v
+    shape = v.shape if isinstance(v, Interval) else np.shape(v)
+    return v[rows] if tuple(shape) == (n,) else v
+
+
+def _scatter(v: Any, rows: np.ndarray, n: int) -> Any:
+    """``v`` (a batch over ``rows``) put back into ``n`` rows; the other rows are ``[-inf, inf]``."""
+    from .autodiff import Dual
+
+    def put(x: Any) -> Interval:
+        lo, hi = (x.lo, x.hi) if isinstance(x, Interval) else (np.asarray(x, float), np.asarray(x, float))
+        lo = np.broadcast_to(lo, (rows.size, *np.shape(lo)[1:]))
+        hi = np.broadcast_to(hi, (rows.size, *np.shape(hi)[1:]))
+        olo = np.full((n, *lo.shape[1:]), -np.inf)
+        ohi = np.full((n, *hi.shape[1:]), np.inf)
+        olo[rows], ohi[rows] = lo, hi
+        return Interval._make(olo, ohi)
+
+    if isinstance(v, Dual):
+        return Dual(put(v.value), put(v.grad))
+    return put(v)
 
 
 def quantities() -> dict[str, tuple[str, Any]]:
@@ -263,13 +314,24 @@ class DesignSpec:
             if r.quantity == "observer_error":
                 func = observer_error_quantity(designed, tol.nominal())
             given = {k: interval(Fraction(x)) for k, x in r.inputs.items()}
+            # each exact threshold and range rounded on its safe side
+            lo = -math.inf if r.at_least is None else numeric.exact_bounds(Fraction(r.at_least))[1]
+            hi = math.inf if r.at_most is None else numeric.exact_bounds(Fraction(r.at_most))[0]
+            # |q| <= hi (with at_least <= 0 or absent) is exactly -hi <= q <= hi: pave the
+            # signed q. The derivative of |q| has no sign where q takes both signs on
+            # box x P (always, for a q that vanishes somewhere in P, e.g. the observer
+            # error at y = 0), so the outside test of |q| would pick the centre of P for
+            # its point p*, where no part violates; the two sides of q each get their own
+            # worst corner instead.
+            signed = r.abs and r.at_most is not None and lo <= 0
+            if signed:
+                lo = -hi
             constraints.append(
                 paving.Constraint(
                     name=("|" + r.quantity + "|") if r.abs else r.quantity,
-                    func=_wrap(func, designed, r.abs, given),
-                    # each exact threshold and range rounded on its safe side
-                    lo=-math.inf if r.at_least is None else numeric.exact_bounds(Fraction(r.at_least))[1],
-                    hi=math.inf if r.at_most is None else numeric.exact_bounds(Fraction(r.at_most))[0],
+                    func=_wrap(func, designed, r.abs and not signed, given),
+                    lo=lo,
+                    hi=hi,
                     unit=unit,
                     given=given,
                     forall={
@@ -278,7 +340,8 @@ class DesignSpec:
                     },
                 )
             )
-        splits = {k: n for k, n in self.param_splits.items() if k in {u.name for u in uncertain}}
+        over = {k for r in self.requirements for k in r.over}
+        splits = {k: n for k, n in self.param_splits.items() if k in {u.name for u in uncertain} | over}
         return paving.Problem(variables, tuple(constraints), tuple(uncertain), fixed, splits, self.name)
 
 

@@ -244,8 +244,10 @@ class Problem:
     """A robust design query: variables, constraints, uncertain box, fixed values.
 
     ``fixed`` maps the remaining parameters to floats or ``Interval`` enclosures (not
-    quantified: an enclosure of one known value). ``param_splits`` bisects the listed
-    uncertain parameters into that many pieces when their interval blocks a decision.
+    quantified: an enclosure of one known value). ``param_splits`` cuts the listed
+    uncertain parameters, and the listed ``forall`` inputs of the constraints (e.g. the
+    stroke ``y`` or the horizon ``t``), into that many pieces: a box is inside when it is
+    inside on every piece, outside when a point of one piece violates on the whole box.
     """
 
     variables: tuple[Variable, ...]
@@ -269,17 +271,22 @@ class Problem:
         clash = set(names) & ({u.name for u in self.uncertain} | set(self.fixed))
         if clash:
             raise ValueError(f"problem: {sorted(clash)} are both design variables and parameters")
+        quantified = {u.name for u in self.uncertain} | {k for c in self.constraints for k in c.forall}
         for k, n in self.param_splits.items():
-            if k not in {u.name for u in self.uncertain}:
-                raise ValueError(f"param_splits: {k!r} is not an uncertain parameter")
+            if k not in quantified:
+                raise ValueError(f"param_splits: {k!r} is not an uncertain parameter nor a forall input")
             if int(n) < 1:
                 raise ValueError(f"param_splits[{k}] = {n!r} must be >= 1")
 
     def nominal(self) -> Problem:
-        """The same query with every uncertain parameter fixed at its nominal value."""
+        """The same query with every uncertain parameter fixed at its nominal value.
+
+        The splits of the ``forall`` inputs are kept (they stay quantified)."""
         fixed = dict(self.fixed)
         fixed.update({u.name: u.nominal for u in self.uncertain})
-        return Problem(self.variables, self.constraints, (), fixed, {}, self.name + " (nominal)")
+        inputs = {k for c in self.constraints for k in c.forall}
+        splits = {k: n for k, n in self.param_splits.items() if k in inputs and k not in fixed}
+        return Problem(self.variables, self.constraints, (), fixed, splits, self.name + " (nominal)")
 
 
 # ------------------------------------------------------------------ gradient provider
@@ -326,10 +333,12 @@ def _prepare(problem: Problem, use_gradient: bool) -> list[_Prepared]:
         unc = list(problem.uncertain) + [u for u in c.forall.values()]
         lo = np.array([u.lo for u in unc])
         hi = np.array([u.hi for u in unc])
-        # P sub-boxes: cartesian product of the requested splits (sound: they cover P)
+        # P sub-boxes: cartesian product of the requested splits (sound: they cover P),
+        # uncertain parameters and this constraint's forall inputs alike (both are "for
+        # every value"; a constraint without the named input is not split)
         pieces = [(lo, hi)]
         for j, u in enumerate(unc):
-            m = int(problem.param_splits.get(u.name, 1)) if j < len(problem.uncertain) else 1
+            m = int(problem.param_splits.get(u.name, 1))
             if m <= 1 or u.lo == u.hi:
                 continue
             cuts = np.linspace(u.lo, u.hi, m + 1)

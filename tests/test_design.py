@@ -93,3 +93,59 @@ def test_small_robust_query_inside_boxes_meet_the_specs():
                         p = parameters.nominal(L=length, hah=h, hal=h, d31a=d, s11a=s, u=100.0)
                         assert abs(model.QUANTITIES["y"].func(p)) >= 100e-6 * (1 - 1e-12)
     assert np.isfinite(pv.inside_volume)
+
+
+def test_two_sided_absolute_requirement_is_paved_as_the_signed_quantity():
+    # |q| <= hi is exactly -hi <= q <= hi: the engine gets the signed quantity, whose
+    # derivative signs survive where q changes sign (|q| has none there)
+    spec = DesignSpec(
+        "abs",
+        (VariableSpec("L", (10e-3, 30e-3), 2e-3), VariableSpec("h", (100e-6, 300e-6), 20e-6, sets=("hah", "hal"))),
+        (Requirement("y", at_most=150e-6, abs=True, inputs={"u": -100.0}),),
+        None,
+    )
+    c = spec.problem().constraints[0]
+    assert c.lo == -c.hi and c.hi <= 150e-6
+    from robustpiezo.intervals import Interval
+    from robustpiezo.parameters import nominal
+
+    p = {k: Interval(v) for k, v in nominal(L=20e-3, u=100.0).items()} | {"h": Interval(150e-6)}
+    assert float(c.func(p).hi) < 0  # the signed tip deflection (negative for u < 0)
+
+
+def test_forall_inputs_can_be_split():
+    # forall y in [-1, 1] in the constraint's own "over"; the model's y and the split
+    spec = DesignSpec(
+        "split stroke",
+        (VariableSpec("hah", (100e-6, 300e-6), 20e-6), VariableSpec("hal", (100e-6, 140e-6), 20e-6)),
+        (Requirement("uo", at_least=-10.0, at_most=10.0, inputs={"F": 0.0}, over={"u": (-100.0, 100.0)}),),
+        None,
+        param_splits={"u": 2},
+    )
+    prob = spec.problem()
+    assert prob.param_splits == {"u": 2}
+    from robustpiezo import paving
+
+    (pc,) = paving._prepare(prob, use_gradient=True)
+    j = [u.name for u in pc.unc].index("u")
+    assert sorted((lo[j], hi[j]) for lo, hi in pc.pieces) == [(-100.0, 0.0), (0.0, 100.0)]
+    with pytest.raises(ValueError, match="forall input"):
+        paving.Problem(prob.variables, prob.constraints, prob.uncertain, prob.fixed, {"nothing": 2})
+
+
+def test_observer_error_batch_with_an_insensitive_row_keeps_the_others():
+    # a box meeting hah = hal has dp0 containing 0 (no observer can be designed there):
+    # that row is undecided ([-inf, inf]), the other rows of the batch are still evaluated
+    from robustpiezo.intervals import Interval
+    from robustpiezo.parameters import nominal
+    from robustpiezo.uncertainty import ToleranceSet
+
+    f = design.observer_error_quantity({"hah", "hal"}, ToleranceSet.defaults(observer=False).nominal())
+    p = {k: Interval(np.full(2, v)) for k, v in nominal(t=0.5, y=50e-6, u=0.0, F=0.0).items()}
+    p["hah"] = Interval(np.array([140e-6, 200e-6]), np.array([160e-6, 210e-6]))
+    p["hal"] = Interval(np.array([150e-6, 150e-6]))
+    e = f(p)
+    assert e.lo[0] == -np.inf and e.hi[0] == np.inf
+    assert np.isfinite(e.lo[1]) and np.isfinite(e.hi[1])
+    alone = f({k: Interval(v.lo[1:], v.hi[1:]) for k, v in p.items()})
+    assert alone.lo[0] == e.lo[1] and alone.hi[0] == e.hi[1]
