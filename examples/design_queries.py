@@ -71,6 +71,9 @@ def query_c() -> DesignSpec:
             ),
         ),
         tol,
+        # the error is linear in the stroke y with a sign that depends on the part:
+        # split y at 0 so that each half has derivative signs in the parameters
+        param_splits={"y": 2},
     )
 
 

@@ -1185,16 +1185,19 @@ def _bisection_plan(
 def _refine(
     prepared: list[_Prepared], lo: np.ndarray, hi: np.ndarray, state: _State, eps: np.ndarray, k: int
 ) -> tuple[int, dict[str, np.ndarray]]:
-    """Cut each box into slabs ``1/2**r`` thin across the boundary, ``r = ceil(log2 k)``.
+    """Thin the boundary across itself by up to ``r = ceil(log2 k)`` directional bisections.
 
     The direction of box ``i`` maximises ``|mid dg/dx_j| * width_j`` over its undecided
     constraints (from the inherited derivative enclosures; the widest relative to eps
-    when unknown), and stays the same for all rounds: the slabs end up thin along the
-    boundary's normal. Each round bisects the still undecided pieces along it and
-    classifies both halves (every half is decided soundly, so the boundary becomes
-    thinner than eps), which costs about ``2 r`` classifications per box instead of the
-    ``2**r`` of a uniform slicing. Returns (evaluations, {"inside"|"boundary"|"outside":
-    boxes, "margin": margins of the inside boxes}).
+    when unknown) and stays the same for all rounds, so the pieces get thin along the
+    boundary's normal. Each round bisects the undecided piece of every box and
+    classifies both halves (soundly, as any box). A decided half is output and the
+    search goes on in the other one; when both halves stay undecided the boundary
+    crosses the piece along the cut, and the piece is output as boundary (another cut
+    would rarely decide more). So a box costs at most ``2 r`` classifications and
+    leaves one boundary piece, ``1/2**r`` of its width where the boundary is steep.
+    Returns (evaluations, {"inside"|"boundary"|"outside": boxes, "margin": margins of
+    the inside boxes}).
     """
     d = lo.shape[1]
     w = hi - lo
@@ -1209,17 +1212,26 @@ def _refine(
     parts: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
     evals = 0
     for _round in range(max(1, math.ceil(math.log2(k)))):
+        m = lo.shape[0]
+        plo, phi = lo, hi
         lo, hi, state = _bisect(lo, hi, state, j)
         j = np.concatenate([j, j])
         st, mg, ev, state = _classify(prepared, lo, hi, state)
         evals += ev
+        # halves i and i + m of parent i. Both undecided: the boundary crosses the
+        # parent along the cut, another cut would rarely decide more; keep the parent
+        # (as boundary) and stop there. One undecided: go on with it. None: done.
+        both = (st[:m] == BOUNDARY) & (st[m:] == BOUNDARY)
+        if both.any():
+            parts["boundary"].append(np.stack([plo[both], phi[both]], -1))
+        keep = np.concatenate([~both, ~both])
         for key, status in (("inside", INSIDE), ("outside", OUTSIDE)):
-            sel = st == status
+            sel = (st == status) & keep
             if sel.any():
                 parts[key].append(np.stack([lo[sel], hi[sel]], -1))
                 if status == INSIDE:
                     parts["margin"].append(mg[sel])
-        und = np.flatnonzero(st == BOUNDARY)
+        und = np.flatnonzero((st == BOUNDARY) & keep)
         lo, hi, state, j = lo[und], hi[und], state.take(und), j[und]
         if not und.size:
             break
