@@ -9,7 +9,13 @@ Run:  .venv/bin/python examples/design_queries.py [--out DIR] [--max-seconds S]
     the default tolerances of the materials and the circuit;
 (c) the full robust design: (L, hah, hal) and the PVDF film among the commercial
     thicknesses 9/28/52/110 um, with the actuator specs, |dp| >= 5e-8 C/m and the observer
-    error |yhat - y| <= 5 um over t in [0, 1] s and |y| <= 100 um.
+    error |yhat - y| <= 5 um over t in [0, 1] s and |y| <= 100 um. Expected answer: NO
+    design. The observer is built from the nominal material and circuit values, and the
+    default tolerances alone make its gain wrong by up to ~30 % (d31s/s11s spans
+    0.82-1.22 of nominal, C +-5 %), i.e. ~30 um of error at |y| = 100 um for every
+    design (sampled: >= 30.09 um on 36 designs). The paving proves most of the design
+    box outside; the band around hah = hal, where the sensor's dp0 -> 0 and the
+    observer's gain 1/dp0 is ill-conditioned, stays undecided at the time limit.
 Each query prints its volumes and best design and writes a PNG projection; a query
 that hits --max-seconds reports a PARTIAL paving (unfinished boxes as boundary).
 """
