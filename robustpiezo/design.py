@@ -584,6 +584,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--axes", metavar="X,Y", help="variables of the plot (default: the first two)")
     parser.add_argument("--max-seconds", type=float, default=None, help="stop early (partial paving)")
     parser.add_argument("--progress", action="store_true", help="progress line on stderr")
+    parser.add_argument(
+        "--workers", type=int, default=0, help="processes for large levels (default 0: every core; 1: no pool)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -609,7 +612,9 @@ def run(args: argparse.Namespace) -> int:
             spec.source,
             spec.param_splits,
         )
-    pv = solve(spec, max_seconds=args.max_seconds, progress=args.progress)
+    if args.workers < 0:
+        raise SpecError(f"--workers = {args.workers}: must be >= 0 (0: every core)")
+    pv = solve(spec, max_seconds=args.max_seconds, progress=args.progress, workers=args.workers or None)
     out = sys.stdout if args.json != "-" else sys.stderr
     print(
         f"{pv.name}: {len(pv.variables)} variables, {len(pv.constraints)} constraints, "

@@ -810,6 +810,11 @@ def _work(args: tuple[np.ndarray, np.ndarray, _State]) -> tuple[np.ndarray, np.n
     return _classify(_WORKER, *args)
 
 
+def _refine_work(args: tuple[Any, ...]) -> tuple[int, dict[str, np.ndarray]]:
+    assert _WORKER is not None
+    return _refine(_WORKER, *args)
+
+
 # ---------------------------------------------------------------------- memory checks
 def available_memory() -> int:
     """Bytes of memory available to this process (MemAvailable, or a 2 GB guess)."""
@@ -1397,14 +1402,33 @@ def _run(
             fhi = np.concatenate([f[1] for f in finals])
             fst = _State.concat([f[2] for f in finals])
             finals.clear()
-            for i in range(0, flo.shape[0], max(1, chunk // refine_slices)):
-                sl = slice(i, min(flo.shape[0], i + max(1, chunk // refine_slices)))
-                idx = np.arange(sl.start, sl.stop)
-                ev, parts = _refine(prepared, flo[sl], fhi[sl], fst.take(idx), eps, refine_slices)
+            step = max(1, chunk // 2)  # a round classifies both halves: 2 * step boxes
+            jobs = (
+                (flo[i : i + step], fhi[i : i + step], fst.take(np.arange(i, min(flo.shape[0], i + step))))
+                for i in range(0, flo.shape[0], step)
+            )
+            if workers > 1 and flo.shape[0] >= parallel_threshold // 2:
+                if pool is None:
+                    import multiprocessing as mp
+
+                    _WORKER = prepared
+                    pool = mp.get_context("fork").Pool(workers)
+                results = pool.imap(_refine_work, ((a, b, c, eps, refine_slices) for a, b, c in jobs))
+            else:
+                results = (_refine(prepared, a, b, c, eps, refine_slices) for a, b, c in jobs)
+            done_to = 0
+            for ev, parts in results:
                 evals += ev
+                done_to += step
                 for key, arr in parts.items():
                     if len(arr):
                         out[key].append(arr)
+                if max_seconds is not None and time.perf_counter() - t0 > max_seconds and done_to < flo.shape[0]:
+                    # the rest stay boundary boxes at the resolution eps: the paving is
+                    # complete, only less refined than asked
+                    out["boundary"].append(np.stack([flo[done_to:], fhi[done_to:]], -1))
+                    reason = f"resolution eps reached (final refinement cut short at {max_seconds} s)"
+                    break
         elif finals:
             for f in finals:
                 out["boundary"].append(np.stack([f[0], f[1]], -1))
@@ -1439,7 +1463,7 @@ def pave(
     use_gradient: bool = True,
     chunk: int = 65536,
     workers: int | None = 1,
-    parallel_threshold: int = 200_000,
+    parallel_threshold: int = 50_000,
     max_seconds: float | None = None,
     max_boxes: int | None = None,
     progress: bool = False,
@@ -1453,7 +1477,9 @@ def pave(
     ``nominal``: also pave with the uncertain parameters at their nominal values.
     ``use_gradient``: derivative enclosures for monotonicity (faces and worst corners).
     ``chunk``: boxes per kernel call (bounds the transient memory). ``workers``: processes
-    for levels of at least ``parallel_threshold`` boxes (``None``: all cores).
+    (fork) for levels of at least ``parallel_threshold`` boxes and for the final
+    refinement of at least half as many (``None``: all cores; results are identical to
+    ``workers=1``).
     ``max_seconds``/``max_boxes``/``should_stop``: early stop (shared by both pavings;
     unfinished boxes become boundary). ``max_memory`` (bytes): refuse, before any work,
     a query whose estimated box count (:func:`estimate_boxes`) would not fit (default:

@@ -215,6 +215,14 @@ def test_final_refinement_thins_the_boundary():
     _check_cover(fine, lambda q: (q**2).sum(1) <= 1.0)
 
 
+def test_worker_processes_give_the_same_paving():
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, lo=0.25, hi=1.0)
+    one = pave(Problem(_xy(eps=0.02), (c,)), nominal=False)
+    two = pave(Problem(_xy(eps=0.02), (c,)), nominal=False, workers=2, parallel_threshold=64)
+    for key in ("inside", "boundary", "outside", "inside_margin"):
+        assert np.array_equal(getattr(one, key), getattr(two, key))
+
+
 def test_determinism():
     a = pave(_robust_linear())
     b = pave(_robust_linear())
