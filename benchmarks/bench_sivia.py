@@ -39,7 +39,15 @@ ROOT = os.path.dirname(HERE)
 # The model in closed form (MODEL-NOTES, three-layer stack), written once as text so that
 # codac (its expression language) and robustpiezo (Interval kind) run the same formula.
 FORMULA = """
-def stack(L, w, hah, hal, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi, cube=lambda e: e**3):
+def cube(e):  # products, not powers: both engines evaluate the same operations
+    return e * e * e
+
+
+def sq(e):
+    return e * e
+
+
+def stack(L, w, hah, hal, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi):
     # per unit width and per PZT modulus (the library's form: w and s11a cancel), with the
     # rigidity about the neutral axis in Lagrange's form, a sum of positive terms
     # D/(w Ea) = sum_i r_i t_i^3/12 + sum_{i<j} r_i t_i r_j t_j (c_i - c_j)^2 / sum_i r_i t_i
@@ -47,7 +55,7 @@ def stack(L, w, hah, hal, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi,
     rs = s11a / s11s
     arm = hal / 2 + hs + hah / 2  # centre distance of the two PZT layers
     Drel = (cube(hal) + rs * cube(hs) + cube(hah)) / 12 + (
-        hal * rs * hs * (hal / 2 + hs / 2) ** 2 + hal * hah * arm**2 + rs * hs * hah * (hs / 2 + hah / 2) ** 2
+        hal * rs * hs * sq(hal / 2 + hs / 2) + hal * hah * sq(arm) + rs * hs * hah * sq(hs / 2 + hah / 2)
     ) / (hal + rs * hs + hah)
     y = (-d31a) * arm * L * L * u / (2 * Drel)
     mu_w = rho_a * hah + rho_s * hs + rho_a * hal
@@ -56,7 +64,7 @@ def stack(L, w, hah, hal, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi,
     return y, fr, fb
 
 
-def stack_sym(L, w, h, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi, cube=lambda e: e**3):
+def stack_sym(L, w, h, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi):
     # symmetric stack hah = hal = h: zb at mid-height, so D needs no zb (no dependency)
     Ea = 1 / s11a
     Es = 1 / s11s
@@ -109,11 +117,10 @@ CODAC = (
         return Interval(lo, hi) if lo != hi else lo
     if "h" in v:
         y, fr, fb = stack_sym(v["L"], par("w"), v["h"], par("hs"), par("d31a"), par("s11a"), par("s11s"), 100.0,
-                          7800.0, 1780.0, sqrt, 1.87510406871196 ** 2, 3.141592653589793, lambda e: e * e * e)
+                          7800.0, 1780.0, sqrt, 1.87510406871196 ** 2, 3.141592653589793)
     else:
         y, fr, fb = stack(v["L"], v.get("w", par("w")), v["hah"], v["hal"], par("hs"), par("d31a"), par("s11a"),
-                      par("s11s"), 100.0, 7800.0, 1780.0, sqrt, 1.87510406871196 ** 2, 3.141592653589793,
-                      lambda e: e * e * e)
+                      par("s11s"), 100.0, 7800.0, 1780.0, sqrt, 1.87510406871196 ** 2, 3.141592653589793)
     if q.get("fb"):
         f = AnalyticFunction([x], vec(y * 1e6, fr, fb * 1e3))
         Y = IntervalVector([[100, oo], [400, oo], [q["fb"] * 1e3, oo]])
@@ -283,6 +290,8 @@ def main() -> int:
             ("robustpiezo +nominal set", dict(model="closed", nominal=True, splits=splits)),
             ("robustpiezo model.QUANTITIES", dict(model="library", nominal=False, splits={})),
         ]
+        if name == "4d-robust":  # levels and refinement large enough for the worker pool
+            variants.append(("robustpiezo closed, 2 processes", dict(model="closed", nominal=False, workers=2)))
         for label, extra in variants:
             rows.append((name, label, _run(sys.executable, RP, {**q, **extra}, args.timeout)))
     # after the runs: a child's max RSS on Linux starts from the parent's at fork time
