@@ -83,6 +83,51 @@ def _up(x: np.ndarray) -> np.ndarray:
         return np.nextafter(x, _INF)
 
 
+# The same steps without their own ``np.errstate`` (entering one costs about as much as
+# a numpy call on 300 elements): for callers already inside a context that ignores
+# overflow. The arithmetic is that of _down/_up, so the bounds are the same floats.
+
+
+def _pred(x: np.ndarray) -> np.ndarray:
+    """:func:`_down` for a caller that already ignores overflow (same result)."""
+    return np.nextafter(x, -_INF)
+
+
+def _succ(x: np.ndarray) -> np.ndarray:
+    """:func:`_up` for a caller that already ignores overflow (same result)."""
+    return np.nextafter(x, _INF)
+
+
+def _pred_pos(x: Any) -> np.ndarray:
+    """``np.nextafter(x, -inf)`` for ``x > 0`` elementwise (``+inf`` allowed), cheaper.
+
+    Binary64 is sign-magnitude and, for positive floats, ordered like its int64 bit
+    patterns; so the next float down of a positive float (``+inf`` included: pred is
+    MAX; the smallest subnormal: pred is +0) has the pattern minus one (see
+    :func:`_round_out`). Callers check ``x > 0`` everywhere first (a reduction, False
+    for NaN), so this is bit for bit ``np.nextafter(x, -inf)``. ``x`` is a result the
+    caller owns (it is overwritten when it is an array).
+    """
+    return _step_pos(x, -1)
+
+
+def _succ_pos(x: Any) -> np.ndarray:
+    """``np.nextafter(x, +inf)`` for ``0 < x < inf`` elementwise, see :func:`_pred_pos`.
+
+    The next float up of a positive finite float has the pattern plus one (that of MAX
+    plus one is +inf, as nextafter gives); callers check ``0 < x < inf`` first.
+    """
+    return _step_pos(x, 1)
+
+
+def _step_pos(x: Any, step: int) -> np.ndarray:
+    if isinstance(x, np.ndarray) and x.ndim:  # a fresh result array: step in place
+        i = x.view(_I64)
+        np.add(i, step, out=i)
+        return x
+    return np.asarray(np.asarray(x, dtype=np.float64).view(_I64) + step).view(np.float64)
+
+
 # numpy's exp/log error bound in ulps of the result. SVML (AVX-512) documents <= 4 ulp,
 # glibc's libm <= 1 ulp; we take 8 for margin: the cost is ~2e-15 relative width.
 _TRANSCENDENTAL_ULPS = 8
@@ -437,6 +482,61 @@ class Interval(NDArrayOperatorsMixin):
     def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
         raise TypeError("an Interval cannot be converted to a plain numpy array; use .lo, .hi or .mid()")
 
+    # -- operators -------------------------------------------------------------------
+    # ``a * b`` through NDArrayOperatorsMixin goes np.multiply -> __array_ufunc__ -> mul;
+    # for the operand types __array_ufunc__ accepts as they are (Interval, ndarray,
+    # Python and numpy numbers) these call the same kernel function with the operands
+    # in the same order, so the results are the same; any other type takes the mixin's
+    # path unchanged (NotImplemented for types that opt out of ufuncs, TypeError else).
+    def __add__(self, other: Any) -> Interval:
+        if type(other) in _DIRECT:
+            return add(self, other)
+        return NDArrayOperatorsMixin.__add__(self, other)
+
+    def __radd__(self, other: Any) -> Interval:
+        if type(other) in _DIRECT:
+            return add(other, self)
+        return NDArrayOperatorsMixin.__radd__(self, other)
+
+    def __sub__(self, other: Any) -> Interval:
+        if type(other) in _DIRECT:
+            return sub(self, other)
+        return NDArrayOperatorsMixin.__sub__(self, other)
+
+    def __rsub__(self, other: Any) -> Interval:
+        if type(other) in _DIRECT:
+            return sub(other, self)
+        return NDArrayOperatorsMixin.__rsub__(self, other)
+
+    def __mul__(self, other: Any) -> Interval:
+        if type(other) in _DIRECT:
+            return mul(self, other)
+        return NDArrayOperatorsMixin.__mul__(self, other)
+
+    def __rmul__(self, other: Any) -> Interval:
+        if type(other) in _DIRECT:
+            return mul(other, self)
+        return NDArrayOperatorsMixin.__rmul__(self, other)
+
+    def __truediv__(self, other: Any) -> Interval:
+        if type(other) in _DIRECT:
+            return div(self, other)
+        return NDArrayOperatorsMixin.__truediv__(self, other)
+
+    def __rtruediv__(self, other: Any) -> Interval:
+        if type(other) in _DIRECT:
+            return div(other, self)
+        return NDArrayOperatorsMixin.__rtruediv__(self, other)
+
+    def __neg__(self) -> Interval:
+        return neg(self)
+
+    def __pos__(self) -> Interval:
+        return pos(self)
+
+    def __abs__(self) -> Interval:
+        return fabs(self)
+
     # -- power ---------------------------------------------------------------------
     def __pow__(self, n: Any) -> Interval:
         return pown(self, n)
@@ -588,12 +688,42 @@ class Interval(NDArrayOperatorsMixin):
         return np.clip(c, lo, hi)
 
 
+# Operand types the operators pass straight to the kernel functions (see
+# Interval.__add__): exactly those __array_ufunc__ passes on unchanged (not bool).
+_DIRECT = frozenset(
+    {Interval, float, int, complex, np.ndarray, np.float64, np.float32, np.float16, np.int64, np.int32, np.int16}
+    | {np.int8, np.uint64, np.uint32, np.uint16, np.uint8, np.complex128, np.longdouble, Fraction, Decimal}
+)
+
+_EXACT_INT = 2**53  # every integer of magnitude <= 2**53 is a binary64 float
+
+
 def _as_interval(x: Any) -> Interval:
+    """``x`` as an Interval: ``Interval(x)``, with shortcuts giving the same bounds.
+
+    The physics passes small integers (``12``, ``2``) and floats as constants on every
+    call, and ``Interval(x)`` (exact rational conversion and the input checks) costs
+    far more than the arithmetic that follows, so the common exact cases skip it.
+    """
     if isinstance(x, Interval):
         return x
-    if type(x) is float and -_MAX <= x <= _MAX:  # a finite Python float is exact (NaN fails)
-        v = np.float64(x)
-        return Interval._make(v, v)
+    t = type(x)
+    if t is float or t is np.float64:
+        if -_MAX <= x <= _MAX:  # a finite float is exact (NaN and +-inf fail, and
+            v = np.float64(x)  # Interval(x) refuses them): [x, x], -0.0 kept as is
+            return Interval._make(v, v)  # _make makes two separate 0-d arrays
+    elif t is int or isinstance(x, np.integer):
+        # Interval(n) encloses the rational n exactly (numeric.exact_bounds); for
+        # |n| <= 2**53 that is float(n) itself on both sides, and float(n) is exact.
+        n = int(x)
+        if -_EXACT_INT <= n <= _EXACT_INT:
+            v = np.float64(n)
+            return Interval._make(v, v)
+    elif t is np.ndarray and x.dtype == np.float64 and np.isfinite(x).all():
+        # Interval(x) of finite floats: [x, x] after its checks (which only refuse NaN
+        # and infinities), as two fresh copies (never the caller's array, nor one
+        # array for both bounds, which item assignment would break)
+        return Interval._make(np.array(x), np.array(x))  # order "K", as Interval(x)
     return Interval(x)
 
 
@@ -934,11 +1064,37 @@ def add(a: Any, b: Any) -> Interval:
     """``a + b`` (IEEE 1788 ``add``)."""
     a, b = _operands(a, b)
     if _is_small(a, b):
+        with np.errstate(over="ignore"):  # one context for the sums and the steps
+            s, t = a.lo + b.lo, a.hi + b.hi
+            return Interval._make(*_small_sum_bounds(s, t))
+    if _SMALL >= 0 and np.minimum.reduce(a.lo, axis=None) > 0 and np.minimum.reduce(b.lo, axis=None) > 0:
+        # Larger arrays of positive operands (NaN fails the tests): whole-array sums
+        # and bit steps beat the blockwise kernel at every size and give its floats:
+        # there every c of _round_out is > 0 (a sum of positive floats rounds to a
+        # positive float, and t >= s), so it steps the patterns by -1 / +1, and only an
+        # upper sum of +inf (kept as inf) differs from the plain step: that case runs
+        # the kernel. (_SMALL < 0, set by tests to force the kernels, skips this.)
         with np.errstate(over="ignore"):
             s, t = a.lo + b.lo, a.hi + b.hi
-        # a sum rounds to 0 only when it is exactly 0 (see _round_out), either bound
-        return Interval._make(np.where(s == 0, 0.0, _down(s)), np.where(t == 0, 0.0, _up(t)))
+            if np.maximum.reduce(t, axis=None) < _INF:
+                return Interval._make(_pred_pos(s), _succ_pos(t))
     return Interval._make(*_blockwise(_add_kernel, 2, a.lo, a.hi, b.lo, b.hi))
+
+
+def _small_sum_bounds(s: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Outward bounds of the rounded sums ``s`` (lower) and ``t`` (upper), whole-array.
+
+    A sum rounds to 0 only when it is exactly 0 (see _round_out), so a zero bound of
+    either side stays 0; otherwise one float outward (nextafter: the sum is correctly
+    rounded). Caller ignores overflow.
+    """
+    if s.size and np.minimum.reduce(s, axis=None) > 0 and np.maximum.reduce(t, axis=None) < _INF:
+        # Shortcut, same floats: every s > 0 and every t < inf (NaN fails both), and
+        # t >= s > 0 (lo <= hi, and rounding is monotone): no bound is 0, so the
+        # result is pred(s), succ(t), which for positive s (+inf included) and
+        # positive finite t are the bit patterns -1 / +1 (see _pred_pos).
+        return _pred_pos(s), _succ_pos(t)
+    return np.where(s == 0, 0.0, _pred(s)), np.where(t == 0, 0.0, _succ(t))
 
 
 def sub(a: Any, b: Any) -> Interval:
@@ -946,8 +1102,8 @@ def sub(a: Any, b: Any) -> Interval:
     a, b = _operands(a, b)
     if _is_small(a, b):
         with np.errstate(over="ignore"):
-            s, t = a.lo - b.hi, a.hi - b.lo
-        return Interval._make(np.where(s == 0, 0.0, _down(s)), np.where(t == 0, 0.0, _up(t)))
+            s, t = a.lo - b.hi, a.hi - b.lo  # t >= s as for sums
+            return Interval._make(*_small_sum_bounds(s, t))
     return Interval._make(*_blockwise(_sub_kernel, 2, a.lo, a.hi, b.lo, b.hi))
 
 
@@ -977,9 +1133,14 @@ def mul(a: Any, b: Any) -> Interval:
     (see :func:`_mul_special`).
     """
     a, b = _operands(a, b)
-    if not _is_small(a, b):
-        return Interval._make(*_blockwise(_mul_kernel, 3, a.lo, a.hi, b.lo, b.hi))
-    if a.lo.size and b.lo.size and np.minimum.reduce(a.lo, axis=None) >= 0 and np.minimum.reduce(b.lo, axis=None) >= 0:
+    small = _is_small(a, b)
+    if (
+        (small or _SMALL >= 0)  # _SMALL < 0: tests force the blockwise kernel
+        and a.lo.size
+        and b.lo.size
+        and np.minimum.reduce(a.lo, axis=None) >= 0
+        and np.minimum.reduce(b.lo, axis=None) >= 0
+    ):
         # both >= 0 (no NaN: a NaN minimum compares False): [a_lo*b_lo, a_hi*b_hi],
         # the same bounds as the general formula below. A zero lower product stays 0
         # (x*y >= 0 here); the upper bound is exactly 0 only where an operand is [0, 0]
@@ -987,17 +1148,28 @@ def mul(a: Any, b: Any) -> Interval:
         # 0*inf (NaN) takes the general path.
         with np.errstate(over="ignore", invalid="ignore"):
             lo, hi = a.lo * b.lo, a.hi * b.hi
-            if not np.isnan(np.add.reduce(hi, axis=None) + np.add.reduce(lo, axis=None)):
+            if np.minimum.reduce(lo, axis=None) > 0 and np.maximum.reduce(hi, axis=None) < _INF:
+                # Shortcut, same floats as the lines below: no NaN (both tests fail
+                # for it), no zero lower product, and hi >= lo > 0 so no operand is
+                # [0, 0]: the lines below give nextafter(lo, -inf), nextafter(hi, inf),
+                # i.e. the bit patterns -1 / +1 (lo > 0, 0 < hi < inf: _pred_pos).
+                # Also for arrays above _SMALL (faster than the kernel at every size):
+                # _mul_kernel takes its both->=0 branch in every block, finds no NaN,
+                # and _round_out sees every product > 0 and none inf: the same steps.
+                return Interval._make(_pred_pos(lo), _succ_pos(hi))
+            if small and not np.isnan(np.add.reduce(hi, axis=None) + np.add.reduce(lo, axis=None)):
                 lo = np.where(lo == 0, 0.0, np.nextafter(lo, -_INF))
                 hi = np.where((a.hi == 0) | (b.hi == 0), 0.0, np.nextafter(hi, _INF))
                 return Interval._make(lo, hi)
+    if not small:
+        return Interval._make(*_blockwise(_mul_kernel, 3, a.lo, a.hi, b.lo, b.hi))
     with np.errstate(invalid="ignore", over="ignore", under="ignore"):
         p = (a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi)
         lo, hi = _min4(p), _max4(p)
         if np.isnan(lo).any():  # 0*inf or an empty operand
             lo, hi = _mul_special(a.lo, a.hi, b.lo, b.hi, np.shape(lo))
-    z = (lo == 0) | (hi == 0)
-    lo, hi = _down(lo), _up(hi)
+        z = (lo == 0) | (hi == 0)
+        lo, hi = _pred(lo), _succ(hi)  # = _down, _up (overflow is ignored here)
     if z.any():  # exact signs of the products, see _mul_kernel
         a_zero = (a.lo == 0) & (a.hi == 0)
         b_zero = (b.lo == 0) & (b.hi == 0)
@@ -1014,16 +1186,33 @@ def div(a: Any, b: Any) -> Interval:
     ``b == [0, 0]`` gives the empty interval; ``[0, 0] / b`` is ``[0, 0]`` otherwise.
     """
     a, b = _operands(a, b)
-    if _is_small(a, b):
+    small = _is_small(a, b)
+    if small or _SMALL >= 0:  # _SMALL < 0: tests force the blockwise kernel
         with np.errstate(all="ignore"):
-            if (b.lo > 0).all() and (a.lo >= 0).all():
+            # (x > 0).all() as a reduction (initial: True for no elements; NaN fails)
+            if np.minimum.reduce(b.lo, axis=None, initial=_INF) > 0 and (
+                np.minimum.reduce(a.lo, axis=None, initial=_INF) >= 0
+            ):
                 # a >= 0, b > 0 (the common case, see _div_kernel): [a_lo/b_hi, a_hi/b_lo],
                 # and quotients of non-negative numbers are >= 0
                 # (0 / y = 0 exactly: a zero upper bound of a stays 0)
-                hi = np.where(a.hi == 0, 0.0, _up(a.hi / b.lo))
-                return Interval._make(np.maximum(_down(a.lo / b.hi), 0.0), hi)
-            shape = np.broadcast_shapes(a.shape, b.shape)
-            return Interval._make(*_div_general(a.lo, a.hi, b.lo, b.hi, shape))
+                q_lo, q_hi = a.lo / b.hi, a.hi / b.lo
+                if np.minimum.reduce(q_lo, axis=None, initial=_INF) > 0 and (
+                    np.maximum.reduce(q_hi, axis=None, initial=0.0) < _INF
+                ):
+                    # Shortcut, same floats as the two lines below: q_hi >= q_lo > 0
+                    # (so a_hi != 0, and the clamp at 0 changes nothing) and q_hi < inf:
+                    # nextafter outward is the bit pattern -1 / +1 (_pred_pos). Also
+                    # for arrays above _SMALL (faster than the kernel at every size):
+                    # _div_kernel takes its a >= 0, b > 0 branch in every block and
+                    # _round_out sees every quotient > 0 and none inf: the same steps.
+                    return Interval._make(_pred_pos(q_lo), _succ_pos(q_hi))
+                if small:
+                    hi = np.where(a.hi == 0, 0.0, _succ(q_hi))  # _succ = _up: all ignored here
+                    return Interval._make(np.maximum(_pred(q_lo), 0.0), hi)
+            if small:
+                shape = np.broadcast_shapes(a.shape, b.shape)
+                return Interval._make(*_div_general(a.lo, a.hi, b.lo, b.hi, shape))
     return Interval._make(*_blockwise(_div_kernel, 3, a.lo, a.hi, b.lo, b.hi))
 
 
@@ -1058,9 +1247,91 @@ def recip(a: Any) -> Interval:
     return div(1.0, a)
 
 
+def _stack_bounds(lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
+    """``[lo, hi]`` as one fresh array of shape ``(2, *shape)`` (None if shapes differ or empty).
+
+    The positive fast paths below process both bounds with one numpy call per step.
+    """
+    if lo.shape != hi.shape or not lo.size:
+        return None
+    x = np.empty((2, *lo.shape))
+    x[0], x[1] = lo, hi
+    return x
+
+
+def _dekker_sides(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Row 0: the lower, row 1: the upper bound of ``x*y`` from :func:`_product_bounds_plain`.
+
+    Only for operands where that function's ``safe`` test holds everywhere (``x, y >
+    0``, ``x, y <= 2**995``, ``2**-960 <= fl(x*y) <= 2**1020``; callers prove it from
+    the range of their inputs). Same arithmetic in the same order, so the same ``p`` and
+    exact error ``err``; there the plain formula gives ``p`` where ``err >= 0`` (lower)
+    or ``err <= 0`` (upper), else ``nextafter(p, -+inf)``, which for the positive normal
+    finite ``p`` is its bit pattern -1 / +1 (:func:`_pred_pos`); ``x*y > 0`` so the
+    zero case does not arise. Computed branch-free as ``p - [err < 0]``, ``p + [err > 0]``.
+    """
+    p, err = _dekker(x, y)
+    pi = p.view(_I64)
+    pi[0] -= err[0] < 0
+    pi[1] += err[1] > 0
+    return p
+
+
+def _dekker(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``fl(x*y)`` and its error term: the arithmetic of :func:`_product_bounds_plain`."""
+    p = x * y
+    c = _SPLITTER * x  # Veltkamp split x = xh + xl
+    xh = c - (c - x)
+    xl = x - xh
+    if y is x:
+        yh, yl = xh, xl
+    else:
+        c = _SPLITTER * y
+        yh = c - (c - y)
+        yl = y - yh
+    err = (((xh * yh - p) + xh * yl) + xl * yh) + xl * yl
+    return p, err
+
+
+def _pow_pos_fast(a: Interval, n: int) -> Interval | None:
+    """``pown(a, n)`` for ``n >= 2`` when every bound lies in ``[2**-(900//n), 2**(990//n)]``.
+
+    None when it does not (or for shapes the shortcut does not handle); then the general
+    code runs. Same floats as the general code: there ``a > 0``, so ``mig = a.lo``
+    and ``mag = a.hi`` (even ``n``) and both odd-``n`` sides are ``_pow_nonneg_side``
+    of ``a.lo`` (lower) and ``a.hi`` (upper), which is square-and-multiply with the
+    one-sided bounds of :func:`_product_bounds` at each step (its zero and clamp steps
+    change nothing for positive values). Row 0 of the stacked bounds carries the lower
+    chain, row 1 the upper chain, in the same order of steps (the bits of ``n`` from the
+    top, as the recursion unrolls). Every step meets :func:`_dekker_sides`'s range: the
+    exact powers ``x**k`` (``k <= n``) lie in ``[2**-900, 2**990]``, and each of the
+    fewer than ``2 log2(n) + 2`` roundings moves a bound by a factor within ``1 +- 2**-51``,
+    so every bound and product stays in ``[2**-902, 2**992]``, inside the safe range
+    ``[2**-960, 2**1020]`` with factors ``<= 2**995``. (The blockwise product kernel
+    used for large arrays gives the same floats as the plain formula, see _prod_kernel.)
+    """
+    if _SMALL < 0 or a.lo.size > _BLOCK:  # tests force the kernels; big: temporaries cost
+        return None
+    x = _stack_bounds(a.lo, a.hi)
+    if x is None or not (
+        np.minimum.reduce(x, axis=None) >= 2.0 ** -(900 // n) and np.maximum.reduce(x, axis=None) <= 2.0 ** (990 // n)
+    ):  # NaN (empty) fails
+        return None
+    r = x
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):  # as the general code
+        for bit in bin(n)[3:]:
+            r = _dekker_sides(r, r)
+            if bit == "1":
+                r = _dekker_sides(r, x)
+    return Interval._make(r[0], r[1])
+
+
 def sqr(a: Any) -> Interval:
     """``a**2`` with the dependency handled (``sqr([-1, 2]) == [0, 4]``), tight."""
     a = _as_interval(a)
+    fast = _pow_pos_fast(a, 2)
+    if fast is not None:
+        return fast
     mig, mag = _mig_mag(a)
     lo = np.maximum(_square_bounds(mig)[0], 0.0)  # a square is >= 0 (NaN of empty stays)
     hi = _square_bounds(mag)[1]
@@ -1090,6 +1361,10 @@ def pown(a: Any, n: Any) -> Interval:
         return recip(pown(a, -n))
     if n == 2:
         return sqr(a)
+    if n > 2:
+        fast = _pow_pos_fast(a, n)
+        if fast is not None:
+            return fast
     if n % 2 == 0:
         mig, mag = _mig_mag(a)
         return Interval._make(_pow_nonneg_side(mig, n, False), _pow_nonneg_side(mag, n, True))
@@ -1155,7 +1430,34 @@ def sqrt(a: Any) -> Interval:
     :func:`_sqrt_kernel` for why each step is sound).
     """
     a = _as_interval(a)
-    if not _is_small(a):
+    small = _is_small(a)
+    x = _stack_bounds(a.lo, a.hi) if small or (_SMALL >= 0 and a.lo.size <= _BLOCK) else None
+    if x is not None:
+        with np.errstate(invalid="ignore", under="ignore"):
+            r = np.sqrt(x)  # the r_lo, r_hi below (NaN for negative bounds)
+            if np.minimum.reduce(r, axis=None) >= _SAFE_LO and np.maximum.reduce(r, axis=None) <= _SAFE_HI:
+                # Shortcut, same floats as the lines below. Every root is in [2**-480,
+                # 2**510] (NaN fails): then both bounds are > 0 (the max with 0 and the
+                # domain cases change nothing), r*r meets _dekker_sides's range, and
+                # the square's bounds are those of _square_bounds. Row 0: r_lo stays
+                # where its square's upper bound is <= a.lo, else pred(r_lo); row 1:
+                # r_hi stays where its square's lower bound is >= a.hi, else succ(r_hi);
+                # pred/succ of these positive normal floats are the patterns -1 / +1.
+                sq, err = _dekker(r, r)
+                si = sq.view(_I64)
+                si[0] += err[0] > 0  # row 0: the upper bound of r_lo**2
+                si[1] -= err[1] < 0  # row 1: the lower bound of r_hi**2
+                ri = r.view(_I64)
+                ri[0] -= ~(sq[0] <= x[0])
+                ri[1] += ~(sq[1] >= x[1])
+                # Up to _BLOCK elements this also replaces the blockwise kernel (faster
+                # there, not beyond): the same floats, as in this range _sqrt_kernel
+                # keeps r_lo iff fl(r*r) < x or (== x and e <= 0), which is the test
+                # above (x is a float: succ(p) <= x iff p < x), and its error term
+                # ((rh*rh - p) + 2*rh*rl) + rl*rl passes through the same exact partial
+                # sums as _dekker's, so it has the same sign; likewise r_hi.
+                return Interval._make(r[0], r[1])
+    if not small:
         return Interval._make(*_blockwise(_sqrt_kernel, 6, a.lo, a.hi))
     with np.errstate(invalid="ignore"):
         r_lo = np.sqrt(np.maximum(a.lo, 0.0))

@@ -1097,7 +1097,9 @@ class Paving:
         ax.set_xlabel(vx.label)
         ax.set_ylabel(vy.label)
         ax.set_title(title or self.name)
-        ax.legend(loc="best", fontsize=8)
+        # outside the axes: never hides a box, and loc="best" would search the position
+        # against every polygon (minutes for 10^5 boxes)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
         if path is not None:
             save_figure(fig, path, dpi=130, bbox_inches="tight")
             if own:
