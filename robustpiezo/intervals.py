@@ -1247,16 +1247,39 @@ def recip(a: Any) -> Interval:
     return div(1.0, a)
 
 
-def _stack_bounds(lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:
-    """``[lo, hi]`` as one fresh array of shape ``(2, *shape)`` (None if shapes differ or empty).
+def _stacked_fast(a: Interval, fn: Callable[[np.ndarray], np.ndarray | None]) -> Interval | None:
+    """``fn`` on the bounds stacked as ``x = [a.lo, a.hi]`` (shape ``(2, m)``), or None.
 
-    The positive fast paths below process both bounds with one numpy call per step.
+    The positive fast paths below (:func:`_pow_pos_fast`, :func:`sqrt`) compute row 0
+    (lower bounds) and row 1 (upper bounds) with one numpy call per step. ``fn`` returns
+    the stacked result, or None when its range test fails (then the caller runs its
+    general code, so None from any block declines the whole array). Above ``_BLOCK``
+    elements it runs over blocks of ``_BLOCK`` so temporaries stay in cache; ``fn`` is
+    elementwise, so blocking changes speed, never results. ``_SMALL < 0`` (tests forcing
+    the blockwise kernels) declines.
     """
-    if lo.shape != hi.shape or not lo.size:
+    lo, hi = a.lo, a.hi
+    if _SMALL < 0 or lo.shape != hi.shape or not lo.size:
         return None
-    x = np.empty((2, *lo.shape))
-    x[0], x[1] = lo, hi
-    return x
+    with np.errstate(over="ignore", invalid="ignore", under="ignore", divide="ignore"):
+        if lo.size <= _BLOCK:
+            x = np.empty((2, *lo.shape))
+            x[0], x[1] = lo, hi
+            r = fn(x)
+            return None if r is None else Interval._make(r[0], r[1])
+        size = lo.size
+        flo, fhi = lo.ravel(), hi.ravel()
+        out = np.empty((2, size))
+        x = np.empty((2, _BLOCK))
+        for s in range(0, size, _BLOCK):
+            e = min(s + _BLOCK, size)
+            xb = x[:, : e - s]
+            xb[0], xb[1] = flo[s:e], fhi[s:e]
+            r = fn(xb)
+            if r is None:
+                return None
+            out[:, s:e] = r
+    return Interval._make(out[0].reshape(lo.shape), out[1].reshape(lo.shape))
 
 
 def _dekker_sides(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -1310,20 +1333,19 @@ def _pow_pos_fast(a: Interval, n: int) -> Interval | None:
     ``[2**-960, 2**1020]`` with factors ``<= 2**995``. (The blockwise product kernel
     used for large arrays gives the same floats as the plain formula, see _prod_kernel.)
     """
-    if _SMALL < 0 or a.lo.size > _BLOCK:  # tests force the kernels; big: temporaries cost
-        return None
-    x = _stack_bounds(a.lo, a.hi)
-    if x is None or not (
-        np.minimum.reduce(x, axis=None) >= 2.0 ** -(900 // n) and np.maximum.reduce(x, axis=None) <= 2.0 ** (990 // n)
-    ):  # NaN (empty) fails
-        return None
-    r = x
-    with np.errstate(over="ignore", invalid="ignore", under="ignore"):  # as the general code
+    e_lo, e_hi = 2.0 ** -(900 // n), 2.0 ** (990 // n)
+
+    def chain(x: np.ndarray) -> np.ndarray | None:
+        if not (np.minimum.reduce(x, axis=None) >= e_lo and np.maximum.reduce(x, axis=None) <= e_hi):
+            return None  # (NaN, i.e. empty, fails)
+        r = x
         for bit in bin(n)[3:]:
             r = _dekker_sides(r, r)
             if bit == "1":
                 r = _dekker_sides(r, x)
-    return Interval._make(r[0], r[1])
+        return r
+
+    return _stacked_fast(a, chain)  # errstate as the general code: nothing is reported
 
 
 def sqr(a: Any) -> Interval:
@@ -1430,34 +1452,10 @@ def sqrt(a: Any) -> Interval:
     :func:`_sqrt_kernel` for why each step is sound).
     """
     a = _as_interval(a)
-    small = _is_small(a)
-    x = _stack_bounds(a.lo, a.hi) if small or (_SMALL >= 0 and a.lo.size <= _BLOCK) else None
-    if x is not None:
-        with np.errstate(invalid="ignore", under="ignore"):
-            r = np.sqrt(x)  # the r_lo, r_hi below (NaN for negative bounds)
-            if np.minimum.reduce(r, axis=None) >= _SAFE_LO and np.maximum.reduce(r, axis=None) <= _SAFE_HI:
-                # Shortcut, same floats as the lines below. Every root is in [2**-480,
-                # 2**510] (NaN fails): then both bounds are > 0 (the max with 0 and the
-                # domain cases change nothing), r*r meets _dekker_sides's range, and
-                # the square's bounds are those of _square_bounds. Row 0: r_lo stays
-                # where its square's upper bound is <= a.lo, else pred(r_lo); row 1:
-                # r_hi stays where its square's lower bound is >= a.hi, else succ(r_hi);
-                # pred/succ of these positive normal floats are the patterns -1 / +1.
-                sq, err = _dekker(r, r)
-                si = sq.view(_I64)
-                si[0] += err[0] > 0  # row 0: the upper bound of r_lo**2
-                si[1] -= err[1] < 0  # row 1: the lower bound of r_hi**2
-                ri = r.view(_I64)
-                ri[0] -= ~(sq[0] <= x[0])
-                ri[1] += ~(sq[1] >= x[1])
-                # Up to _BLOCK elements this also replaces the blockwise kernel (faster
-                # there, not beyond): the same floats, as in this range _sqrt_kernel
-                # keeps r_lo iff fl(r*r) < x or (== x and e <= 0), which is the test
-                # above (x is a float: succ(p) <= x iff p < x), and its error term
-                # ((rh*rh - p) + 2*rh*rl) + rl*rl passes through the same exact partial
-                # sums as _dekker's, so it has the same sign; likewise r_hi.
-                return Interval._make(r[0], r[1])
-    if not small:
+    fast = _stacked_fast(a, _sqrt_pos)
+    if fast is not None:
+        return fast
+    if not _is_small(a):
         return Interval._make(*_blockwise(_sqrt_kernel, 6, a.lo, a.hi))
     with np.errstate(invalid="ignore"):
         r_lo = np.sqrt(np.maximum(a.lo, 0.0))
@@ -1468,6 +1466,35 @@ def sqrt(a: Any) -> Interval:
     lo = np.where(a.lo <= 0, 0.0, lo)
     empty = ~(a.hi >= 0)  # also true for NaN (empty input)
     return Interval._make(np.where(empty, np.nan, lo), np.where(empty, np.nan, hi))
+
+
+def _sqrt_pos(x: np.ndarray) -> np.ndarray | None:
+    """:func:`sqrt` of the stacked bounds ``x`` (see :func:`_stacked_fast`) when every
+    root is in ``[2**-480, 2**510]``, else None.
+
+    The same floats as the whole-array code of :func:`sqrt`: every root in that range
+    (NaN fails the test) means both bounds are > 0 (the max with 0 and the domain cases
+    change nothing), and r*r meets :func:`_dekker_sides`'s range, so the bounds of the
+    square are those of _square_bounds. Row 0: r_lo stays where the upper bound of its
+    square is <= a.lo, else pred(r_lo); row 1: r_hi stays where the lower bound of its
+    square is >= a.hi, else succ(r_hi); pred/succ of these positive normal floats are
+    the patterns -1 / +1. It also gives the blockwise kernel's floats for large arrays:
+    in this range _sqrt_kernel keeps r_lo iff fl(r*r) < x or (== x and e <= 0), which
+    is the test here (x is a float: succ(p) <= x iff p < x), and its error term
+    ((rh*rh - p) + 2*rh*rl) + rl*rl passes through the same exact partial sums as
+    _dekker's, so it has the same sign; likewise r_hi.
+    """
+    r = np.sqrt(x)  # correctly rounded: the r_lo, r_hi of sqrt
+    if not (np.minimum.reduce(r, axis=None) >= _SAFE_LO and np.maximum.reduce(r, axis=None) <= _SAFE_HI):
+        return None
+    sq, err = _dekker(r, r)
+    si = sq.view(_I64)
+    si[0] += err[0] > 0  # row 0: the upper bound of r_lo**2
+    si[1] -= err[1] < 0  # row 1: the lower bound of r_hi**2
+    ri = r.view(_I64)
+    ri[0] -= ~(sq[0] <= x[0])
+    ri[1] += ~(sq[1] >= x[1])
+    return r
 
 
 # The float just above ln(MAX) = 709.782712893383996843...: exp of any x >= it exceeds

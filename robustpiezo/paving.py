@@ -1278,6 +1278,7 @@ def _run(
     reason = "resolution eps reached"
     complete = True
     pool = None
+    step_now = chunk  # boxes per classification call (smaller under a time limit)
     try:
         while lo.shape[0]:
             stop = None
@@ -1313,20 +1314,28 @@ def _run(
                             break
                 else:
                     res = []
-                    for i in range(0, n, chunk):
+                    i = 0
+                    while i < n:
                         # the time limit is also checked between the chunks of a large
                         # level, so that a stop does not wait for the whole level
                         if i and max_seconds is not None and time.perf_counter() - t0 > max_seconds:
                             cut = i
                             break
+                        e = min(n, i + step_now)
+                        tc = time.perf_counter()
                         res.append(
                             _classify(
-                                prepared,
-                                lo[i : i + chunk],
-                                hi[i : i + chunk],
-                                state.take(np.arange(i, min(n, i + chunk))) if n > chunk else state,
+                                prepared, lo[i:e], hi[i:e], state.take(np.arange(i, e)) if (i, e) != (0, n) else state
                             )
                         )
+                        if max_seconds is not None:
+                            # chunks of about max_seconds/20 (at least 1 s) of work, so
+                            # that a costly constraint cannot overrun the limit by a
+                            # whole chunk; decisions do not depend on the chunking
+                            per_box = (time.perf_counter() - tc) / (e - i)
+                            goal = max(1.0, max_seconds / 20)
+                            step_now = int(min(chunk, max(256, goal / max(per_box, 1e-9))))
+                        i = e
                 status = np.concatenate([r[0] for r in res])
                 margin = np.concatenate([r[1] for r in res])
                 evals += sum(r[2] for r in res)
