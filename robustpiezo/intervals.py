@@ -142,7 +142,7 @@ def _widen_down(r: np.ndarray) -> np.ndarray:
     covers the k-ulp error plus the rounding of this correction itself.
     """
     with np.errstate(invalid="ignore", over="ignore"):
-        out = _down(r - (np.abs(r) * _REL + _TRANSCENDENTAL_ULPS * _TINY))
+        out = _pred(r - (np.abs(r) * _REL + _TRANSCENDENTAL_ULPS * _TINY))  # = _down here
     # an overflowed +inf lower bound means the exact value exceeds _MAX
     return np.where(np.isposinf(r), _MAX, np.where(np.isneginf(r), -_INF, out))
 
@@ -150,7 +150,7 @@ def _widen_down(r: np.ndarray) -> np.ndarray:
 def _widen_up(r: np.ndarray) -> np.ndarray:
     """Upper bound for a value computed to within ``_TRANSCENDENTAL_ULPS`` ulps."""
     with np.errstate(invalid="ignore", over="ignore"):
-        out = _up(r + (np.abs(r) * _REL + _TRANSCENDENTAL_ULPS * _TINY))
+        out = _succ(r + (np.abs(r) * _REL + _TRANSCENDENTAL_ULPS * _TINY))  # = _up here
     return np.where(np.isneginf(r), -_MAX, np.where(np.isposinf(r), _INF, out))
 
 
@@ -1134,13 +1134,11 @@ def mul(a: Any, b: Any) -> Interval:
     """
     a, b = _operands(a, b)
     small = _is_small(a, b)
-    if (
-        (small or _SMALL >= 0)  # _SMALL < 0: tests force the blockwise kernel
-        and a.lo.size
-        and b.lo.size
-        and np.minimum.reduce(a.lo, axis=None) >= 0
-        and np.minimum.reduce(b.lo, axis=None) >= 0
-    ):
+    a_pos = b_pos = False  # a >= 0 (b >= 0) throughout; False for NaN (empty)
+    if (small or _SMALL >= 0) and a.lo.size and b.lo.size:  # _SMALL < 0: tests force the kernel
+        a_pos = np.minimum.reduce(a.lo, axis=None) >= 0
+        b_pos = np.minimum.reduce(b.lo, axis=None) >= 0
+    if a_pos and b_pos:
         # both >= 0 (no NaN: a NaN minimum compares False): [a_lo*b_lo, a_hi*b_hi],
         # the same bounds as the general formula below. A zero lower product stays 0
         # (x*y >= 0 here); the upper bound is exactly 0 only where an operand is [0, 0]
@@ -1163,6 +1161,8 @@ def mul(a: Any, b: Any) -> Interval:
                 return Interval._make(lo, hi)
     if not small:
         return Interval._make(*_blockwise(_mul_kernel, 3, a.lo, a.hi, b.lo, b.hi))
+    if a_pos or b_pos:
+        return _mul_one_nonneg(a, b, b_pos)
     with np.errstate(invalid="ignore", over="ignore", under="ignore"):
         p = (a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi)
         lo, hi = _min4(p), _max4(p)
@@ -1177,6 +1177,38 @@ def mul(a: Any, b: Any) -> Interval:
         nonpos = ((a.lo >= 0) & (b.hi <= 0)) | ((a.hi <= 0) & (b.lo >= 0)) | a_zero | b_zero
         lo = np.where(nonneg, np.maximum(lo, 0.0), lo)
         hi = np.where(nonpos, np.minimum(hi, 0.0), hi)
+    return Interval._make(lo, hi)
+
+
+def _mul_one_nonneg(a: Interval, b: Interval, b_pos: bool) -> Interval:
+    """:func:`mul`'s general whole-array code when ``b >= 0`` (``b_pos``) or ``a >= 0``
+    throughout, with the same floats in fewer operations.
+
+    Let ``y`` be the operand that is >= 0 and ``x`` the other (``x*y == y*x`` exactly,
+    and the sign masks of the general code are symmetric in ``a``, ``b``). For fixed
+    ``v >= 0``, ``fl(u*v)`` is nondecreasing in ``u`` (rounding is monotone), so of
+    the four bound products the smallest is ``min(x_lo*y_lo, x_lo*y_hi)`` and the
+    largest ``max(x_hi*y_lo, x_hi*y_hi)`` (as in _mul_kernel): the same values as
+    _min4/_max4 (a zero may come out with the other sign, but ``==`` ignores the sign
+    and nextafter steps -0 and +0 to the same float, so the results do not differ).
+    Every product is among these four, so "some product is NaN" is "lo or hi is NaN",
+    which runs the same special case. With ``y_lo >= 0`` (and ``y_lo <= y_hi``) the
+    general sign masks reduce to ``nonneg = x_lo >= 0 or y == [0, 0]`` and ``nonpos =
+    x_hi <= 0 or y == [0, 0]``, and ``y == [0, 0]`` is ``y_hi == 0``; where ``x`` is
+    empty the bounds are NaN, which the clamps keep whatever the masks say.
+    """
+    x, y = (a, b) if b_pos else (b, a)
+    with np.errstate(invalid="ignore", over="ignore", under="ignore"):
+        lo = np.minimum(x.lo * y.lo, x.lo * y.hi)
+        hi = np.maximum(x.hi * y.lo, x.hi * y.hi)
+        if np.isnan(lo).any() or np.isnan(hi).any():  # 0*inf or an empty operand
+            lo, hi = _mul_special(a.lo, a.hi, b.lo, b.hi, np.shape(lo))
+        z = (lo == 0) | (hi == 0)
+        lo, hi = _pred(lo), _succ(hi)  # = _down, _up (overflow is ignored here)
+    if z.any():  # exact signs of the products, see mul
+        y_zero = y.hi == 0
+        lo = np.where((x.lo >= 0) | y_zero, np.maximum(lo, 0.0), lo)
+        hi = np.where((x.hi <= 0) | y_zero, np.minimum(hi, 0.0), hi)
     return Interval._make(lo, hi)
 
 
@@ -1247,14 +1279,17 @@ def recip(a: Any) -> Interval:
     return div(1.0, a)
 
 
+_STACK_BLOCK = 4096  # elements per block: 64 KiB temporaries (below malloc's mmap threshold)
+
+
 def _stacked_fast(a: Interval, fn: Callable[[np.ndarray], np.ndarray | None]) -> Interval | None:
     """``fn`` on the bounds stacked as ``x = [a.lo, a.hi]`` (shape ``(2, m)``), or None.
 
     The positive fast paths below (:func:`_pow_pos_fast`, :func:`sqrt`) compute row 0
     (lower bounds) and row 1 (upper bounds) with one numpy call per step. ``fn`` returns
     the stacked result, or None when its range test fails (then the caller runs its
-    general code, so None from any block declines the whole array). Above ``_BLOCK``
-    elements it runs over blocks of ``_BLOCK`` so temporaries stay in cache; ``fn`` is
+    general code, so None from any block declines the whole array). Above ``_STACK_BLOCK``
+    elements it runs over blocks of ``_STACK_BLOCK`` so temporaries stay in cache; ``fn`` is
     elementwise, so blocking changes speed, never results. ``_SMALL < 0`` (tests forcing
     the blockwise kernels) declines.
     """
@@ -1262,7 +1297,7 @@ def _stacked_fast(a: Interval, fn: Callable[[np.ndarray], np.ndarray | None]) ->
     if _SMALL < 0 or lo.shape != hi.shape or not lo.size:
         return None
     with np.errstate(over="ignore", invalid="ignore", under="ignore", divide="ignore"):
-        if lo.size <= _BLOCK:
+        if lo.size <= _STACK_BLOCK:
             x = np.empty((2, *lo.shape))
             x[0], x[1] = lo, hi
             r = fn(x)
@@ -1270,9 +1305,9 @@ def _stacked_fast(a: Interval, fn: Callable[[np.ndarray], np.ndarray | None]) ->
         size = lo.size
         flo, fhi = lo.ravel(), hi.ravel()
         out = np.empty((2, size))
-        x = np.empty((2, _BLOCK))
-        for s in range(0, size, _BLOCK):
-            e = min(s + _BLOCK, size)
+        x = np.empty((2, _STACK_BLOCK))
+        for s in range(0, size, _STACK_BLOCK):
+            e = min(s + _STACK_BLOCK, size)
             xb = x[:, : e - s]
             xb[0], xb[1] = flo[s:e], fhi[s:e]
             r = fn(xb)
