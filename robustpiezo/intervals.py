@@ -1056,6 +1056,16 @@ def _div_general(a_lo, a_hi, b_lo, b_hi, m):  # m: an int (block length) or a sh
 _SMALL = 2048
 
 
+def _may_be_nonneg(x: np.ndarray) -> bool:
+    """False when a strided sample of a large ``x`` has an element < 0 (or NaN).
+
+    A cheap pre-test for the positive shortcuts above ``_SMALL``: it only decides
+    whether a shortcut is tried (the shortcut's own test reads every element), so
+    results never depend on it; it saves the full reduction on arrays of mixed signs.
+    """
+    return x.size < 2**16 or np.minimum.reduce(x.flat[::1021]) >= 0
+
+
 def _is_small(a: Interval, b: Interval | None = None) -> bool:
     return max(a.lo.size, 0 if b is None else b.lo.size) <= _SMALL
 
@@ -1067,7 +1077,13 @@ def add(a: Any, b: Any) -> Interval:
         with np.errstate(over="ignore"):  # one context for the sums and the steps
             s, t = a.lo + b.lo, a.hi + b.hi
             return Interval._make(*_small_sum_bounds(s, t))
-    if _SMALL >= 0 and np.minimum.reduce(a.lo, axis=None) > 0 and np.minimum.reduce(b.lo, axis=None) > 0:
+    if (
+        _SMALL >= 0
+        and _may_be_nonneg(a.lo)
+        and _may_be_nonneg(b.lo)
+        and np.minimum.reduce(a.lo, axis=None) > 0
+        and np.minimum.reduce(b.lo, axis=None) > 0
+    ):
         # Larger arrays of positive operands (NaN fails the tests): whole-array sums
         # and bit steps beat the blockwise kernel at every size and give its floats:
         # there every c of _round_out is > 0 (a sum of positive floats rounds to a
@@ -1136,8 +1152,12 @@ def mul(a: Any, b: Any) -> Interval:
     small = _is_small(a, b)
     a_pos = b_pos = False  # a >= 0 (b >= 0) throughout; False for NaN (empty)
     if (small or _SMALL >= 0) and a.lo.size and b.lo.size:  # _SMALL < 0: tests force the kernel
-        a_pos = np.minimum.reduce(a.lo, axis=None) >= 0
-        b_pos = np.minimum.reduce(b.lo, axis=None) >= 0
+        if small:
+            a_pos = np.minimum.reduce(a.lo, axis=None) >= 0
+            b_pos = np.minimum.reduce(b.lo, axis=None) >= 0
+        elif _may_be_nonneg(a.lo) and _may_be_nonneg(b.lo):  # large: only both-positive is used
+            a_pos = np.minimum.reduce(a.lo, axis=None) >= 0
+            b_pos = a_pos and np.minimum.reduce(b.lo, axis=None) >= 0
     if a_pos and b_pos:
         # both >= 0 (no NaN: a NaN minimum compares False): [a_lo*b_lo, a_hi*b_hi],
         # the same bounds as the general formula below. A zero lower product stays 0
@@ -1219,11 +1239,12 @@ def div(a: Any, b: Any) -> Interval:
     """
     a, b = _operands(a, b)
     small = _is_small(a, b)
-    if small or _SMALL >= 0:  # _SMALL < 0: tests force the blockwise kernel
+    # _SMALL < 0: tests force the blockwise kernel
+    if small or (_SMALL >= 0 and _may_be_nonneg(a.lo) and _may_be_nonneg(b.lo)):
         with np.errstate(all="ignore"):
             # (x > 0).all() as a reduction (initial: True for no elements; NaN fails)
-            if np.minimum.reduce(b.lo, axis=None, initial=_INF) > 0 and (
-                np.minimum.reduce(a.lo, axis=None, initial=_INF) >= 0
+            if np.minimum.reduce(a.lo, axis=None, initial=_INF) >= 0 and (
+                np.minimum.reduce(b.lo, axis=None, initial=_INF) > 0
             ):
                 # a >= 0, b > 0 (the common case, see _div_kernel): [a_lo/b_hi, a_hi/b_lo],
                 # and quotients of non-negative numbers are >= 0
