@@ -49,11 +49,17 @@ Engine
 Boxes are float64 arrays ``lo, hi`` of shape ``(n, d)``; each level is classified in
 chunks of at most ``chunk`` boxes (one kernel call each, ``Interval`` arrays of shape
 ``(n,)`` per variable), decided boxes are streamed to compact arrays and only the
-frontier is kept, the undecided boxes are bisected along their widest variable relative
-to its ``eps`` (level-synchronous). Long runs show a progress line on stderr and stop
-early on ``max_seconds``/``max_boxes``/Ctrl-C: the unfinished frontier is reported as
-boundary, never dropped (``Paving.complete`` is then False). Large levels can be
-classified on several processes (fork; ``workers``).
+frontier is kept, and the undecided boxes are bisected (level-synchronous) along the
+variable with the largest smear ``|dg/dx_i| * width_i`` among those wider than their
+``eps``; a variable that no undecided constraint depends on (derivative exactly 0) is
+never bisected. While the frontier is small it is bisected again before the next
+classification (a level costs about as much for ten boxes as for a thousand). The
+boundary boxes left at ``eps`` are finally cut across the boundary by a few directional
+bisections (``refine_slices``), so the boundary ends thinner than ``eps``. Long runs
+show a progress line on stderr and stop early on ``max_seconds``/``max_boxes``/Ctrl-C:
+the unfinished frontier is reported as boundary, never dropped (``Paving.complete`` is
+then False). Large levels and the final refinement can run on several processes (fork;
+``workers``), with the same result.
 """
 
 from __future__ import annotations
@@ -1405,9 +1411,9 @@ def _run(
                     file=sys.stderr,
                     flush=True,
                 )
-        # final refinement: slice the finest boundary boxes into slabs across the
-        # boundary and classify the slabs (a discrete contractor; every slab is decided
-        # soundly, so the boundary becomes thinner than eps). Skipped after a stop.
+        # final refinement: cut the finest boundary boxes across the boundary (see
+        # _refine; every piece is decided soundly, so the boundary becomes thinner
+        # than eps). Skipped after a stop.
         if finals and complete:
             flo = np.concatenate([f[0] for f in finals])
             fhi = np.concatenate([f[1] for f in finals])
