@@ -244,7 +244,7 @@ def _exact_area_2d(n: int = 4000) -> tuple[float, float]:
     cell = 25 * 250 / n**2
 
     def ok(d31, s11):
-        y, fr = ns["stack"](LL, 2e-3, HH, HH, 50e-6, d31, s11, 3.65e-10, 100.0, 7800.0, 1780.0, np.sqrt, lam2, np.pi)
+        y, fr, _fb = ns["stack"](LL, 2e-3, HH, HH, 50e-6, d31, s11, 3.65e-10, 100.0, 7800.0, 1780.0, np.sqrt, lam2, np.pi)
         return (y >= 100e-6) & (fr >= 400)
 
     nominal = ok(-320e-12, 16e-12).sum() * cell
