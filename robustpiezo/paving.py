@@ -1480,7 +1480,7 @@ def pave(
     use_gradient: bool = True,
     chunk: int = 65536,
     workers: int | None = 1,
-    parallel_threshold: int = 50_000,
+    parallel_threshold: int = 20_000,
     max_seconds: float | None = None,
     max_boxes: int | None = None,
     progress: bool = False,
