@@ -1036,7 +1036,8 @@ class Paving:
         """Project the paving onto variables ``x``, ``y`` (default: the first two continuous).
 
         Colours: inside green, boundary yellow, outside light grey; the nominal feasible
-        set's outline is drawn in blue dashes when known. Axes are in the variables'
+        set, when known, is light blue beneath them (visible where only nominal parts
+        pass). Axes are in the variables'
         display units. For ``d > 2`` boxes of different statuses overlap in projection;
         they are drawn outside, boundary, inside (inside on top: "some design above this
         point is guaranteed"). Saved atomically to ``path`` (PNG/PDF/SVG) when given.
@@ -1074,26 +1075,15 @@ class Paving:
                 [np.stack([a0, b0], -1), np.stack([a1, b0], -1), np.stack([a1, b1], -1), np.stack([a0, b1], -1)], 1
             )
 
-        styles = [
-            ("outside", "#d9d9d9", "outside"),
-            ("boundary", "#f2c14e", "boundary"),
-            ("inside", "#3a9d5d", "inside"),
-        ]
+        styles = [("outside", "#d9d9d9", "outside")]
+        if show_nominal and self.nominal_inside is not None:
+            # under the robust boxes: what stays visible is where only nominal parts pass
+            styles.append(("nominal_inside", "#9cc3ee", "inside for nominal parts only"))
+        styles += [("boundary", "#f2c14e", "boundary"), ("inside", "#3a9d5d", "inside (every part)")]
         for key, colour, label in styles:
             arr = getattr(self, key)
             if len(arr):
                 ax.add_collection(PolyCollection(polys(arr), facecolors=colour, edgecolors="none", label=label))
-        if show_nominal and self.nominal_inside is not None and len(self.nominal_inside):
-            ax.add_collection(
-                PolyCollection(
-                    polys(self.nominal_inside),
-                    facecolors="none",
-                    edgecolors="#1f5fbf",
-                    linewidths=0.3,
-                    linestyles="--",
-                    label="inside (nominal p)",
-                )
-            )
         ax.set_xlim(vx.lo / vx.display_scale, vx.hi / vx.display_scale)
         ax.set_ylim(vy.lo / vy.display_scale, vy.hi / vy.display_scale)
         if vx.discrete:
