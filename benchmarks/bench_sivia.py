@@ -207,7 +207,7 @@ RP = (
         cs += (Constraint("F_b", quantity("fb"), lo=q["fb"]),)
     prob = Problem(vs, cs, tuple(unc), fixed, q.get("splits", {}))
     t = time.perf_counter()
-    pv = pave(prob, nominal=q["nominal"], workers=q.get("workers", 1))
+    pv = pave(prob, nominal=q["nominal"], workers=q.get("workers", 1), refine_slices=q.get("refine", 8))
     t = time.perf_counter() - t
     scale = np.prod([s for (_, _, _, s) in q["vars"]])
     print(json.dumps({"time": t, "inside": pv.inside_volume / scale, "boundary": pv.boundary_volume / scale,
@@ -244,7 +244,9 @@ def _exact_area_2d(n: int = 4000) -> tuple[float, float]:
     cell = 25 * 250 / n**2
 
     def ok(d31, s11):
-        y, fr, _fb = ns["stack"](LL, 2e-3, HH, HH, 50e-6, d31, s11, 3.65e-10, 100.0, 7800.0, 1780.0, np.sqrt, lam2, np.pi)
+        y, fr, _fb = ns["stack"](
+            LL, 2e-3, HH, HH, 50e-6, d31, s11, 3.65e-10, 100.0, 7800.0, 1780.0, np.sqrt, lam2, np.pi
+        )
         return (y >= 100e-6) & (fr >= 400)
 
     nominal = ok(-320e-12, 16e-12).sum() * cell
@@ -292,6 +294,7 @@ def main() -> int:
         ]
         if name == "4d-robust":  # levels and refinement large enough for the worker pool
             variants.append(("robustpiezo closed, 2 processes", dict(model="closed", nominal=False, workers=2)))
+            variants.append(("robustpiezo closed, no refinement", dict(model="closed", nominal=False, refine=0)))
         for label, extra in variants:
             rows.append((name, label, _run(sys.executable, RP, {**q, **extra}, args.timeout)))
     # after the runs: a child's max RSS on Linux starts from the parent's at fork time
