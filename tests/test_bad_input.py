@@ -257,6 +257,11 @@ def test_cli_design_too_fine_eps_refused_before_work():
     assert status == 2 and "Traceback" not in err and "eps" in err
 
 
+def test_cli_design_negative_workers_exits_2():
+    status, _, err = _cli("design", "--workers", "-1")
+    assert status == 2 and "Traceback" not in err and "--workers" in err
+
+
 def test_cli_observer_missing_config_exits_2(tmp_path):
     status, _, err = _cli("observer", "--config", str(tmp_path / "none.toml"), "--no-plot")
     assert status == 2 and "Traceback" not in err and "none.toml" in err

@@ -277,6 +277,10 @@ def test_exports_and_plot(tmp_path):
         (lambda: Variable("L", 0.005, math.inf, 1e-4, "m"), "L"),
         (lambda: Constraint("y", lambda p: p, lo=2.0, hi=1.0), "y"),
         (lambda: Uncertain("d31a", 2.0, 1.0), "d31a"),
+        (lambda: pave(_robust_linear(), min_level=0), "min_level"),
+        (lambda: pave(_robust_linear(), refine_slices=-1), "refine_slices"),
+        (lambda: pave(_robust_linear(), chunk=0), "chunk"),
+        (lambda: _robust_linear(param_splits={"q": 2}), "q"),
     ],
 )
 def test_bad_input_names_the_field(make, field):
