@@ -47,34 +47,43 @@ def sq(e):
     return e * e
 
 
-def stack(L, w, hah, hal, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi):
+def stack(L, w, hah, hal, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi, want=("y", "fr", "fb")):
     # per unit width and per PZT modulus (the library's form: w and s11a cancel), with the
     # rigidity about the neutral axis in Lagrange's form, a sum of positive terms
     # D/(w Ea) = sum_i r_i t_i^3/12 + sum_{i<j} r_i t_i r_j t_j (c_i - c_j)^2 / sum_i r_i t_i
-    # (r = E/Ea; c_i - c_j: distances between the layer centres), equal to Eqs. 3-5
-    rs = s11a / s11s
+    # (r = E/Ea; c_i - c_j: distances between the layer centres), equal to Eqs. 3-5.
+    # Only the outputs in `want` are computed (None for the others).
     arm = hal / 2 + hs + hah / 2  # centre distance of the two PZT layers
-    Drel = (cube(hal) + rs * cube(hs) + cube(hah)) / 12 + (
-        hal * rs * hs * sq(hal / 2 + hs / 2) + hal * hah * sq(arm) + rs * hs * hah * sq(hs / 2 + hah / 2)
-    ) / (hal + rs * hs + hah)
-    y = (-d31a) * arm * L * L * u / (2 * Drel)
-    mu_w = rho_a * hah + rho_s * hs + rho_a * hal
-    fr = lam2 / (2 * pi * L * L) * sqrt(Drel / (s11a * mu_w))
-    fb = 3 * w * (-d31a) * arm * u / (2 * s11a * L)  # blocking force 3 D y / L^3
+    y = fr = fb = None
+    if "y" in want or "fr" in want:
+        rs = s11a / s11s
+        Drel = (cube(hal) + rs * cube(hs) + cube(hah)) / 12 + (
+            hal * rs * hs * sq(hal / 2 + hs / 2) + hal * hah * sq(arm) + rs * hs * hah * sq(hs / 2 + hah / 2)
+        ) / (hal + rs * hs + hah)
+    if "y" in want:
+        y = (-d31a) * arm * L * L * u / (2 * Drel)
+    if "fr" in want:
+        mu_w = rho_a * hah + rho_s * hs + rho_a * hal
+        fr = lam2 / (2 * pi * L * L) * sqrt(Drel / (s11a * mu_w))
+    if "fb" in want:
+        fb = 3 * w * (-d31a) * arm * u / (2 * s11a * L)  # blocking force 3 D y / L^3
     return y, fr, fb
 
 
-def stack_sym(L, w, h, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi):
+def stack_sym(L, w, h, hs, d31a, s11a, s11s, u, rho_a, rho_s, sqrt, lam2, pi, want=("y", "fr")):
     # symmetric stack hah = hal = h: zb at mid-height, so D needs no zb (no dependency)
     Ea = 1 / s11a
     Es = 1 / s11s
     a = h + hs / 2
     b = hs / 2
     D = (w / 3) * (2 * Ea * (cube(a) - cube(b)) + 2 * Es * cube(b))
-    m = w * (-d31a) * Ea * (h + hs)
-    y = m * L * L * u / (2 * D)
-    mu = w * (rho_a * 2 * h + rho_s * hs)
-    fr = lam2 / (2 * pi * L * L) * sqrt(D / mu)
+    y = fr = None
+    if "y" in want:
+        m = w * (-d31a) * Ea * (h + hs)
+        y = m * L * L * u / (2 * D)
+    if "fr" in want:
+        mu = w * (rho_a * 2 * h + rho_s * hs)
+        fr = lam2 / (2 * pi * L * L) * sqrt(D / mu)
     return y, fr, None
 """
 
@@ -169,10 +178,10 @@ RP = (
         def f(p):
             if "h" in p:
                 y, fr, fb = stack_sym(p["L"], p["w"], p["h"], p["hs"], p["d31a"], p["s11a"], p["s11s"], p["u"],
-                                  p["rho_a"], p["rho_s"], numeric.sqrt, lam2, pi)
+                                  p["rho_a"], p["rho_s"], numeric.sqrt, lam2, pi, want=(which,))
             else:
                 y, fr, fb = stack(p["L"], p["w"], p["hah"], p["hal"], p["hs"], p["d31a"], p["s11a"], p["s11s"], p["u"],
-                              p["rho_a"], p["rho_s"], numeric.sqrt, lam2, pi)
+                              p["rho_a"], p["rho_s"], numeric.sqrt, lam2, pi, want=(which,))
             return {"y": y, "fr": fr, "fb": fb}[which]
         return f
     if q["model"] == "library":
