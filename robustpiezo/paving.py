@@ -592,7 +592,18 @@ def _classify_constraint(
     row_ok = lo_pass & hi_pass
     inside = ((lo_pass | ~need_lo) & (hi_pass | ~need_hi)).reshape(nq, n0).all(axis=0)
     if two_phase:
-        sel = np.flatnonzero(meets & ~inside[rowbox] & ~(evaluated & row_ok))
+        cand = meets & ~inside[rowbox] & ~(evaluated & row_ok)
+        if nq > 1:
+            # one outside test per box: on the piece whose inside face came closest to
+            # violating (its p* is the likeliest to violate on the whole box). Fewer
+            # tests can only decide fewer boxes, never wrongly: each is sound alone.
+            with np.errstate(invalid="ignore"):
+                slack = np.where(evaluated, np.minimum(low - c.lo, c.hi - up), np.inf)
+            slack = np.where(cand, np.nan_to_num(slack, nan=-np.inf), np.inf).reshape(nq, n0)
+            pick = np.zeros((nq, n0), dtype=bool)
+            pick[np.argmin(slack, axis=0), np.arange(n0)] = True
+            cand &= pick.ravel()
+        sel = np.flatnonzero(cand)
         if sel.size:
             enc2, ev = _face_enclosures(
                 pc, _restrict([faces[st] for _b, st, _n in sides], sel, n, mu), [g[sel] for g in gall], sel.size
