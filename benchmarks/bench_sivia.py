@@ -1,7 +1,8 @@
 # ruff: noqa: N806  (L, D, H are the paper symbols)
 """Benchmark: codac.sivia against robustpiezo.paving on the same design queries, same eps.
 
-Run:  .venv/bin/python benchmarks/bench_sivia.py [--codac-python /tmp/venv-codac/bin/python] [--quick]
+Run:  .venv/bin/python benchmarks/bench_sivia.py [--codac-python .venv-codac/bin/python] [--only QUERY]
+      [--repeats 3] [--timeout 600]    (time column: the median of the repeats)
 
 codac 2.1 (PyPI ``codac``, an optional bench dependency: install it in its own venv,
 e.g. ``python -m venv /tmp/venv-codac && /tmp/venv-codac/bin/pip install codac``) runs in
@@ -279,12 +280,25 @@ def _run(python: str, script: str, q: dict, timeout: float) -> dict | None:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def _median_run(python: str, script: str, q: dict, timeout: float, repeats: int) -> dict | None:
+    """``repeats`` fresh runs (each its own process); the median time, the rest of the last run."""
+    runs = []
+    for _ in range(max(1, repeats)):
+        r = _run(python, script, q, timeout)
+        if r is None or "error" in r:  # a timeout or failure is not repeated
+            return r
+        runs.append(r)
+    times = sorted(r["time"] for r in runs)
+    return {**runs[-1], "time": times[len(times) // 2], "spread": (times[0], times[-1])}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--codac-python", default="/tmp/venv-codac/bin/python")
     ap.add_argument("--skip-codac-4d", action="store_true")
     ap.add_argument("--timeout", type=float, default=600)
     ap.add_argument("--only", choices=sorted(QUERIES))
+    ap.add_argument("--repeats", type=int, default=3, help="runs per engine; the table shows the median time")
     args = ap.parse_args()
     have_codac = os.path.exists(args.codac_python)
     rows = []
@@ -294,7 +308,7 @@ def main() -> int:
             continue
         q = {"vars": vars_, "params": _params(kind), "eps": eps, "fixed": fixed, **EXTRA.get(name, {})}
         if have_codac and not (name == "4d-robust" and args.skip_codac_4d):
-            rows.append((name, "codac.sivia", _run(args.codac_python, CODAC, q, args.timeout)))
+            rows.append((name, "codac.sivia", _median_run(args.codac_python, CODAC, q, args.timeout, args.repeats)))
         splits = CLOSED_FORM_SPLITS.get(name, {})
         variants = [
             ("robustpiezo (closed form)", dict(model="closed", nominal=False, splits=splits)),
@@ -305,14 +319,14 @@ def main() -> int:
             variants.append(("robustpiezo closed, 2 processes", dict(model="closed", nominal=False, workers=2)))
             variants.append(("robustpiezo closed, no refinement", dict(model="closed", nominal=False, refine=0)))
         for label, extra in variants:
-            rows.append((name, label, _run(sys.executable, RP, {**q, **extra}, args.timeout)))
+            rows.append((name, label, _median_run(sys.executable, RP, {**q, **extra}, args.timeout, args.repeats)))
     # after the runs: a child's max RSS on Linux starts from the parent's at fork time
     nominal_area, robust_area = _exact_area_2d()
     print(f"exact areas (fine grid 4000^2, at P's corners): nominal {nominal_area:.1f}, robust {robust_area:.1f} mm*um")
     print()
     hdr = (
         f"{'query':10s} {'engine':30s} {'time s':>8s} {'inside':>9s} {'boundary':>9s} {'#inside':>8s} "
-        f"{'#bound':>8s} {'RSS MB':>7s} {'codac/x':>8s}"
+        f"{'#bound':>8s} {'RSS MB':>7s} {'codac/x':>8s}  [min, max] s"
     )
     print(hdr)
     print("-" * len(hdr))
@@ -326,7 +340,7 @@ def main() -> int:
         ratio = codac_time.get(name, float("nan")) / r["time"] if label != "codac.sivia" else float("nan")
         print(
             f"{name:10s} {label:30s} {r['time']:8.3f} {r['inside']:9.1f} {r['boundary']:9.2f} {r['n_inside']:8d} "
-            f"{r['n_boundary']:8d} {r['rss_mb']:7.0f} {ratio:8.1f}"
+            f"{r['n_boundary']:8d} {r['rss_mb']:7.0f} {ratio:8.1f}  [{r['spread'][0]:.3f}, {r['spread'][1]:.3f}]"
         )
     print()
     get = {(n, lbl): r for n, lbl, r in rows if r and "error" not in r}
