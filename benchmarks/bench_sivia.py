@@ -299,6 +299,7 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=600)
     ap.add_argument("--only", choices=sorted(QUERIES))
     ap.add_argument("--repeats", type=int, default=3, help="runs per engine; the table shows the median time")
+    ap.add_argument("--s11a-pieces", type=int, help="pieces of s11a for the closed form's robust 2-D query (default 4)")
     args = ap.parse_args()
     have_codac = os.path.exists(args.codac_python)
     rows = []
@@ -310,6 +311,8 @@ def main() -> int:
         if have_codac and not (name == "4d-robust" and args.skip_codac_4d):
             rows.append((name, "codac.sivia", _median_run(args.codac_python, CODAC, q, args.timeout, args.repeats)))
         splits = CLOSED_FORM_SPLITS.get(name, {})
+        if args.s11a_pieces is not None and splits:
+            splits = {"s11a": args.s11a_pieces}
         variants = [
             ("robustpiezo (closed form)", dict(model="closed", nominal=False, splits=splits)),
             ("robustpiezo +nominal set", dict(model="closed", nominal=True, splits=splits)),
