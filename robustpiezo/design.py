@@ -323,7 +323,8 @@ class DesignSpec:
             # error at y = 0), so the outside test of |q| would pick the centre of P for
             # its point p*, where no part violates; the two sides of q each get their own
             # worst corner instead.
-            signed = r.abs and r.at_most is not None and lo <= 0
+            # (not for hi < 0: |q| <= hi is then infeasible, -hi <= q <= hi an empty target)
+            signed = r.abs and r.at_most is not None and lo <= 0 <= hi
             if signed:
                 lo = -hi
             constraints.append(

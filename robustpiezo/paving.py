@@ -564,14 +564,16 @@ def _classify_constraint(
     # for the rows of boxes not inside whose own inside test failed (a row that passes
     # it has g >= lo on box x piece, so g(x, p*) >= lo for its p*, and a box proved
     # inside has no violating p at all: those outside tests cannot fire). Small
-    # batches evaluate every face of every row in one call (fewer calls, same decisions).
+    # batches evaluate every face of every row in one call (fewer calls, same decisions:
+    # the outside tests are restricted to the same rows `cand` in both paths).
     two_phase = n >= _TWO_PHASE_ROWS
     enc = [[np.full(n, -np.inf), np.full(n, np.inf)] for _ in faces]
-    evaluated = np.ones(n, dtype=bool)
+    # rows whose inside faces enter the decision (the same in both paths, so that the
+    # decisions do not depend on the batch size: chunk, workers, time-limited steps)
+    evaluated = np.zeros(n, dtype=bool)
+    for _b, _s, need in sides:
+        evaluated |= need
     if two_phase:
-        evaluated = np.zeros(n, dtype=bool)
-        for _b, _s, need in sides:
-            evaluated |= need
         sel = np.flatnonzero(evaluated)
         enc1, ev = _face_enclosures(
             pc, _restrict([faces[b] for b, _s, _n in sides], sel, n, mu), [g[sel] for g in gall], sel.size
@@ -591,18 +593,20 @@ def _classify_constraint(
     lo_pass, hi_pass = low >= c.lo, up <= c.hi  # True on a side without a bound
     row_ok = lo_pass & hi_pass
     inside = ((lo_pass | ~need_lo) & (hi_pass | ~need_hi)).reshape(nq, n0).all(axis=0)
+    # outside tests: rows of boxes not inside whose inside test failed; with P in
+    # pieces one per box (below), in BOTH paths (same decisions whatever the batch)
+    cand = meets & ~inside[rowbox] & ~(evaluated & row_ok)
+    if nq > 1:
+        # one outside test per box: on the piece whose inside face came closest to
+        # violating (its p* is the likeliest to violate on the whole box). Fewer
+        # tests can only decide fewer boxes, never wrongly: each is sound alone.
+        with np.errstate(invalid="ignore"):
+            slack = np.where(evaluated, np.minimum(low - c.lo, c.hi - up), np.inf)
+        slack = np.where(cand, np.nan_to_num(slack, nan=-np.inf), np.inf).reshape(nq, n0)
+        pick = np.zeros((nq, n0), dtype=bool)
+        pick[np.argmin(slack, axis=0), np.arange(n0)] = True
+        cand &= pick.ravel()
     if two_phase:
-        cand = meets & ~inside[rowbox] & ~(evaluated & row_ok)
-        if nq > 1:
-            # one outside test per box: on the piece whose inside face came closest to
-            # violating (its p* is the likeliest to violate on the whole box). Fewer
-            # tests can only decide fewer boxes, never wrongly: each is sound alone.
-            with np.errstate(invalid="ignore"):
-                slack = np.where(evaluated, np.minimum(low - c.lo, c.hi - up), np.inf)
-            slack = np.where(cand, np.nan_to_num(slack, nan=-np.inf), np.inf).reshape(nq, n0)
-            pick = np.zeros((nq, n0), dtype=bool)
-            pick[np.argmin(slack, axis=0), np.arange(n0)] = True
-            cand &= pick.ravel()
         sel = np.flatnonzero(cand)
         if sel.size:
             enc2, ev = _face_enclosures(
@@ -613,9 +617,9 @@ def _classify_constraint(
                 enc[st][0][sel], enc[st][1][sel] = enc2[t]
     out_piece = np.zeros(n, dtype=bool)
     if math.isfinite(c.lo):
-        out_piece |= meets & (enc[1][1] < c.lo)
+        out_piece |= cand & (enc[1][1] < c.lo)
     if math.isfinite(c.hi):
-        out_piece |= meets & (enc[sides[-1][1]][0] > c.hi)
+        out_piece |= cand & (enc[sides[-1][1]][0] > c.hi)
     # natural enclosure over box x P-piece entirely outside the target: fails for
     # every p of the piece, hence for some p of P when the piece meets the true box
     out_piece |= meets & ((nat_hi < c.lo) | (nat_lo > c.hi))

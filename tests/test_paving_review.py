@@ -169,15 +169,6 @@ def test_param_splits_workers_sound():
     _nm_check(pave(_nm_problem(4), workers=2, parallel_threshold=512))
 
 
-_BATCH_BUG = (
-    "decisions depend on the batch size since 80ca53f: with P in pieces, batches of "
-    ">= _TWO_PHASE_ROWS rows run one outside test per box, smaller batches run all of them "
-    "(chunk, workers' job size and the time-limited step_now all change the paving; "
-    "fix: /tmp/paving_fix.patch)"
-)
-
-
-@pytest.mark.xfail(strict=True, reason=_BATCH_BUG)
 def test_param_splits_workers_identity():
     """workers=2 gives the same paving as workers=1 (documented: "with the same result")."""
     a = pave(_nm_problem(4), workers=1, parallel_threshold=512)
@@ -185,8 +176,9 @@ def test_param_splits_workers_identity():
     _same(a, b)
 
 
-@pytest.mark.xfail(strict=True, reason=_BATCH_BUG)
 def test_param_splits_chunk_independence():
+    """Decisions do not depend on the batch size (they did with P in pieces: one outside
+    test per box in batches of >= _TWO_PHASE_ROWS rows, all pieces in smaller ones)."""
     a = pave(_nm_problem(4))
     b = pave(_nm_problem(4), chunk=200)
     _same(a, b)
@@ -312,12 +304,8 @@ def test_signed_abs_equivalent_bounds():
     assert numeric is not None
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="|q| <= at_most with at_most < 0 (an infeasible requirement: every design "
-    "outside) is now turned into lo = -hi > hi, and Constraint refuses the empty target",
-)
 def test_abs_requirement_with_negative_at_most_is_accepted():
+    """|q| <= at_most < 0 is infeasible (every design outside), not an empty target."""
     from robustpiezo.design import DesignSpec, Requirement, VariableSpec
 
     spec = DesignSpec(
