@@ -22,6 +22,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
+from exact_rounding import float_down, float_up
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -31,16 +32,8 @@ from robustpiezo.observer_error import ObserverAnalysis, ObserverSettings
 from robustpiezo.testing import MPInterval, classify, reference_value
 from robustpiezo.uncertainty import ToleranceSet
 
-
 # ------------------------------------------------------------------ helpers
-def _down(x: Fraction) -> float:
-    f = float(x)
-    return f if Fraction(f) <= x else math.nextafter(f, -math.inf)
-
-
-def _up(x: Fraction) -> float:
-    f = float(x)
-    return f if Fraction(f) >= x else math.nextafter(f, math.inf)
+_down, _up = float_down, float_up  # tests/exact_rounding.py
 
 
 class Box:

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from exact_rounding import float_down, float_up
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -44,16 +45,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 
 # ------------------------------------------------------------------ exact helpers
-def _down(x: Fraction) -> float:
-    """The largest float <= x."""
-    f = float(x)
-    return f if Fraction(f) <= x else math.nextafter(f, -math.inf)
-
-
-def _up(x: Fraction) -> float:
-    """The smallest float >= x."""
-    f = float(x)
-    return f if Fraction(f) >= x else math.nextafter(f, math.inf)
+_down, _up = float_down, float_up  # tests/exact_rounding.py
 
 
 def _exact(v: float | str | None) -> Fraction | None:
