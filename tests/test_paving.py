@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from paving_checks import in_boxes, xy
 
 from robustpiezo.paving import (
     Constraint,
@@ -23,19 +24,7 @@ from robustpiezo.paving import (
     pave,
 )
 
-
-def _xy(lo=-2.0, hi=2.0, eps=0.05):
-    return (Variable("x", lo, hi, eps), Variable("y", lo, hi, eps))
-
-
-def _in_boxes(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """For each point (m, d): does some box (n, d, 2) contain it (closed boxes)?"""
-    hit = np.zeros(len(points), dtype=bool)
-    for i in range(0, len(boxes), 512):
-        b = boxes[i : i + 512]
-        inside = (b[None, :, :, 0] <= points[:, None, :]) & (points[:, None, :] <= b[None, :, :, 1])
-        hit |= inside.all(axis=2).any(axis=1)
-    return hit
+_xy, _in_boxes = xy, in_boxes  # tests/paving_checks.py
 
 
 def _check_cover(pv: Paving, member, n=20000, seed=1):

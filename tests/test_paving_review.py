@@ -13,23 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from paving_checks import in_boxes, xy
 
 from robustpiezo import numeric
 from robustpiezo.intervals import Interval
 from robustpiezo.paving import Constraint, Problem, Uncertain, Variable, pave
 
-
-def _xy(lo=-2.0, hi=2.0, eps=0.05):
-    return (Variable("x", lo, hi, eps), Variable("y", lo, hi, eps))
-
-
-def _in_boxes(points, boxes):
-    hit = np.zeros(len(points), dtype=bool)
-    for i in range(0, len(boxes), 512):
-        b = boxes[i : i + 512]
-        ok = (b[None, :, :, 0] <= points[:, None, :]) & (points[:, None, :] <= b[None, :, :, 1])
-        hit |= ok.all(axis=2).any(axis=1)
-    return hit
+_xy, _in_boxes = xy, in_boxes  # tests/paving_checks.py
 
 
 def _tiles(pv):
