@@ -1052,8 +1052,8 @@ class Paving:
 
         Colours: inside green, boundary yellow, outside light grey; the nominal feasible
         set, when known, is light blue beneath them (visible where only nominal parts
-        pass). Axes are in the variables'
-        display units. For ``d > 2`` boxes of different statuses overlap in projection;
+        pass). Axes are in the variables' display units. For ``d > 2`` boxes of
+        different statuses overlap in projection;
         they are drawn outside, boundary, inside (inside on top: "some design above this
         point is guaranteed"). Saved atomically to ``path`` (PNG/PDF/SVG) when given.
         """
@@ -1272,8 +1272,8 @@ def _run(
     progress: bool,
     should_stop: Callable[[], bool] | None,
     label: str,
-    refine_slices: int = 8,
-    min_level: int = 256,
+    refine_slices: int,
+    min_level: int,
 ) -> dict[str, Any]:
     global _WORKER
     t0 = time.perf_counter()
@@ -1290,6 +1290,18 @@ def _run(
     complete = True
     pool = None
     step_now = chunk  # boxes per classification call (smaller under a time limit)
+
+    def worker_pool() -> Any:
+        """The fork pool (started on first use; the children inherit ``prepared``)."""
+        global _WORKER
+        nonlocal pool
+        if pool is None:
+            import multiprocessing as mp
+
+            _WORKER = prepared
+            pool = mp.get_context("fork").Pool(workers)
+        return pool
+
     try:
         while lo.shape[0]:
             stop = None
@@ -1307,18 +1319,13 @@ def _run(
             cut = None
             try:
                 if workers > 1 and n >= parallel_threshold:
-                    if pool is None:
-                        import multiprocessing as mp
-
-                        _WORKER = prepared
-                        pool = mp.get_context("fork").Pool(workers)
                     step = -(-n // (workers * max(1, -(-n // (workers * chunk)))))
                     jobs = [
                         (lo[i : i + step], hi[i : i + step], state.take(np.arange(i, min(n, i + step))))
                         for i in range(0, n, step)
                     ]
                     res = []
-                    for k, r in enumerate(pool.imap(_work, jobs)):  # in order: slices of `step`
+                    for k, r in enumerate(worker_pool().imap(_work, jobs)):  # in order: slices of `step`
                         res.append(r)
                         if k + 1 < len(jobs) and max_seconds is not None and time.perf_counter() - t0 > max_seconds:
                             cut = (k + 1) * step  # the pool (and its other jobs) is terminated below
@@ -1430,12 +1437,7 @@ def _run(
                 for i in range(0, flo.shape[0], step)
             )
             if workers > 1 and flo.shape[0] >= parallel_threshold // 2:
-                if pool is None:
-                    import multiprocessing as mp
-
-                    _WORKER = prepared
-                    pool = mp.get_context("fork").Pool(workers)
-                results = pool.imap(_refine_work, ((a, b, c, eps, refine_slices) for a, b, c in jobs))
+                results = worker_pool().imap(_refine_work, ((a, b, c, eps, refine_slices) for a, b, c in jobs))
             else:
                 results = (_refine(prepared, a, b, c, eps, refine_slices) for a, b, c in jobs)
             done_to = 0
