@@ -217,7 +217,8 @@ RP = (
         cs += (Constraint("F_b", quantity("fb"), lo=q["fb"]),)
     prob = Problem(vs, cs, tuple(unc), fixed, q.get("splits", {}))
     t = time.perf_counter()
-    pv = pave(prob, nominal=q["nominal"], workers=q.get("workers", 1), refine_slices=q.get("refine", 8))
+    pv = pave(prob, nominal=q["nominal"], workers=q.get("workers", 1), refine_slices=q.get("refine", 8),
+              **({"parallel_threshold": q["threshold"]} if "threshold" in q else {}))
     t = time.perf_counter() - t
     scale = np.prod([s for (_, _, _, s) in q["vars"]])
     print(json.dumps({"time": t, "inside": pv.inside_volume / scale, "boundary": pv.boundary_volume / scale,

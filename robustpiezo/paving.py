@@ -822,20 +822,6 @@ def _classify(
     return status, margin, evals, _State(done, margin, cache)
 
 
-# worker state for multiprocessing (set before fork, inherited by the children)
-_WORKER: list[_Prepared] | None = None
-
-
-def _work(args: tuple[np.ndarray, np.ndarray, _State]) -> tuple[np.ndarray, np.ndarray, int, _State]:
-    assert _WORKER is not None
-    return _classify(_WORKER, *args)
-
-
-def _refine_work(args: tuple[Any, ...]) -> tuple[int, dict[str, np.ndarray]]:
-    assert _WORKER is not None
-    return _refine(_WORKER, *args)
-
-
 # ---------------------------------------------------------------------- memory checks
 def available_memory() -> int:
     """Bytes of memory available to this process (MemAvailable, or a 2 GB guess)."""
@@ -924,7 +910,9 @@ class Paving:
         if boxes is None or boxes.shape[0] == 0:
             return 0.0
         w = boxes[:, self._cont(), 1] - boxes[:, self._cont(), 0]
-        return float(np.sum(np.prod(w, axis=1)))
+        # fsum: correctly rounded, so the volume does not depend on the order of the
+        # boxes (which depends on the number of worker processes)
+        return math.fsum(np.prod(w, axis=1))
 
     @property
     def inside_volume(self) -> float:
@@ -956,7 +944,8 @@ class Paving:
 
     # -- queries --------------------------------------------------------------
     def best_inside_box(self) -> dict[str, tuple[float, float]] | None:
-        """The inside box with the largest guaranteed margin (ties: the largest box).
+        """The inside box with the largest guaranteed margin (ties: the largest box, then
+        the lowest corner, so the pick does not depend on the order of the boxes).
 
         The margin of a box is the smallest, over the constraints, of the guaranteed
         slack ``(g_min - lo)/scale`` or ``(hi - g_max)/scale`` (``scale`` = the size of the
@@ -966,7 +955,8 @@ class Paving:
         if len(self.inside) == 0:
             return None
         vol = np.prod(self.inside[:, self._cont(), 1] - self.inside[:, self._cont(), 0], axis=1)
-        order = np.lexsort((-vol, -self.inside_margin))
+        corner = self.inside[:, ::-1, 0].T  # lexsort: the last key is the primary one
+        order = np.lexsort((*corner, -vol, -self.inside_margin))
         b = self.inside[order[0]]
         return {v.name: (float(b[i, 0]), float(b[i, 1])) for i, v in enumerate(self.variables)}
 
@@ -1260,6 +1250,245 @@ def _refine(
     }
 
 
+class _Part:
+    """A share of the frontier and every box that came out of it: the engine's unit of work.
+
+    The serial engine runs one part in the process; with ``workers > 1`` the frontier,
+    once large enough, is dealt out to parts that live in worker processes (fork) and
+    stay there: a box and its descendants never move, so a level costs no transfer of
+    boxes or derivative caches, only a few counts. Every decision is per box (the
+    classification of a box does not depend on the batch it is in), and the choices
+    that depend on the whole frontier (bisect again before classifying while it is
+    small) are taken by the caller from the parts' counts, so the parts together give
+    the same boxes as one part would (in another order).
+    """
+
+    def __init__(
+        self,
+        prepared: list[_Prepared],
+        eps: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        state: _State,
+        chunk: int,
+        refine_slices: int,
+    ) -> None:
+        self.prepared, self.eps = prepared, eps
+        self.lo, self.hi, self.state = lo, hi, state
+        self.chunk, self.refine_slices = chunk, refine_slices
+        self.step = chunk  # boxes per classification call (smaller under a time limit)
+        self.finals: list[tuple[np.ndarray, np.ndarray, _State]] = []  # at eps, refined last
+        self.out: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
+        self.counts = {"inside": 0, "boundary": 0, "outside": 0}
+        self.evals = 0
+        self._plan: tuple[np.ndarray, np.ndarray] | None = None
+
+    def size(self) -> int:
+        return int(self.lo.shape[0])
+
+    def _emit(self, key: str, lo: np.ndarray, hi: np.ndarray, margin: np.ndarray | None = None) -> None:
+        if lo.shape[0]:
+            self.out[key].append(np.stack([lo, hi], -1))
+            self.counts[key] += lo.shape[0]
+            if margin is not None:
+                self.out["margin"].append(margin)
+
+    def _take(self, idx: np.ndarray) -> None:
+        self.lo, self.hi, self.state = self.lo[idx], self.hi[idx], self.state.take(idx)
+
+    def level(self, deadline: float | None, chunk_seconds: float | None) -> tuple[bool, dict[str, int]]:
+        """Classify the frontier, stream out the decided boxes, bisect the others.
+
+        Chunks of at most ``self.step`` boxes; past ``deadline`` (perf_counter seconds)
+        the level stops between chunks: the decided boxes of the classified chunks are
+        kept and every other box of the part (finals included) becomes boundary. Under a
+        time limit the chunks hold about ``chunk_seconds`` of work (at least 256 boxes),
+        so that a costly constraint cannot overrun the limit by a whole chunk; decisions
+        do not depend on the chunking. Returns (cut short, counts so far).
+        """
+        n = self.size()
+        res = []
+        i = 0
+        cut = None
+        while i < n:
+            if i and deadline is not None and time.perf_counter() > deadline:
+                cut = i
+                break
+            e = min(n, i + self.step)
+            tc = time.perf_counter()
+            st = self.state if (i, e) == (0, n) else self.state.take(np.arange(i, e))
+            res.append(_classify(self.prepared, self.lo[i:e], self.hi[i:e], st))
+            if chunk_seconds is not None:
+                per_box = (time.perf_counter() - tc) / (e - i)
+                self.step = int(min(self.chunk, max(256, chunk_seconds / max(per_box, 1e-9))))
+            i = e
+        if not res:
+            return False, dict(self.counts)
+        status = np.concatenate([r[0] for r in res])
+        margin = np.concatenate([r[1] for r in res])
+        self.evals += sum(r[2] for r in res)
+        m = status.shape[0]
+        lo, hi = self.lo[:m], self.hi[:m]
+        ins, outs, und = status == INSIDE, status == OUTSIDE, status == BOUNDARY
+        self._emit("inside", lo[ins], hi[ins], margin[ins])
+        self._emit("outside", lo[outs], hi[outs])
+        if cut is not None:
+            self._emit("boundary", lo[und], hi[und])
+            self._emit("boundary", self.lo[cut:], self.hi[cut:])
+            self._take(np.zeros(0, dtype=np.intp))
+            self.drop_finals()
+            return True, dict(self.counts)
+        state = res[0][3] if len(res) == 1 else _State.concat([r[3] for r in res])
+        j_all, small = _bisection_plan(self.prepared, lo, hi, state, self.eps)
+        fin = np.flatnonzero(und & small)
+        if fin.size:
+            if self.refine_slices > 1:
+                self.finals.append((lo[fin], hi[fin], state.take(fin)))
+            else:
+                self._emit("boundary", lo[fin], hi[fin])
+        split = np.flatnonzero(und & ~small)
+        self.lo, self.hi, self.state = _bisect(lo[split], hi[split], state.take(split), j_all[split])
+        return False, dict(self.counts)
+
+    def all_final(self) -> bool:
+        """Whether no box of the frontier can be bisected (the plan is kept for grow)."""
+        self._plan = _bisection_plan(self.prepared, self.lo, self.hi, self.state, self.eps)
+        return bool(self._plan[1].all())
+
+    def grow(self) -> int:
+        """Bisect every box that can be, without classifying (after :meth:`all_final`)."""
+        assert self._plan is not None
+        j_all, small = self._plan
+        self._plan = None
+        keep, go = np.flatnonzero(small), np.flatnonzero(~small)
+        blo, bhi, bst = _bisect(self.lo[go], self.hi[go], self.state.take(go), j_all[go])
+        self.lo = np.concatenate([self.lo[keep], blo])
+        self.hi = np.concatenate([self.hi[keep], bhi])
+        self.state = _State.concat([self.state.take(keep), bst])
+        return self.size()
+
+    def stop(self) -> None:
+        """Early stop: the frontier and the finals become boundary boxes."""
+        self._emit("boundary", self.lo, self.hi)
+        self._take(np.zeros(0, dtype=np.intp))
+        self.drop_finals()
+
+    def drop_finals(self) -> None:
+        for flo, fhi, _st in self.finals:
+            self._emit("boundary", flo, fhi)
+        self.finals.clear()
+
+    def refine(self, deadline: float | None) -> bool:
+        """The final refinement of the finals (:func:`_refine`), in chunks; past
+        ``deadline`` the rest stay boundary boxes at eps. Returns whether it was cut."""
+        if not self.finals:
+            return False
+        flo = np.concatenate([f[0] for f in self.finals])
+        fhi = np.concatenate([f[1] for f in self.finals])
+        fst = self.finals[0][2] if len(self.finals) == 1 else _State.concat([f[2] for f in self.finals])
+        self.finals.clear()
+        step = max(1, self.chunk // 2)  # a round classifies both halves: 2 * step boxes
+        n = flo.shape[0]
+        for i in range(0, n, step):
+            if i and deadline is not None and time.perf_counter() > deadline:
+                self._emit("boundary", flo[i:], fhi[i:])
+                return True
+            e = min(n, i + step)
+            st = fst.take(np.arange(i, e))
+            ev, parts = _refine(self.prepared, flo[i:e], fhi[i:e], st, self.eps, self.refine_slices)
+            self.evals += ev
+            for key in ("inside", "boundary", "outside"):
+                if len(parts[key]):
+                    self.out[key].append(parts[key])
+                    self.counts[key] += len(parts[key])
+            if len(parts["margin"]):
+                self.out["margin"].append(parts["margin"])
+        return False
+
+    def collect(self) -> tuple[dict[str, np.ndarray], int]:
+        """The output boxes (concatenated) and the evaluation count."""
+        d = self.lo.shape[1]
+        arrays = {
+            key: np.concatenate(v) if v else (np.zeros(0) if key == "margin" else np.zeros((0, d, 2)))
+            for key, v in self.out.items()
+        }
+        return arrays, self.evals
+
+
+def _serve(conn: Any, part: _Part) -> None:
+    """A worker process: run the commands of the parent on its part until "exit"."""
+    import signal
+    import traceback
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is handled by the parent
+    while True:
+        try:
+            name, args = conn.recv()
+        except EOFError:  # the parent is gone
+            return
+        if name == "exit":
+            return
+        try:
+            conn.send(("ok", getattr(part, name)(*args)))
+        except BaseException as exc:  # reported to the parent, which raises it
+            text = traceback.format_exc()
+            try:
+                conn.send(("error", (exc, text)))
+            except Exception:  # an exception that does not pickle
+                conn.send(("error", (RuntimeError(repr(exc)), text)))
+
+
+class _Remote:
+    """A :class:`_Part` in a worker process (fork: the child inherits the part and the
+    constraints, nothing is pickled on the way in), driven through a pipe."""
+
+    def __init__(self, part: _Part) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        self.conn, child = ctx.Pipe()
+        # the boxes dealt to the worker, kept to be reported as boundary should the
+        # worker be lost (interrupt): they cover every box that came out of it
+        self.share = np.stack([part.lo, part.hi], -1)
+        self.proc = ctx.Process(target=_serve, args=(child, part), daemon=True)
+        self.proc.start()
+        child.close()
+
+    def send(self, name: str, *args: Any) -> None:
+        self.conn.send((name, args))
+
+    def recv(self) -> Any:
+        try:
+            tag, val = self.conn.recv()
+        except EOFError:
+            raise RuntimeError(f"a paving worker process died (exit code {self.proc.exitcode})") from None
+        if tag == "error":
+            exc, text = val
+            exc.add_note("in a paving worker process:\n" + text)
+            raise exc
+        return val
+
+    def close(self) -> None:
+        try:
+            self.conn.send(("exit", ()))
+        except (BrokenPipeError, OSError):
+            pass
+        self.proc.join(timeout=1.0)
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join()
+        self.conn.close()
+
+
+def _call_all(parts: list[Any], name: str, *args: Any) -> list[Any]:
+    """``getattr(p, name)(*args)`` for every part, the remote ones concurrently."""
+    remote = [p for p in parts if isinstance(p, _Remote)]
+    for p in remote:
+        p.send(name, *args)
+    local = {id(p): getattr(p, name)(*args) for p in parts if not isinstance(p, _Remote)}
+    return [p.recv() if isinstance(p, _Remote) else local[id(p)] for p in parts]
+
+
 def _run(
     problem: Problem,
     *,
@@ -1275,208 +1504,102 @@ def _run(
     refine_slices: int,
     min_level: int,
 ) -> dict[str, Any]:
-    global _WORKER
     t0 = time.perf_counter()
     prepared = _prepare(problem, use_gradient)
     eps = np.array([v.eps for v in problem.variables])
+    d = len(problem.variables)
     lo, hi = _initial_boxes(problem.variables)
-    state = _State.fresh(prepared, lo.shape[0], lo.shape[1])
-    out: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
-    level = 0
-    evals = 0
-    processed = 0
-    finals: list[tuple[np.ndarray, np.ndarray, _State]] = []
-    reason = "resolution eps reached"
-    complete = True
-    pool = None
-    step_now = chunk  # boxes per classification call (smaller under a time limit)
-
-    def worker_pool() -> Any:
-        """The fork pool (started on first use; the children inherit ``prepared``)."""
-        global _WORKER
-        nonlocal pool
-        if pool is None:
-            import multiprocessing as mp
-
-            _WORKER = prepared
-            pool = mp.get_context("fork").Pool(workers)
-        return pool
-
+    front = _Part(prepared, eps, lo, hi, _State.fresh(prepared, lo.shape[0], d), chunk, refine_slices)
+    parts: list[Any] = [front]
+    deadline = None if max_seconds is None else t0 + max_seconds
+    chunk_seconds = None if max_seconds is None else max(1.0, max_seconds / 20)
+    level = processed = 0
+    reason, complete = "resolution eps reached", True
+    total = front.size()
+    lost: list[np.ndarray] = []  # shares of workers lost to an interrupt (boundary)
     try:
-        while lo.shape[0]:
-            stop = None
-            if max_seconds is not None and time.perf_counter() - t0 > max_seconds:
-                stop = f"time limit {max_seconds} s"
-            elif max_boxes is not None and processed + lo.shape[0] > max_boxes:
-                stop = f"box limit {max_boxes}"
-            elif should_stop is not None and should_stop():
-                stop = "stopped by caller"
-            if stop:
-                reason, complete = stop, False
-                out["boundary"].append(np.stack([lo, hi], -1))
-                break
-            n = lo.shape[0]
-            cut = None
-            try:
-                if workers > 1 and n >= parallel_threshold:
-                    step = -(-n // (workers * max(1, -(-n // (workers * chunk)))))
-                    jobs = [
-                        (lo[i : i + step], hi[i : i + step], state.take(np.arange(i, min(n, i + step))))
-                        for i in range(0, n, step)
-                    ]
-                    res = []
-                    for k, r in enumerate(worker_pool().imap(_work, jobs)):  # in order: slices of `step`
-                        res.append(r)
-                        if k + 1 < len(jobs) and max_seconds is not None and time.perf_counter() - t0 > max_seconds:
-                            cut = (k + 1) * step  # the pool (and its other jobs) is terminated below
-                            break
-                else:
-                    res = []
-                    i = 0
-                    while i < n:
-                        # the time limit is also checked between the chunks of a large
-                        # level, so that a stop does not wait for the whole level
-                        if i and max_seconds is not None and time.perf_counter() - t0 > max_seconds:
-                            cut = i
-                            break
-                        e = min(n, i + step_now)
-                        tc = time.perf_counter()
-                        res.append(
-                            _classify(
-                                prepared, lo[i:e], hi[i:e], state.take(np.arange(i, e)) if (i, e) != (0, n) else state
-                            )
-                        )
-                        if max_seconds is not None:
-                            # chunks of about max_seconds/20 (at least 1 s) of work, so
-                            # that a costly constraint cannot overrun the limit by a
-                            # whole chunk; decisions do not depend on the chunking
-                            per_box = (time.perf_counter() - tc) / (e - i)
-                            goal = max(1.0, max_seconds / 20)
-                            step_now = int(min(chunk, max(256, goal / max(per_box, 1e-9))))
-                        i = e
-                status = np.concatenate([r[0] for r in res])
-                margin = np.concatenate([r[1] for r in res])
-                evals += sum(r[2] for r in res)
-                state = res[0][3] if len(res) == 1 else _State.concat([r[3] for r in res])
-            except KeyboardInterrupt:
-                reason, complete = "interrupted (Ctrl-C)", False
-                out["boundary"].append(np.stack([lo, hi], -1))
-                break
-            if cut is not None:
-                # stopped inside the level: keep the decided boxes of the classified
-                # chunks; every other box of the level is reported as boundary
-                reason, complete = f"time limit {max_seconds} s", False
-                ins, outs = status == INSIDE, status == OUTSIDE
-                if ins.any():
-                    out["inside"].append(np.stack([lo[:cut][ins], hi[:cut][ins]], -1))
-                    out["margin"].append(margin[ins])
-                if outs.any():
-                    out["outside"].append(np.stack([lo[:cut][outs], hi[:cut][outs]], -1))
-                und = status == BOUNDARY
-                out["boundary"].append(np.stack([lo[:cut][und], hi[:cut][und]], -1))
-                out["boundary"].append(np.stack([lo[cut:], hi[cut:]], -1))
-                for f in finals:
-                    out["boundary"].append(np.stack([f[0], f[1]], -1))
-                finals.clear()
-                break
-            processed += n
-            ins = status == INSIDE
-            outs = status == OUTSIDE
-            if ins.any():
-                out["inside"].append(np.stack([lo[ins], hi[ins]], -1))
-                out["margin"].append(margin[ins])
-            if outs.any():
-                out["outside"].append(np.stack([lo[outs], hi[outs]], -1))
-            und = status == BOUNDARY
-            j_all, small = _bisection_plan(prepared, lo, hi, state, eps)
-            fin = und & small
-            if fin.any():
-                if refine_slices > 1:
-                    fi = np.flatnonzero(fin)
-                    finals.append((lo[fi], hi[fi], state.take(fi)))
-                else:
-                    out["boundary"].append(np.stack([lo[fin], hi[fin]], -1))
-            split = und & ~small
-            lo, hi, state = _bisect(lo[split], hi[split], state.take(np.flatnonzero(split)), j_all[split])
-            # a small frontier costs a level about as much as a large one (per-call
-            # overhead of the kernel): bisect it again, without classifying in between,
-            # until it has min_level boxes (unsplittable boxes are carried over as they are)
-            while 0 < lo.shape[0] < min_level:
-                j_all, small = _bisection_plan(prepared, lo, hi, state, eps)
-                if small.all():
+        try:
+            while total:
+                stop = None
+                if deadline is not None and time.perf_counter() > deadline:
+                    stop = f"time limit {max_seconds} s"
+                elif max_boxes is not None and processed + total > max_boxes:
+                    stop = f"box limit {max_boxes}"
+                elif should_stop is not None and should_stop():
+                    stop = "stopped by caller"
+                if stop:
+                    reason, complete = stop, False
+                    _call_all(parts, "stop")
                     break
-                keep = np.flatnonzero(small)
-                go = np.flatnonzero(~small)
-                blo, bhi, bst = _bisect(lo[go], hi[go], state.take(go), j_all[go])
-                lo = np.concatenate([lo[keep], blo])
-                hi = np.concatenate([hi[keep], bhi])
-                state = _State.concat([state.take(keep), bst])
-            level += 1
-            if progress:
-                ni = sum(len(a) for a in out["inside"])
-                nb = sum(len(a) for a in out["boundary"])
-                no = sum(len(a) for a in out["outside"])
-                print(
-                    f"\r{label}: level {level:3d}  frontier {lo.shape[0]:8d}  inside {ni:8d}  "
-                    f"boundary {nb:8d}  outside {no:8d}  {time.perf_counter() - t0:6.1f} s",
-                    end="",
-                    file=sys.stderr,
-                    flush=True,
-                )
-        # final refinement: cut the finest boundary boxes across the boundary (see
-        # _refine; every piece is decided soundly, so the boundary becomes thinner
-        # than eps). Skipped after a stop.
-        if finals and complete:
-            flo = np.concatenate([f[0] for f in finals])
-            fhi = np.concatenate([f[1] for f in finals])
-            fst = _State.concat([f[2] for f in finals])
-            finals.clear()
-            step = max(1, chunk // 2)  # a round classifies both halves: 2 * step boxes
-            jobs = (
-                (flo[i : i + step], fhi[i : i + step], fst.take(np.arange(i, min(flo.shape[0], i + step))))
-                for i in range(0, flo.shape[0], step)
-            )
-            if workers > 1 and flo.shape[0] >= parallel_threshold // 2:
-                results = worker_pool().imap(_refine_work, ((a, b, c, eps, refine_slices) for a, b, c in jobs))
-            else:
-                results = (_refine(prepared, a, b, c, eps, refine_slices) for a, b, c in jobs)
-            done_to = 0
-            for ev, parts in results:
-                evals += ev
-                done_to += step
-                for key, arr in parts.items():
-                    if len(arr):
-                        out[key].append(arr)
-                if max_seconds is not None and time.perf_counter() - t0 > max_seconds and done_to < flo.shape[0]:
-                    # the rest stay boundary boxes at the resolution eps: the paving is
-                    # complete, only less refined than asked
-                    out["boundary"].append(np.stack([flo[done_to:], fhi[done_to:]], -1))
+                if workers > 1 and len(parts) == 1 and total >= parallel_threshold:
+                    # deal the frontier out (interleaved, so that every worker gets a
+                    # share of each region); the parent keeps what came out so far
+                    for w in range(workers):
+                        idx = np.arange(w, total, workers)
+                        share = (front.lo[idx], front.hi[idx], front.state.take(idx))
+                        parts.append(_Remote(_Part(prepared, eps, *share, chunk, refine_slices)))
+                    front._take(np.zeros(0, dtype=np.intp))
+                replies = _call_all(parts, "level", deadline, chunk_seconds)
+                processed += total
+                if any(cut for cut, _c in replies):
+                    reason, complete = f"time limit {max_seconds} s", False
+                    _call_all(parts, "stop")
+                    break
+                total = sum(_call_all(parts, "size"))
+                # a small frontier costs a level about as much as a large one (per-call
+                # overhead of the kernel): bisect it again, without classifying in
+                # between, until it has min_level boxes (final boxes stay as they are)
+                while 0 < total < min_level and not all(_call_all(parts, "all_final")):
+                    total = sum(_call_all(parts, "grow"))
+                level += 1
+                if progress:
+                    c = {k: sum(r[1][k] for r in replies) for k in ("inside", "boundary", "outside")}
+                    print(
+                        f"\r{label}: level {level:3d}  frontier {total:8d}  inside {c['inside']:8d}  "
+                        f"boundary {c['boundary']:8d}  outside {c['outside']:8d}  {time.perf_counter() - t0:6.1f} s",
+                        end="",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+            # final refinement: cut the finest boundary boxes across the boundary (see
+            # _refine; every piece is decided soundly, so the boundary becomes thinner
+            # than eps). Skipped after a stop.
+            if complete:
+                if any(_call_all(parts, "refine", deadline)):
+                    # the rest stay boundary boxes at eps: complete, only less refined
                     reason = f"resolution eps reached (final refinement cut short at {max_seconds} s)"
-                    break
-        elif finals:
-            for f in finals:
-                out["boundary"].append(np.stack([f[0], f[1]], -1))
+            else:
+                _call_all(parts, "drop_finals")
+        except KeyboardInterrupt:
+            reason, complete = "interrupted (Ctrl-C)", False
+            # a worker may be in the middle of a command: give up on every worker and
+            # report the boxes it was dealt as boundary (they cover all its output)
+            for p in parts[1:]:
+                lost.append(p.share)
+                p.proc.terminate()
+            parts = parts[:1]
+            front.stop()
+        collected = _call_all(parts, "collect")
     finally:
-        if pool is not None:
-            pool.terminate()
-            pool.join()
-            _WORKER = None
+        for p in parts[1:]:
+            p.close()
         if progress:
             print(file=sys.stderr)
-    d = len(problem.variables)
+    outs = [c[0] for c in collected]
 
-    def cat(key: str) -> np.ndarray:
-        return np.concatenate(out[key]) if out[key] else np.zeros((0, d, 2))
+    def cat(key: str, extra: list[np.ndarray] = ()) -> np.ndarray:  # type: ignore[assignment]
+        arrays = [o[key] for o in outs if len(o[key])] + list(extra)
+        return np.concatenate(arrays) if arrays else (np.zeros(0) if key == "margin" else np.zeros((0, d, 2)))
 
     return {
         "inside": cat("inside"),
-        "boundary": cat("boundary"),
+        "boundary": cat("boundary", lost),
         "outside": cat("outside"),
-        "margin": np.concatenate(out["margin"]) if out["margin"] else np.zeros(0),
+        "margin": cat("margin"),
         "complete": complete,
         "reason": reason,
         "levels": level,
-        "evals": evals,
+        "evals": sum(c[1] for c in collected),
     }
 
 

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from paving_checks import in_boxes, xy
+from paving_checks import assert_same_paving, in_boxes, xy
 
 from robustpiezo.paving import (
     Constraint,
@@ -208,8 +208,81 @@ def test_worker_processes_give_the_same_paving():
     c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, lo=0.25, hi=1.0)
     one = pave(Problem(_xy(eps=0.02), (c,)), nominal=False)
     two = pave(Problem(_xy(eps=0.02), (c,)), nominal=False, workers=2, parallel_threshold=64)
-    for key in ("inside", "boundary", "outside", "inside_margin"):
-        assert np.array_equal(getattr(one, key), getattr(two, key))
+    assert_same_paving(one, two)
+
+
+def _disc_in_workers(**kw):
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
+    return pave(Problem(_xy(eps=0.001), (c,)), nominal=False, workers=2, parallel_threshold=64, **kw)
+
+
+def _check_partial(pv: Paving, reason: str) -> None:
+    """An early-stopped paving: nothing dropped (the boxes tile the 4 x 4 design box),
+    the inside boxes really inside the disc, the stop reported."""
+    assert not pv.complete and reason in pv.stop_reason
+    assert pv.total_volume == pytest.approx(16.0, rel=1e-12)
+    assert np.all((_corners(pv.inside) ** 2).sum(-1) <= 1.0)
+    _check_cover(pv, lambda q: (q**2).sum(1) <= 1.0)
+
+
+def test_workers_stop_by_caller_keeps_every_box():
+    calls = []
+
+    def stop():
+        calls.append(1)
+        return len(calls) > 6  # a few levels after the frontier was dealt out
+
+    _check_partial(_disc_in_workers(should_stop=stop), "stopped by caller")
+
+
+def test_workers_box_limit_keeps_every_box():
+    _check_partial(_disc_in_workers(max_boxes=3000), "box limit")
+
+
+def test_workers_interrupt_reports_their_boxes_as_boundary():
+    # Ctrl-C while the workers hold the frontier: they are given up, and the boxes dealt
+    # to them are reported as boundary (they cover everything that came out of them)
+    calls = []
+
+    def stop():
+        calls.append(1)
+        if len(calls) > 6:
+            raise KeyboardInterrupt
+        return False
+
+    pv = _disc_in_workers(should_stop=stop)
+    _check_partial(pv, "interrupted")
+
+
+@pytest.mark.parametrize("chunk", [65536, 64])  # 64: the limit strikes inside a level
+def test_workers_time_limit_keeps_every_box(chunk):
+    import time as _time
+
+    def slow(p):
+        _time.sleep(0.05)
+        return p["x"] ** 2 + p["y"] ** 2
+
+    c = Constraint("r2", slow, hi=1.0)
+    pv = pave(
+        Problem(_xy(eps=0.0005), (c,)), nominal=False, workers=2, parallel_threshold=64, max_seconds=0.4, chunk=chunk
+    )
+    _check_partial(pv, "time limit")
+
+
+def test_worker_exception_is_raised_in_the_caller():
+    import os
+
+    parent = os.getpid()
+
+    def fails_in_worker(p):
+        if os.getpid() != parent:
+            raise RuntimeError("model bug in a worker")
+        return p["x"] ** 2 + p["y"] ** 2
+
+    c = Constraint("r2", fails_in_worker, hi=1.0)
+    with pytest.raises(RuntimeError, match="model bug in a worker") as info:
+        pave(Problem(_xy(eps=0.01), (c,)), nominal=False, workers=2, parallel_threshold=64)
+    assert any("paving worker" in n for n in getattr(info.value, "__notes__", []))
 
 
 def test_determinism():

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from paving_checks import in_boxes, xy
+from paving_checks import assert_same_paving, in_boxes, xy
 
 from robustpiezo import numeric
 from robustpiezo.intervals import Interval
@@ -38,13 +38,7 @@ def _tiles(pv):
 
 
 def _same(a, b):
-    for k in ("inside", "boundary", "outside"):
-        ba = getattr(a, k).reshape(len(getattr(a, k)), -1)
-        bb = getattr(b, k).reshape(len(getattr(b, k)), -1)
-        ba = ba[np.lexsort(ba.T[::-1])]
-        bb = bb[np.lexsort(bb.T[::-1])]
-        assert ba.shape == bb.shape, (k, ba.shape, bb.shape)
-        assert np.array_equal(ba, bb), k
+    assert_same_paving(a, b)
 
 
 # ------------------------------------------------- 1. derivative exactly [0, 0] on parts
