@@ -58,8 +58,9 @@ boundary boxes left at ``eps`` are finally cut across the boundary by a few dire
 bisections (``refine_slices``), so the boundary ends thinner than ``eps``. Long runs
 show a progress line on stderr and stop early on ``max_seconds``/``max_boxes``/Ctrl-C:
 the unfinished frontier is reported as boundary, never dropped (``Paving.complete`` is
-then False). Large levels and the final refinement can run on several processes (fork;
-``workers``), with the same result.
+then False). With ``workers > 1`` the frontier, once large enough, is dealt out to
+worker processes (fork) that keep their share to the end: the same boxes as one
+process gives, in another order.
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -633,6 +634,84 @@ def _classify_constraint(
     return inside & ~outside, outside, margin, evals, new_cache
 
 
+def _corner_pieces(pc: _Prepared, cache: list[tuple[np.ndarray, np.ndarray, np.ndarray]], d: int) -> np.ndarray:
+    """Per box, the P-pieces its classification needs: a ``(n, nq)`` mask.
+
+    Where every wide ``dg/dp_j`` has one known sign, the same on every piece (the
+    derivative enclosures of the cache, valid on a box containing this one), ``g`` is
+    monotone in ``p`` on the whole of box x ``P``, so its minimum (maximum) over ``P``
+    sits at the corner the signs select and only the piece holding that corner can
+    decide the bound (see :func:`_classify_constraint`: with all pieces, the other rows
+    enter neither the inside test nor the outside test). Such a box needs the piece of
+    its minimising corner for a lower bound and that of its maximising corner for an
+    upper bound; every other box needs every piece. Signs known on a box stay known on
+    its sub-boxes, so a box once reduced stays reduced.
+    """
+    nq = len(pc.pieces)
+    n = cache[0][0].shape[0]
+    mu = len(pc.unc)
+    wide = [j for j in range(mu) if any(p[0][j] < p[1][j] for p in pc.pieces)]
+    need = np.ones((n, nq), dtype=bool)
+    if not wide:
+        return need
+    with np.errstate(invalid="ignore"):
+        sg = np.stack(
+            [
+                np.where(ck[0][:, d + np.array(wide)] >= 0, 1, np.where(ck[1][:, d + np.array(wide)] <= 0, -1, 0))
+                for ck in cache
+            ]
+        )  # (nq, n, wide): NaN compares False -> 0 (unknown)
+    mono = np.all(sg != 0, axis=(0, 2)) & np.all(sg == sg[:1], axis=(0, 2))
+    if not mono.any():
+        return need
+    p_lo = np.min(np.stack([p[0] for p in pc.pieces]), axis=0)[wide]
+    p_hi = np.max(np.stack([p[1] for p in pc.pieces]), axis=0)[wide]
+    at_lo = np.stack([p[0][wide] == p_lo for p in pc.pieces])  # (nq, wide)
+    at_hi = np.stack([p[1][wide] == p_hi for p in pc.pieces])
+    s = sg[0]  # (n, wide), the common signs where mono
+    pos = s[None] > 0
+    holds_min = np.all(np.where(pos, at_lo[:, None], at_hi[:, None]), axis=2).T  # (n, nq)
+    holds_max = np.all(np.where(pos, at_hi[:, None], at_lo[:, None]), axis=2).T
+    want = np.zeros((n, nq), dtype=bool)
+    if math.isfinite(pc.c.lo):
+        want |= holds_min
+    if math.isfinite(pc.c.hi):
+        want |= holds_max
+    need[mono] = want[mono]
+    return need
+
+
+def _classify_pieces(
+    pc: _Prepared, lo: np.ndarray, hi: np.ndarray, cache: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """:func:`_classify_constraint` on the P-pieces each box needs (:func:`_corner_pieces`):
+    the boxes are grouped by the pieces they need and each group is classified with
+    those pieces only (the derivative cache of the other pieces is left as it was)."""
+    nq = len(pc.pieces)
+    if nq == 1:
+        return _classify_constraint(pc, lo, hi, cache)
+    need = _corner_pieces(pc, cache, lo.shape[1])
+    if need.all():
+        return _classify_constraint(pc, lo, hi, cache)
+    n = lo.shape[0]
+    ins, out = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    margin = np.full(n, np.inf)
+    evals = 0
+    new = [tuple(a.copy() for a in ck) for ck in cache]
+    keys, group = np.unique(np.packbits(need, axis=1), axis=0, return_inverse=True)
+    for gi in range(keys.shape[0]):
+        rows = np.flatnonzero(group.ravel() == gi)
+        qs = np.flatnonzero(need[rows[0]])
+        sub = replace(pc, pieces=[pc.pieces[q] for q in qs])
+        r = _classify_constraint(sub, lo[rows], hi[rows], [tuple(a[rows] for a in cache[q]) for q in qs])
+        ins[rows], out[rows], margin[rows] = r[0], r[1], r[2]
+        evals += r[3]
+        for q, ck in zip(qs, r[4], strict=True):
+            for t in range(3):
+                new[q][t][rows] = ck[t]
+    return ins, out, margin, evals, new
+
+
 def _restrict(faces: list[Any], sel: np.ndarray, n: int, mu: int) -> list[Any]:
     """The ``(x-face, p-face)`` pairs of ``faces`` on the rows ``sel`` only."""
     return [
@@ -808,7 +887,7 @@ def _classify(
         if idx.size == 0:
             continue
         sub = [(a[idx], b[idx], c[idx]) for (a, b, c) in cache[k]]
-        ins, out, mg, ev, sub = _classify_constraint(pc, lo[idx], hi[idx], sub)
+        ins, out, mg, ev, sub = _classify_pieces(pc, lo[idx], hi[idx], sub)
         evals += ev
         for q, (a, b, c) in enumerate(sub):
             ca, cb, cc = (x.copy() for x in cache[k][q])
@@ -1609,8 +1688,8 @@ def pave(
     nominal: bool = True,
     use_gradient: bool = True,
     chunk: int = 65536,
-    workers: int | None = 1,
-    parallel_threshold: int = 20_000,
+    workers: int | None = None,
+    parallel_threshold: int = 2048,
     max_seconds: float | None = None,
     max_boxes: int | None = None,
     progress: bool = False,
@@ -1623,10 +1702,12 @@ def pave(
 
     ``nominal``: also pave with the uncertain parameters at their nominal values.
     ``use_gradient``: derivative enclosures for monotonicity (faces and worst corners).
-    ``chunk``: boxes per kernel call (bounds the transient memory). ``workers``: processes
-    (fork) for levels of at least ``parallel_threshold`` boxes and for the final
-    refinement of at least half as many (``None``: all cores; results are identical to
-    ``workers=1``).
+    ``chunk``: boxes per kernel call (bounds the transient memory). ``workers``: worker
+    processes (fork; ``None``: every core, 1: none). Once the frontier holds
+    ``parallel_threshold`` boxes it is dealt out to the workers, which keep their share
+    and its descendants to the end (final refinement included), so a level moves no
+    boxes between processes. The paving holds the same boxes whatever ``workers`` is;
+    the order of the box arrays depends on it.
     ``max_seconds``/``max_boxes``/``should_stop``: early stop (shared by both pavings;
     unfinished boxes become boundary). ``max_memory`` (bytes): refuse, before any work,
     a query whose estimated box count (:func:`estimate_boxes`) would not fit (default:
@@ -1641,7 +1722,13 @@ def pave(
         raise ValueError(f"refine_slices = {refine_slices!r} must be >= 0")
     if chunk < 1:
         raise ValueError(f"chunk = {chunk!r} must be >= 1")
-    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    if workers is None:  # the cores this process may run on (containers may allow fewer)
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    elif isinstance(workers, bool) or int(workers) != workers or workers < 1:
+        raise ValueError(f"workers = {workers!r} must be an integer >= 1 (None: every core)")
+    workers = int(workers)
+    if parallel_threshold < 1:
+        raise ValueError(f"parallel_threshold = {parallel_threshold!r} boxes must be >= 1")
     _check_memory(problem, chunk, max_memory)
     t0 = time.perf_counter()
     kw = dict(

@@ -358,3 +358,65 @@ def test_memory_estimate_refuses_before_work():
     with pytest.raises(MemoryError, match="eps"):
         pave(Problem(vs, (c,)))
     assert not called
+
+
+# ------------------------------------------------------- P-pieces reduced per box
+def _saturating_problem(lo: float, hi: float) -> Problem:
+    """g = x + y p/(1+p), p in [0, 3] in 4 pieces. dg/dp = y/(1+p)^2 has the sign of y,
+    but its AD enclosure on the whole [0, 3] contains 0 ((1+p) - p is [-2, 4] there):
+    only the pieces prove the sign, the same on all of them, so boxes with a known sign
+    of y are classified on the one piece holding the worst corner."""
+    c = Constraint("g", lambda p: p["x"] + p["y"] * (p["p"] / (1 + p["p"])), lo=lo, hi=hi)
+    return Problem(_xy(eps=0.02), (c,), (Uncertain("p", 0.0, 3.0),), {}, {"p": 4})
+
+
+@pytest.mark.parametrize("lo", [-math.inf, -1.0])
+def test_pieces_reduced_to_the_worst_corner_sound(lo, monkeypatch):
+    import robustpiezo.paving as paving_module
+
+    reduced = []
+    original = paving_module._corner_pieces
+
+    def spy(*args):
+        need = original(*args)
+        reduced.append(int((~need).sum()))
+        return need
+
+    monkeypatch.setattr(paving_module, "_corner_pieces", spy)
+    pv = pave(_saturating_problem(lo, 1.0), nominal=False)
+    assert sum(reduced) > 0  # the reduction did happen
+
+    # exact robust set: sup_p g = x + 0.75 max(y, 0), inf_p g = x + 0.75 min(y, 0)
+    def worst(b, side):
+        x, y = b[:, 0, :], b[:, 1, :]
+        if side == "hi":  # max over the box of sup_p g
+            return x[:, 1] + 0.75 * np.maximum(y[:, 1], 0)
+        return x[:, 0] + 0.75 * np.minimum(y[:, 0], 0)  # min over the box of inf_p g
+
+    assert np.all(worst(pv.inside, "hi") <= 1.0) and np.all(worst(pv.inside, "lo") >= lo)
+    # an outside box: every point fails for some p (min over the box of sup_p g > 1, or
+    # max over the box of inf_p g < lo)
+    x, y = pv.outside[:, 0, :], pv.outside[:, 1, :]
+    fails_hi = x[:, 0] + 0.75 * np.maximum(y[:, 0], 0) > 1.0
+    fails_lo = x[:, 1] + 0.75 * np.minimum(y[:, 1], 0) < lo
+    assert np.all(fails_hi | fails_lo)
+
+    def member(q):
+        return (q[:, 0] + 0.75 * np.maximum(q[:, 1], 0) <= 1.0) & (q[:, 0] + 0.75 * np.minimum(q[:, 1], 0) >= lo)
+
+    _check_cover(pv, member)
+    # the band that only some p violate is decided, not left at eps
+    assert pv.boundary_volume < 0.05 * pv.total_volume
+
+
+@pytest.mark.parametrize("bad", [0, -2, 1.5, True])
+def test_bad_workers_refused(bad):
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
+    with pytest.raises(ValueError, match="workers"):
+        pave(Problem(_xy(eps=0.1), (c,)), workers=bad)
+
+
+def test_bad_parallel_threshold_refused():
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
+    with pytest.raises(ValueError, match="parallel_threshold"):
+        pave(Problem(_xy(eps=0.1), (c,)), parallel_threshold=0)
