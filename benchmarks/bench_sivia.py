@@ -7,7 +7,9 @@ Run:  .venv/bin/python benchmarks/bench_sivia.py [--codac-python .venv-codac/bin
 codac 2.1 (PyPI ``codac``, an optional bench dependency: install it in its own venv,
 e.g. ``python -m venv /tmp/venv-codac && /tmp/venv-codac/bin/pip install codac``) runs in
 its own subprocess: importing codac switches the process to upward rounding. Every run
-(codac and robustpiezo) is a fresh subprocess, so peak memory (max RSS) is per run.
+(codac and robustpiezo) is a fresh subprocess, so peak memory (max RSS) is per run; for
+robustpiezo with worker processes it is the run's own plus its largest worker's.
+robustpiezo runs with pave's default, every core, except the "1 process" rows.
 
 Queries (units of the table: L, w in mm, thicknesses in um, areas in mm*um):
 * actuator 2-D, plain: L in [5, 30] mm, h in [50, 300] um (hah = hal = h, hs = 50 um,
@@ -217,13 +219,13 @@ RP = (
         cs += (Constraint("F_b", quantity("fb"), lo=q["fb"]),)
     prob = Problem(vs, cs, tuple(unc), fixed, q.get("splits", {}))
     t = time.perf_counter()
-    pv = pave(prob, nominal=q["nominal"], workers=q.get("workers", 1), refine_slices=q.get("refine", 8),
-              **({"parallel_threshold": q["threshold"]} if "threshold" in q else {}))
+    pv = pave(prob, nominal=q["nominal"], workers=q.get("workers"), refine_slices=q.get("refine", 8))
     t = time.perf_counter() - t
     scale = np.prod([s for (_, _, _, s) in q["vars"]])
     print(json.dumps({"time": t, "inside": pv.inside_volume / scale, "boundary": pv.boundary_volume / scale,
                       "n_inside": len(pv.inside), "n_boundary": len(pv.boundary), "complete": pv.complete,
-                      "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+                      "rss_mb": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+                                 + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024}))
     """
     )
 )
@@ -314,13 +316,14 @@ def main() -> int:
         splits = CLOSED_FORM_SPLITS.get(name, {})
         if args.s11a_pieces is not None and splits:
             splits = {"s11a": args.s11a_pieces}
+        # pave's default: every core (the frontier dealt out to worker processes)
         variants = [
             ("robustpiezo (closed form)", dict(model="closed", nominal=False, splits=splits)),
             ("robustpiezo +nominal set", dict(model="closed", nominal=True, splits=splits)),
             ("robustpiezo model.QUANTITIES", dict(model="library", nominal=False, splits={})),
+            ("robustpiezo closed, 1 process", dict(model="closed", nominal=False, splits=splits, workers=1)),
         ]
-        if name == "4d-robust":  # levels and refinement large enough for the worker pool
-            variants.append(("robustpiezo closed, 2 processes", dict(model="closed", nominal=False, workers=2)))
+        if name == "4d-robust":
             variants.append(("robustpiezo closed, no refinement", dict(model="closed", nominal=False, refine=0)))
         for label, extra in variants:
             rows.append((name, label, _median_run(sys.executable, RP, {**q, **extra}, args.timeout, args.repeats)))

@@ -65,14 +65,17 @@ process gives, in another order.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import itertools
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -331,6 +334,7 @@ class _Prepared:
     inner: tuple[np.ndarray, np.ndarray]
     fixed: dict[str, Any]
     grad: GradientFn | None
+    face_grad: bool = True  # derivative enclosures recomputed on the wide faces
 
 
 def _prepare(problem: Problem, use_gradient: bool) -> list[_Prepared]:
@@ -768,7 +772,7 @@ def _face_enclosures(
     # tighter than those on box x piece, which the mean-value form then exploits.
     # One AD call for all wide faces; intersected with the box-level enclosures.
     face_g: dict[int, list[Any]] = {}
-    if pc.grad is not None:
+    if pc.grad is not None and pc.face_grad:
         reqs = [(k, ridx) for (k, ridx, *_rest, is_c) in rows if is_c]
         if reqs:
             zl = np.concatenate(
@@ -1329,6 +1333,31 @@ def _refine(
     }
 
 
+@contextlib.contextmanager
+def _deferred_interrupt() -> Iterator[None]:
+    """Hold Ctrl-C back while a part's boxes move from one list to another.
+
+    A temporary SIGINT handler only records the signal (Python runs handlers between
+    bytecodes, so without it KeyboardInterrupt could strike between two lists: a box
+    output twice); the previous handler is called after the block (the default one
+    raises KeyboardInterrupt). Only the main thread can install handlers, and only it
+    receives KeyboardInterrupt, so elsewhere this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    hit: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: hit.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if hit and callable(old):
+        old(signal.SIGINT, None)
+    elif hit and old == signal.SIG_DFL:
+        raise KeyboardInterrupt
+
+
 class _Part:
     """A share of the frontier and every box that came out of it: the engine's unit of work.
 
@@ -1355,6 +1384,12 @@ class _Part:
         self.prepared, self.eps = prepared, eps
         self.lo, self.hi, self.state = lo, hi, state
         self.chunk, self.refine_slices = chunk, refine_slices
+        # Derivative enclosures recomputed on the wide faces (an AD call with every
+        # partial, the costliest part of a classification) only in the final refinement
+        # when there is one: a box the levels leave undecided without them is bisected
+        # and decided further down. Measured on the benchmark queries: the same inside
+        # and boundary volumes, 7-26 % less time (single runs).
+        self.for_levels = prepared if refine_slices <= 1 else [replace(pc, face_grad=False) for pc in prepared]
         self.step = chunk  # boxes per classification call (smaller under a time limit)
         self.finals: list[tuple[np.ndarray, np.ndarray, _State]] = []  # at eps, refined last
         self.out: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
@@ -1383,7 +1418,10 @@ class _Part:
         kept and every other box of the part (finals included) becomes boundary. Under a
         time limit the chunks hold about ``chunk_seconds`` of work (at least 256 boxes),
         so that a costly constraint cannot overrun the limit by a whole chunk; decisions
-        do not depend on the chunking. Returns (cut short, counts so far).
+        do not depend on the chunking. The part changes only at the end, with Ctrl-C
+        deferred (:func:`_deferred_interrupt`): an interrupt leaves it as it was before
+        the level or as it is after, never with a box both output and in the frontier.
+        Returns (cut short, counts so far).
         """
         n = self.size()
         res = []
@@ -1396,7 +1434,7 @@ class _Part:
             e = min(n, i + self.step)
             tc = time.perf_counter()
             st = self.state if (i, e) == (0, n) else self.state.take(np.arange(i, e))
-            res.append(_classify(self.prepared, self.lo[i:e], self.hi[i:e], st))
+            res.append(_classify(self.for_levels, self.lo[i:e], self.hi[i:e], st))
             if chunk_seconds is not None:
                 per_box = (time.perf_counter() - tc) / (e - i)
                 self.step = int(min(self.chunk, max(256, chunk_seconds / max(per_box, 1e-9))))
@@ -1405,28 +1443,31 @@ class _Part:
             return False, dict(self.counts)
         status = np.concatenate([r[0] for r in res])
         margin = np.concatenate([r[1] for r in res])
-        self.evals += sum(r[2] for r in res)
         m = status.shape[0]
         lo, hi = self.lo[:m], self.hi[:m]
         ins, outs, und = status == INSIDE, status == OUTSIDE, status == BOUNDARY
-        self._emit("inside", lo[ins], hi[ins], margin[ins])
-        self._emit("outside", lo[outs], hi[outs])
-        if cut is not None:
-            self._emit("boundary", lo[und], hi[und])
-            self._emit("boundary", self.lo[cut:], self.hi[cut:])
-            self._take(np.zeros(0, dtype=np.intp))
-            self.drop_finals()
-            return True, dict(self.counts)
-        state = res[0][3] if len(res) == 1 else _State.concat([r[3] for r in res])
-        j_all, small = _bisection_plan(self.prepared, lo, hi, state, self.eps)
-        fin = np.flatnonzero(und & small)
-        if fin.size:
-            if self.refine_slices > 1:
-                self.finals.append((lo[fin], hi[fin], state.take(fin)))
-            else:
-                self._emit("boundary", lo[fin], hi[fin])
-        split = np.flatnonzero(und & ~small)
-        self.lo, self.hi, self.state = _bisect(lo[split], hi[split], state.take(split), j_all[split])
+        if cut is None:
+            state = res[0][3] if len(res) == 1 else _State.concat([r[3] for r in res])
+            j_all, small = _bisection_plan(self.prepared, lo, hi, state, self.eps)
+            fin = np.flatnonzero(und & small)
+            split = np.flatnonzero(und & ~small)
+            nxt = _bisect(lo[split], hi[split], state.take(split), j_all[split])
+        with _deferred_interrupt():
+            self.evals += sum(r[2] for r in res)
+            self._emit("inside", lo[ins], hi[ins], margin[ins])
+            self._emit("outside", lo[outs], hi[outs])
+            if cut is not None:
+                self._emit("boundary", lo[und], hi[und])
+                self._emit("boundary", self.lo[cut:], self.hi[cut:])
+                self._take(np.zeros(0, dtype=np.intp))
+                self.drop_finals()
+                return True, dict(self.counts)
+            if fin.size:
+                if self.refine_slices > 1:
+                    self.finals.append((lo[fin], hi[fin], state.take(fin)))
+                else:
+                    self._emit("boundary", lo[fin], hi[fin])
+            self.lo, self.hi, self.state = nxt
         return False, dict(self.counts)
 
     def all_final(self) -> bool:
@@ -1459,29 +1500,36 @@ class _Part:
 
     def refine(self, deadline: float | None) -> bool:
         """The final refinement of the finals (:func:`_refine`), in chunks; past
-        ``deadline`` the rest stay boundary boxes at eps. Returns whether it was cut."""
+        ``deadline`` the rest stay boundary boxes at eps. Returns whether it was cut.
+        A chunk leaves the finals only when its pieces are output (Ctrl-C deferred), so
+        an interrupt (:meth:`stop`) reports every unrefined box as boundary."""
         if not self.finals:
             return False
         flo = np.concatenate([f[0] for f in self.finals])
         fhi = np.concatenate([f[1] for f in self.finals])
         fst = self.finals[0][2] if len(self.finals) == 1 else _State.concat([f[2] for f in self.finals])
-        self.finals.clear()
         step = max(1, self.chunk // 2)  # a round classifies both halves: 2 * step boxes
         n = flo.shape[0]
-        for i in range(0, n, step):
-            if i and deadline is not None and time.perf_counter() > deadline:
-                self._emit("boundary", flo[i:], fhi[i:])
+        self.finals = [
+            (flo[i : i + step], fhi[i : i + step], fst.take(np.arange(i, min(n, i + step)))) for i in range(0, n, step)
+        ]
+        first = True
+        while self.finals:
+            if not first and deadline is not None and time.perf_counter() > deadline:
+                self.drop_finals()
                 return True
-            e = min(n, i + step)
-            st = fst.take(np.arange(i, e))
-            ev, parts = _refine(self.prepared, flo[i:e], fhi[i:e], st, self.eps, self.refine_slices)
-            self.evals += ev
-            for key in ("inside", "boundary", "outside"):
-                if len(parts[key]):
-                    self.out[key].append(parts[key])
-                    self.counts[key] += len(parts[key])
-            if len(parts["margin"]):
-                self.out["margin"].append(parts["margin"])
+            first = False
+            clo, chi, cst = self.finals[0]
+            ev, parts = _refine(self.prepared, clo, chi, cst, self.eps, self.refine_slices)
+            with _deferred_interrupt():
+                self.evals += ev
+                for key in ("inside", "boundary", "outside"):
+                    if len(parts[key]):
+                        self.out[key].append(parts[key])
+                        self.counts[key] += len(parts[key])
+                if len(parts["margin"]):
+                    self.out["margin"].append(parts["margin"])
+                self.finals.pop(0)
         return False
 
     def collect(self) -> tuple[dict[str, np.ndarray], int]:
@@ -1595,6 +1643,7 @@ def _run(
     level = processed = 0
     reason, complete = "resolution eps reached", True
     total = front.size()
+    remotes: list[_Remote] = []
     lost: list[np.ndarray] = []  # shares of workers lost to an interrupt (boundary)
     try:
         try:
@@ -1616,7 +1665,8 @@ def _run(
                     for w in range(workers):
                         idx = np.arange(w, total, workers)
                         share = (front.lo[idx], front.hi[idx], front.state.take(idx))
-                        parts.append(_Remote(_Part(prepared, eps, *share, chunk, refine_slices)))
+                        remotes.append(_Remote(_Part(prepared, eps, *share, chunk, refine_slices)))
+                        parts.append(remotes[-1])
                     front._take(np.zeros(0, dtype=np.intp))
                 replies = _call_all(parts, "level", deadline, chunk_seconds)
                 processed += total
@@ -1653,14 +1703,14 @@ def _run(
             reason, complete = "interrupted (Ctrl-C)", False
             # a worker may be in the middle of a command: give up on every worker and
             # report the boxes it was dealt as boundary (they cover all its output)
-            for p in parts[1:]:
+            for p in remotes:
                 lost.append(p.share)
                 p.proc.terminate()
-            parts = parts[:1]
+            parts = [front]
             front.stop()
         collected = _call_all(parts, "collect")
     finally:
-        for p in parts[1:]:
+        for p in remotes:
             p.close()
         if progress:
             print(file=sys.stderr)

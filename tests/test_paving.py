@@ -383,7 +383,7 @@ def test_pieces_reduced_to_the_worst_corner_sound(lo, monkeypatch):
         return need
 
     monkeypatch.setattr(paving_module, "_corner_pieces", spy)
-    pv = pave(_saturating_problem(lo, 1.0), nominal=False)
+    pv = pave(_saturating_problem(lo, 1.0), nominal=False, workers=1)  # the spy sees this process only
     assert sum(reduced) > 0  # the reduction did happen
 
     # exact robust set: sup_p g = x + 0.75 max(y, 0), inf_p g = x + 0.75 min(y, 0)
@@ -420,3 +420,40 @@ def test_bad_parallel_threshold_refused():
     c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
     with pytest.raises(ValueError, match="parallel_threshold"):
         pave(Problem(_xy(eps=0.1), (c,)), parallel_threshold=0)
+
+
+def test_interrupt_is_held_back_while_boxes_move():
+    import os
+    import signal
+
+    from robustpiezo.paving import _deferred_interrupt
+
+    moved = []
+    with pytest.raises(KeyboardInterrupt):
+        with _deferred_interrupt():
+            os.kill(os.getpid(), signal.SIGINT)  # delivered now, raised only after the block
+            moved.append("first list")
+            moved.append("second list")
+    assert moved == ["first list", "second list"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_interrupt_during_final_refinement_keeps_every_box(monkeypatch):
+    # Ctrl-C in the middle of the final refinement (serial): the chunks not refined yet
+    # are reported as boundary, none is dropped
+    import robustpiezo.paving as paving_module
+
+    calls = []
+    original = paving_module._refine
+
+    def interrupted(*args):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return original(*args)
+
+    monkeypatch.setattr(paving_module, "_refine", interrupted)
+    c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
+    pv = pave(Problem(_xy(eps=0.002), (c,)), nominal=False, workers=1, chunk=512)
+    assert len(calls) == 2
+    _check_partial(pv, "interrupted")
