@@ -879,7 +879,13 @@ class _State:
 def _classify(
     prepared: list[_Prepared], lo: np.ndarray, hi: np.ndarray, state: _State
 ) -> tuple[np.ndarray, np.ndarray, int, _State]:
-    """Status (INSIDE/OUTSIDE/BOUNDARY), margin and updated state of each box of a batch."""
+    """Status (INSIDE/OUTSIDE/BOUNDARY), margin and updated state of each box of a batch.
+
+    The derivative cache of ``state`` is updated in place: its entries are enclosures
+    valid on each box (recomputed ones are intersected with the inherited ones), so a
+    caller that keeps using ``state`` - even after an interrupt halfway - still holds
+    valid enclosures, only tighter ones.
+    """
     n = lo.shape[0]
     outside = np.zeros(n, dtype=bool)
     done = state.done.copy()
@@ -890,13 +896,16 @@ def _classify(
         idx = np.flatnonzero(~outside & ~done[:, k])
         if idx.size == 0:
             continue
-        sub = [(a[idx], b[idx], c[idx]) for (a, b, c) in cache[k]]
+        every = idx.size == n  # no gather / scatter of the cache
+        sub = cache[k] if every else [(a[idx], b[idx], c[idx]) for (a, b, c) in cache[k]]
         ins, out, mg, ev, sub = _classify_pieces(pc, lo[idx], hi[idx], sub)
         evals += ev
-        for q, (a, b, c) in enumerate(sub):
-            ca, cb, cc = (x.copy() for x in cache[k][q])
-            ca[idx], cb[idx], cc[idx] = a, b, c
-            cache[k][q] = (ca, cb, cc)
+        for q, new in enumerate(sub):
+            if every:
+                cache[k][q] = new
+            else:
+                for old, part in zip(cache[k][q], new, strict=True):
+                    old[idx] = part
         done[idx, k] = ins
         outside[idx] |= out
         margin[idx[ins]] = np.minimum(margin[idx[ins]], mg[ins])
