@@ -586,7 +586,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-seconds", type=float, default=None, help="stop early (partial paving)")
     parser.add_argument("--progress", action="store_true", help="progress line on stderr")
     parser.add_argument(
-        "--workers", type=int, default=0, help="processes for large levels (default 0: every core; 1: no pool)"
+        "--workers",
+        type=int,
+        default=0,
+        help="worker processes, each keeping a share of the frontier from 2048 boxes on (default 0: every core; "
+        "1: this process only)",
     )
 
 
