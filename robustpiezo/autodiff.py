@@ -1,11 +1,27 @@
 """Forward-mode automatic differentiation over any number kind.
 
-A :class:`Dual` carries a ``value`` and a ``grad``: the value is a float, a numpy array
+A :class:`Dual` carries a ``value`` and a gradient: the value is a float, a numpy array
 or a kernel :class:`~robustpiezo.intervals.Interval` of some batch shape ``S``; the
 gradient is of the same kind with shape ``S + (n,)``, ``n`` the number of independent
 variables. The operators ``+ - * /``, integer ``**`` and the math layer's
 ``sqrt/exp/log/abs`` propagate both by the chain rule, so the physics code written once
 (:mod:`robustpiezo.model`) runs on duals unchanged.
+
+Sparse columns
+--------------
+The gradient is stored column-sparse: ``cols`` is a sorted tuple of variable indices and
+``part`` holds the partial derivatives for those variables only (shape ``S + (len(cols),)``);
+every column *not* in ``cols`` is an implicit exact zero. ``grad`` gives the dense
+``S + (n,)`` array (zeros scattered in) for the rare code that needs it, and
+``Dual(value, grad)`` takes a dense gradient (all ``n`` columns kept). A seed has the one
+column of its variable; a constant operand keeps the other operand's columns; two duals
+give the union of theirs. Where the two column sets differ, both operands are first
+scattered into the union (exact zeros in the added columns) and the rule is then applied
+to the union only, with the operations and operand order of the dense code: so every
+kept column gets the floats the dense gradient would have there (up to the sign of a zero
+bound), and a column no
+operation ever touched costs nothing (intermediates of the model depend on few of the
+variables, and exact zeros would also force the kernel's slow special-value rounding).
 
 Soundness (Interval-valued duals)
 ---------------------------------
@@ -22,6 +38,17 @@ for monotonicity tests and mean-value forms. Where a function is not differentia
 (``abs`` at 0) the rule gives the hull of the one-sided derivatives, which is a
 valid Lipschitz / Clarke generalized-gradient enclosure, enough for the mean-value form;
 ``sqrt`` at 0 gives an unbounded derivative enclosure (never a wrong finite one).
+
+The implicit zeros are part of the same induction: a column ``j`` is outside ``cols``
+only if no seed of variable ``j`` entered the expression (seeds carry their own column,
+constants carry none, and every rule keeps the union of its operands' columns), so the
+intermediate is a function of the other variables alone and its partial derivative in
+``x_j`` is exactly 0 at every point: the degenerate enclosure ``[0, 0]``. The kept
+columns are computed as above with the missing operand columns as exact zeros, which is
+the dense computation, so the argument holds for them unchanged. (A dense gradient could
+lose a structurally zero column's exactness: ``-0`` bounds from a negation round out to
+the smallest subnormal in the kernel's blockwise sums, and ``[0, 0]`` times an empty
+value is empty; the sparse column stays the exact ``[0, 0]``, a subset and still true.)
 
 Constants
 ---------
@@ -63,21 +90,67 @@ def _check_constant(x: Any) -> None:
         raise TypeError(f"booleans are not numbers (operand {x!r})")
 
 
+def _scatter(part: Any, cols: tuple[int, ...], into: tuple[int, ...]) -> Any:
+    """``part`` (columns ``cols``) as columns ``into`` (a superset), exact zeros elsewhere."""
+    if cols == into:
+        return part
+    pos = [into.index(c) for c in cols]
+    if isinstance(part, Interval):
+        shape = (*part.lo.shape[:-1], len(into))
+        lo, hi = np.zeros(shape), np.zeros(shape)
+        lo[..., pos] = part.lo
+        hi[..., pos] = part.hi
+        return Interval._make(lo, hi)
+    part = np.asarray(part)
+    out = np.zeros((*part.shape[:-1], len(into)), dtype=np.result_type(part.dtype, np.float64))
+    out[..., pos] = part
+    return out
+
+
+_UNIONS: dict[tuple[tuple[int, ...], tuple[int, ...]], tuple[int, ...]] = {}
+
+
+def _union(a: tuple[int, ...], b: tuple[int, ...]) -> tuple[int, ...]:
+    key = (a, b)
+    u = _UNIONS.get(key)
+    if u is None:
+        u = tuple(sorted(set(a) | set(b)))
+        if len(_UNIONS) > 4096:  # pragma: no cover - many distinct column sets
+            _UNIONS.clear()
+        _UNIONS[key] = u
+    return u
+
+
+def _aligned(pa: Any, ca: tuple[int, ...], pb: Any, cb: tuple[int, ...]) -> tuple[Any, Any, tuple[int, ...]]:
+    """Both partial blocks on the union of their columns (scattered only when they differ)."""
+    if ca == cb:
+        return pa, pb, ca
+    u = _union(ca, cb)
+    return _scatter(pa, ca, u), _scatter(pb, cb, u), u
+
+
 class Dual:
     """A value and its gradient with respect to ``n`` variables (trailing axis of ``grad``).
 
-    Build with ``Dual(value, grad)``; the result is an :class:`IntervalDual` when
-    ``value`` is an :class:`Interval`, a :class:`FloatDual` otherwise. Plain numbers
-    (float, int, ndarray, Interval) mix freely as constants on either side of an
-    operator. Order comparisons are not defined (physics code never branches).
+    Build with ``Dual(value, grad)`` (``grad`` dense, shape ``S + (n,)``); the result is
+    an :class:`IntervalDual` when ``value`` is an :class:`Interval`, a
+    :class:`FloatDual` otherwise. Plain numbers (float, int, ndarray, Interval) mix
+    freely as constants on either side of an operator. Order comparisons are not
+    defined (physics code never branches).
+
+    The gradient is stored column-sparse (module docstring): ``cols`` are the indices of
+    the variables whose partial derivatives may be nonzero, ``part`` their enclosures
+    (trailing axis ``len(cols)``); ``grad`` is the dense gradient, built on access.
     """
 
-    __slots__ = ("grad", "value")
+    __slots__ = ("_n", "cols", "part", "value")
     __array_ufunc__ = None  # numpy defers to our reflected operators
     __array_priority__ = 30
 
     value: Any
-    grad: Any
+    part: Any
+    cols: tuple[int, ...]
+    _n: int
 
     def __new__(cls, value: Any, grad: Any) -> Dual:
         if cls is Dual:
@@ -89,14 +162,51 @@ class Dual:
             raise TypeError("nested duals (higher-order AD) are not supported")
         if isinstance(self, IntervalDual) and not isinstance(value, Interval):
             value = Interval(value)
+        shape = np.shape(grad) if not isinstance(grad, Interval) else grad.shape
+        if not shape:
+            raise ValueError("a dual's gradient needs a trailing axis (one entry per variable)")
         self.value = value
-        self.grad = grad
+        self.part = grad
+        self._n = int(shape[-1])
+        self.cols = tuple(range(self._n))
+
+    @staticmethod
+    def _of(value: Any, part: Any, cols: tuple[int, ...], n: int) -> Dual:
+        """A dual from a value and the partial derivatives for the variables ``cols``."""
+        if isinstance(value, Interval) or isinstance(part, Interval):
+            d = object.__new__(IntervalDual)
+            if not isinstance(value, Interval):
+                value = Interval(value)
+        else:
+            d = object.__new__(FloatDual)
+        d.value = value
+        d.part = part
+        d.cols = cols
+        d._n = n
+        return d
+
+    def _same(self, value: Any, part: Any) -> Dual:
+        """A dual with this one's columns."""
+        return Dual._of(value, part, self.cols, self._n)
+
+    def _check_n(self, other: Dual) -> None:
+        if other._n != self._n:
+            raise ValueError(f"duals over different numbers of variables ({self._n} and {other._n})")
 
     # -- helpers ---------------------------------------------------------------
     @property
+    def grad(self) -> Any:
+        """The dense gradient, shape ``S + (n,)``: ``part`` with exact zeros for the other columns."""
+        return _scatter(self.part, self.cols, tuple(range(self._n)))
+
+    @grad.setter
+    def grad(self, grad: Any) -> None:
+        self.__init__(self.value, grad)  # type: ignore[misc]
+
+    @property
     def n(self) -> int:
         """Number of independent variables (length of the gradient's trailing axis)."""
-        return int(np.shape(self.grad)[-1])
+        return self._n
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -112,39 +222,46 @@ class Dual:
     __hash__ = None  # type: ignore[assignment]
 
     # -- arithmetic ----------------------------------------------------------------
+    # Each rule is the dense rule applied to the kept columns (module docstring): the
+    # same operations, in the same order, on the same operands.
     def __neg__(self) -> Dual:
-        return Dual(-self.value, -self.grad)
+        return self._same(-self.value, -self.part)
 
     def __pos__(self) -> Dual:
         return self
 
     def __add__(self, other: Any) -> Dual:
         if isinstance(other, Dual):
-            return Dual(self.value + other.value, self.grad + other.grad)
+            self._check_n(other)
+            pa, pb, cols = _aligned(self.part, self.cols, other.part, other.cols)
+            return Dual._of(self.value + other.value, pa + pb, cols, self._n)
         _check_constant(other)
-        return Dual(self.value + other, self.grad)
+        return self._same(self.value + other, self.part)
 
     __radd__ = __add__
 
     def __sub__(self, other: Any) -> Dual:
         if isinstance(other, Dual):
-            return Dual(self.value - other.value, self.grad - other.grad)
+            self._check_n(other)
+            pa, pb, cols = _aligned(self.part, self.cols, other.part, other.cols)
+            return Dual._of(self.value - other.value, pa - pb, cols, self._n)
         _check_constant(other)
-        return Dual(self.value - other, self.grad)
+        return self._same(self.value - other, self.part)
 
     def __rsub__(self, other: Any) -> Dual:
         _check_constant(other)
-        return Dual(other - self.value, -self.grad)
+        return self._same(other - self.value, -self.part)
 
     def __mul__(self, other: Any) -> Dual:
         # (a b)' = a' b + a b'
         if isinstance(other, Dual):
-            return Dual(
-                self.value * other.value,
-                self.grad * _expand(other.value) + other.grad * _expand(self.value),
-            )
+            self._check_n(other)
+            ta = self.part * _expand(other.value)
+            tb = other.part * _expand(self.value)
+            ta, tb, cols = _aligned(ta, self.cols, tb, other.cols)
+            return Dual._of(self.value * other.value, ta + tb, cols, self._n)
         _check_constant(other)
-        return Dual(self.value * other, self.grad * _expand(other))
+        return self._same(self.value * other, self.part * _expand(other))
 
     __rmul__ = __mul__
 
@@ -152,16 +269,19 @@ class Dual:
         if isinstance(other, Dual):
             # q = a/b, q' = (a' - q b')/b: at every point the true q lies in the value
             # enclosure, so this real identity evaluated on enclosures is an enclosure.
+            self._check_n(other)
             q = self.value / other.value
-            return Dual(q, (self.grad - _expand(q) * other.grad) / _expand(other.value))
+            tb = _expand(q) * other.part
+            pa, tb, cols = _aligned(self.part, self.cols, tb, other.cols)
+            return Dual._of(q, (pa - tb) / _expand(other.value), cols, self._n)
         _check_constant(other)
-        return Dual(self.value / other, self.grad / _expand(other))
+        return self._same(self.value / other, self.part / _expand(other))
 
     def __rtruediv__(self, other: Any) -> Dual:
         # (c/b)' = -(c/b) b'/b
         _check_constant(other)
         q = other / self.value
-        return Dual(q, -(_expand(q) * self.grad) / _expand(self.value))
+        return self._same(q, -(_expand(q) * self.part) / _expand(self.value))
 
     def __pow__(self, n: Any) -> Dual:
         if isinstance(n, Dual):
@@ -173,23 +293,23 @@ class Dual:
                 raise TypeError(f"dual power needs an integer exponent, got {n!r}; use sqrt/exp/log")
         n = int(n)
         if n == 0:
-            return Dual(self.value**0, self.grad * 0)
+            return self._same(self.value**0, self.part * 0)
         if n == 1:
             return self
         # (a^n)' = n a^(n-1) a'
-        return Dual(self.value**n, (n * _expand(self.value ** (n - 1))) * self.grad)
+        return self._same(self.value**n, (n * _expand(self.value ** (n - 1))) * self.part)
 
     # -- math layer ------------------------------------------------------------------
     def sqrt(self) -> Dual:
         r = numeric.sqrt(self.value)
-        return Dual(r, self.grad / _expand(2 * r))
+        return self._same(r, self.part / _expand(2 * r))
 
     def exp(self) -> Dual:
         r = numeric.exp(self.value)
-        return Dual(r, _expand(r) * self.grad)
+        return self._same(r, _expand(r) * self.part)
 
     def log(self) -> Dual:
-        return Dual(numeric.log(self.value), self.grad / _expand(self.value))
+        return self._same(numeric.log(self.value), self.part / _expand(self.value))
 
     def abs(self) -> Dual:
         v = self.value
@@ -200,8 +320,8 @@ class Dual:
             s_lo = np.where(v.lo >= 0, 1.0, -1.0)
             s_hi = np.where(v.hi <= 0, -1.0, 1.0)
             s_lo, s_hi = np.minimum(s_lo, s_hi), np.maximum(s_lo, s_hi)
-            return Dual(numeric.abs(v), _expand(Interval._make(s_lo, s_hi)) * self.grad)
-        return Dual(np.abs(v), _expand(np.sign(v)) * self.grad)
+            return self._same(numeric.abs(v), _expand(Interval._make(s_lo, s_hi)) * self.part)
+        return self._same(np.abs(v), _expand(np.sign(v)) * self.part)
 
 
 class IntervalDual(Dual):
@@ -267,7 +387,8 @@ def seed(box: Mapping[str, Any], wrt: Sequence[str]) -> dict[str, Any]:
     """A copy of ``box`` whose entries named in ``wrt`` are duals seeded with unit vectors.
 
     The gradient of variable ``wrt[i]`` is ``e_i`` (exact), broadcast to the common
-    batch shape of the seeded values; other entries are passed through unchanged.
+    batch shape of the seeded values; other entries are passed through unchanged. It is
+    stored as the single column ``i`` (ones; the other columns are implicit zeros).
     """
     wrt = list(wrt)
     if len(set(wrt)) != len(wrt):
@@ -286,15 +407,14 @@ def seed(box: Mapping[str, Any], wrt: Sequence[str]) -> dict[str, Any]:
     out = dict(box)
     for i, name in enumerate(wrt):
         x = box[name]
-        e = np.zeros((*shape, n))
-        e[..., i] = 1.0
+        e = np.ones((*shape, 1))
         if isinstance(x, Interval):
-            out[name] = IntervalDual(x, Interval._make(e, e.copy()))
+            out[name] = Dual._of(x, Interval._make(e, e.copy()), (i,), n)
         else:
             arr = np.asarray(x, dtype=np.float64)
             if arr.dtype.kind not in "f":  # pragma: no cover - asarray to float64 above
                 raise TypeError(f"{name}: unsupported value {x!r}")
-            out[name] = FloatDual(arr if arr.ndim else float(arr), e)
+            out[name] = Dual._of(arr if arr.ndim else float(arr), e, (i,), n)
     return out
 
 
@@ -308,20 +428,29 @@ def value_and_gradient(
     {name: df/dname})``: for an interval box, guaranteed enclosures of ``f`` and of each
     partial derivative over the whole box (module docstring), vectorised over the batch
     shape; for a float box, the value and the exact-arithmetic gradient up to rounding.
+    A variable that ``f`` never combines with anything gets the exact zero (``[0, 0]``).
     Units: ``df/dname`` is in (unit of f)/(unit of name).
     """
     wrt = list(wrt)
     out = f(seed(box, wrt))
     if isinstance(out, Dual):
-        value, grad = out.value, out.grad
+        value, part = out.value, out.part
         shape = _batch_shape(value)
+        where = {c: k for k, c in enumerate(out.cols)}
+        interval = isinstance(part, Interval)
         grads = {}
         for i, name in enumerate(wrt):
-            if isinstance(grad, Interval):
-                g = grad[..., i]
+            k = where.get(i)
+            if k is None:  # no operation touched this column: exactly zero
+                if interval:
+                    g: Any = Interval._make(np.zeros(shape), np.zeros(shape))
+                else:
+                    g = np.zeros(shape) if shape else 0.0
+            elif interval:
+                g = part[..., k]
                 g = Interval._make(np.broadcast_to(g.lo, shape), np.broadcast_to(g.hi, shape))
             else:
-                g = np.broadcast_to(np.asarray(grad)[..., i], shape)
+                g = np.broadcast_to(np.asarray(part)[..., k], shape)
                 g = g if np.ndim(g) else float(g)
             grads[name] = g
         return value, grads
