@@ -1304,7 +1304,8 @@ def _refine(
     score = np.where(np.isfinite(eps), w / eps, 0.0) * 1e-300  # tie-breaker only
     for kk in range(len(prepared)):
         glo, ghi, _age = state.cache[kk][0]
-        g = np.nan_to_num(np.abs(0.5 * glo[:, :d] + 0.5 * ghi[:, :d]), nan=0.0, posinf=1e300)
+        with np.errstate(invalid="ignore"):  # inf - inf: an unknown enclosure, NaN -> 0 below
+            g = np.nan_to_num(np.abs(0.5 * glo[:, :d] + 0.5 * ghi[:, :d]), nan=0.0, posinf=1e300)
         act = ~state.done[:, kk]
         score = score + np.where(act[:, None], g * w, 0.0)
     score[:, ~np.isfinite(eps)] = -1.0
@@ -1401,6 +1402,7 @@ class _Part:
         self.for_levels = prepared if refine_slices <= 1 else [replace(pc, face_grad=False) for pc in prepared]
         self.step = chunk  # boxes per classification call (smaller under a time limit)
         self.finals: list[tuple[np.ndarray, np.ndarray, _State]] = []  # at eps, refined last
+        self._refined = 0  # boxes of finals[0] already refined (during refine only)
         self.out: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
         self.counts = {"inside": 0, "boundary": 0, "outside": 0}
         self.evals = 0
@@ -1503,33 +1505,44 @@ class _Part:
         self.drop_finals()
 
     def drop_finals(self) -> None:
+        """The finals (the part of them not refined yet) become boundary boxes."""
         for flo, fhi, _st in self.finals:
-            self._emit("boundary", flo, fhi)
+            self._emit("boundary", flo[self._refined :], fhi[self._refined :])
+            self._refined = 0
         self.finals.clear()
 
-    def refine(self, deadline: float | None) -> bool:
+    def refine(self, deadline: float | None, chunk_seconds: float | None) -> bool:
         """The final refinement of the finals (:func:`_refine`), in chunks; past
         ``deadline`` the rest stay boundary boxes at eps. Returns whether it was cut.
-        A chunk leaves the finals only when its pieces are output (Ctrl-C deferred), so
-        an interrupt (:meth:`stop`) reports every unrefined box as boundary."""
+
+        Under a time limit the chunks start at 64 boxes and then hold about
+        ``chunk_seconds`` of work (a refinement chunk of a costly constraint could
+        otherwise overrun the limit by minutes). A chunk leaves the finals only when its
+        pieces are output (Ctrl-C deferred), so an interrupt (:meth:`stop`) reports every
+        box not refined yet as boundary.
+        """
         if not self.finals:
             return False
         flo = np.concatenate([f[0] for f in self.finals])
         fhi = np.concatenate([f[1] for f in self.finals])
         fst = self.finals[0][2] if len(self.finals) == 1 else _State.concat([f[2] for f in self.finals])
-        step = max(1, self.chunk // 2)  # a round classifies both halves: 2 * step boxes
+        self.finals, self._refined = [(flo, fhi, fst)], 0
+        most = max(1, self.chunk // 2)  # a round classifies both halves: 2 * most boxes
+        step = most if chunk_seconds is None else min(most, 64)
         n = flo.shape[0]
-        self.finals = [
-            (flo[i : i + step], fhi[i : i + step], fst.take(np.arange(i, min(n, i + step)))) for i in range(0, n, step)
-        ]
-        first = True
-        while self.finals:
-            if not first and deadline is not None and time.perf_counter() > deadline:
+        while self._refined < n:
+            i = self._refined
+            if i and deadline is not None and time.perf_counter() > deadline:
                 self.drop_finals()
                 return True
-            first = False
-            clo, chi, cst = self.finals[0]
-            ev, parts = _refine(self.prepared, clo, chi, cst, self.eps, self.refine_slices)
+            e = min(n, i + step)
+            tc = time.perf_counter()
+            ev, parts = _refine(
+                self.prepared, flo[i:e], fhi[i:e], fst.take(np.arange(i, e)), self.eps, self.refine_slices
+            )
+            if chunk_seconds is not None:
+                per_box = (time.perf_counter() - tc) / (e - i)
+                step = int(min(most, max(64, chunk_seconds / max(per_box, 1e-9))))
             with _deferred_interrupt():
                 self.evals += ev
                 for key in ("inside", "boundary", "outside"):
@@ -1538,7 +1551,8 @@ class _Part:
                         self.counts[key] += len(parts[key])
                 if len(parts["margin"]):
                     self.out["margin"].append(parts["margin"])
-                self.finals.pop(0)
+                self._refined = e
+        self.finals, self._refined = [], 0
         return False
 
     def collect(self) -> tuple[dict[str, np.ndarray], int]:
@@ -1703,7 +1717,7 @@ def _run(
             # _refine; every piece is decided soundly, so the boundary becomes thinner
             # than eps). Skipped after a stop.
             if complete:
-                if any(_call_all(parts, "refine", deadline)):
+                if any(_call_all(parts, "refine", deadline, chunk_seconds)):
                     # the rest stay boundary boxes at eps: complete, only less refined
                     reason = f"resolution eps reached (final refinement cut short at {max_seconds} s)"
             else:
@@ -1810,6 +1824,9 @@ def pave(
         nom = r
     complete = r["complete"] and (nom is None or nom["complete"])
     reason = r["reason"] if not r["complete"] else (nom["reason"] if nom is not None else r["reason"])
+    if r["complete"] and nom is not None and not nom["complete"] and nom["reason"].startswith("time limit"):
+        # the nominal paving ran on what the robust one left of the budget
+        reason = f"time limit {max_seconds} s (reached in the nominal paving)"
     return Paving(
         variables=problem.variables,
         constraints=tuple(c.text for c in problem.constraints),

@@ -457,3 +457,50 @@ def test_interrupt_during_final_refinement_keeps_every_box(monkeypatch):
     pv = pave(Problem(_xy(eps=0.002), (c,)), nominal=False, workers=1, chunk=512)
     assert len(calls) == 2
     _check_partial(pv, "interrupted")
+
+
+def test_time_limit_in_refinement_of_a_costly_constraint_is_kept(monkeypatch):
+    # a constraint that is cheap on the levels but costs 0.2 ms per row in the final
+    # refinement: the refinement chunks are sized to the time limit, so the run stops
+    # near the limit instead of after one chunk of up to 32768 boxes (~5 s here), and
+    # every box is kept
+    import time as _time
+
+    import robustpiezo.paving as paving_module
+
+    refining = []
+    original = paving_module._refine
+
+    def marked(*args):
+        refining.append(1)
+        return original(*args)
+
+    monkeypatch.setattr(paving_module, "_refine", marked)
+
+    def costly(p):
+        if refining:
+            x = p["x"]
+            _time.sleep(2e-4 * getattr(x, "value", x).lo.size)  # AD numbers carry the interval
+        return p["x"] ** 2 + p["y"] ** 2
+
+    c = Constraint("r2", costly, hi=1.0)
+    t = _time.perf_counter()
+    pv = pave(Problem(_xy(eps=0.01), (c,)), nominal=False, workers=1, max_seconds=1.0)
+    assert _time.perf_counter() - t < 1.0 + 2.0
+    assert "final refinement cut short" in pv.stop_reason
+    assert pv.total_volume == pytest.approx(16.0, rel=1e-12)
+    assert np.all((_corners(pv.inside) ** 2).sum(-1) <= 1.0)
+    _check_cover(pv, lambda q: (q**2).sum(1) <= 1.0)
+
+
+def test_nominal_paving_reports_the_callers_time_limit():
+    import time as _time
+
+    def slow(p):
+        _time.sleep(0.05)
+        return p["x"] + p["y"] * p["p"]
+
+    c = Constraint("g", slow, hi=1.0)
+    prob = Problem(_xy(eps=0.01), (c,), (Uncertain("p", 0.5, 1.5),))
+    pv = pave(prob, workers=1, max_seconds=0.3)
+    assert not pv.complete and "time limit 0.3 s" in pv.stop_reason
