@@ -102,6 +102,7 @@ def main() -> None:
         print(f"{spec.name}")
         print(
             f"  inside {pv.inside_volume / scale:.6g} {unit}, boundary {pv.boundary_volume / scale:.6g}, "
+            f"outside {100 * pv.outside_volume / pv.total_volume:.1f} % of the box, "
             f"nominal inside {pv.nominal_inside_volume / scale:.6g}; boxes {pv.counts}; "
             f"{'complete' if pv.complete else 'PARTIAL: ' + pv.stop_reason}; {pv.elapsed:.1f} s"
         )
