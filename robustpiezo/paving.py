@@ -1337,10 +1337,20 @@ def _refine(
         if not und.size:
             break
     parts["boundary"].append(np.stack([lo, hi], -1))
-    return evals, {
+    return evals, _joined(parts, d)
+
+
+def _joined(out: Mapping[str, list[np.ndarray]], d: int) -> dict[str, np.ndarray]:
+    """Each output list as one array: boxes ``(n, d, 2)``, margins ``(n,)`` (empty ones too)."""
+    return {
         key: np.concatenate(v) if v else (np.zeros(0) if key == "margin" else np.zeros((0, d, 2)))
-        for key, v in parts.items()
+        for key, v in out.items()
     }
+
+
+def _chunk_size(chunk_seconds: float, per_box: float, least: int, most: int) -> int:
+    """Boxes for about ``chunk_seconds`` of work at ``per_box`` seconds each, in [least, most]."""
+    return int(min(most, max(least, chunk_seconds / max(per_box, 1e-9))))
 
 
 @contextlib.contextmanager
@@ -1412,16 +1422,20 @@ class _Part:
         return int(self.lo.shape[0])
 
     def _emit(self, key: str, lo: np.ndarray, hi: np.ndarray, margin: np.ndarray | None = None) -> None:
-        if lo.shape[0]:
-            self.out[key].append(np.stack([lo, hi], -1))
-            self.counts[key] += lo.shape[0]
+        self._add(key, np.stack([lo, hi], -1), margin)
+
+    def _add(self, key: str, boxes: np.ndarray, margin: np.ndarray | None = None) -> None:
+        """Output ``boxes`` (``(n, d, 2)``) as ``key`` (with their margins when inside)."""
+        if boxes.shape[0]:
+            self.out[key].append(boxes)
+            self.counts[key] += boxes.shape[0]
             if margin is not None:
                 self.out["margin"].append(margin)
 
     def _take(self, idx: np.ndarray) -> None:
         self.lo, self.hi, self.state = self.lo[idx], self.hi[idx], self.state.take(idx)
 
-    def level(self, deadline: float | None, chunk_seconds: float | None) -> tuple[bool, dict[str, int]]:
+    def level(self, deadline: float | None, chunk_seconds: float | None) -> tuple[bool, dict[str, int], int]:
         """Classify the frontier, stream out the decided boxes, bisect the others.
 
         Chunks of at most ``self.step`` boxes; past ``deadline`` (perf_counter seconds)
@@ -1432,7 +1446,7 @@ class _Part:
         do not depend on the chunking. The part changes only at the end, with Ctrl-C
         deferred (:func:`_deferred_interrupt`): an interrupt leaves it as it was before
         the level or as it is after, never with a box both output and in the frontier.
-        Returns (cut short, counts so far).
+        Returns (cut short, counts so far, frontier size after the level).
         """
         n = self.size()
         res = []
@@ -1447,11 +1461,10 @@ class _Part:
             st = self.state if (i, e) == (0, n) else self.state.take(np.arange(i, e))
             res.append(_classify(self.for_levels, self.lo[i:e], self.hi[i:e], st))
             if chunk_seconds is not None:
-                per_box = (time.perf_counter() - tc) / (e - i)
-                self.step = int(min(self.chunk, max(256, chunk_seconds / max(per_box, 1e-9))))
+                self.step = _chunk_size(chunk_seconds, (time.perf_counter() - tc) / (e - i), 256, self.chunk)
             i = e
         if not res:
-            return False, dict(self.counts)
+            return False, dict(self.counts), 0
         status = np.concatenate([r[0] for r in res])
         margin = np.concatenate([r[1] for r in res])
         m = status.shape[0]
@@ -1472,14 +1485,14 @@ class _Part:
                 self._emit("boundary", self.lo[cut:], self.hi[cut:])
                 self._take(np.zeros(0, dtype=np.intp))
                 self.drop_finals()
-                return True, dict(self.counts)
+                return True, dict(self.counts), 0
             if fin.size:
                 if self.refine_slices > 1:
                     self.finals.append((lo[fin], hi[fin], state.take(fin)))
                 else:
                     self._emit("boundary", lo[fin], hi[fin])
             self.lo, self.hi, self.state = nxt
-        return False, dict(self.counts)
+        return False, dict(self.counts), self.size()
 
     def all_final(self) -> bool:
         """Whether no box of the frontier can be bisected (the plan is kept for grow)."""
@@ -1541,28 +1554,19 @@ class _Part:
                 self.prepared, flo[i:e], fhi[i:e], fst.take(np.arange(i, e)), self.eps, self.refine_slices
             )
             if chunk_seconds is not None:
-                per_box = (time.perf_counter() - tc) / (e - i)
-                step = int(min(most, max(64, chunk_seconds / max(per_box, 1e-9))))
+                step = _chunk_size(chunk_seconds, (time.perf_counter() - tc) / (e - i), 64, most)
             with _deferred_interrupt():
                 self.evals += ev
-                for key in ("inside", "boundary", "outside"):
-                    if len(parts[key]):
-                        self.out[key].append(parts[key])
-                        self.counts[key] += len(parts[key])
-                if len(parts["margin"]):
-                    self.out["margin"].append(parts["margin"])
+                self._add("inside", parts["inside"], parts["margin"])
+                self._add("boundary", parts["boundary"])
+                self._add("outside", parts["outside"])
                 self._refined = e
         self.finals, self._refined = [], 0
         return False
 
     def collect(self) -> tuple[dict[str, np.ndarray], int]:
         """The output boxes (concatenated) and the evaluation count."""
-        d = self.lo.shape[1]
-        arrays = {
-            key: np.concatenate(v) if v else (np.zeros(0) if key == "margin" else np.zeros((0, d, 2)))
-            for key, v in self.out.items()
-        }
-        return arrays, self.evals
+        return _joined(self.out, self.lo.shape[1]), self.evals
 
 
 def _serve(conn: Any, part: _Part) -> None:
@@ -1693,11 +1697,11 @@ def _run(
                     front._take(np.zeros(0, dtype=np.intp))
                 replies = _call_all(parts, "level", deadline, chunk_seconds)
                 processed += total
-                if any(cut for cut, _c in replies):
+                if any(r[0] for r in replies):
                     reason, complete = f"time limit {max_seconds} s", False
                     _call_all(parts, "stop")
                     break
-                total = sum(_call_all(parts, "size"))
+                total = sum(r[2] for r in replies)
                 # a small frontier costs a level about as much as a large one (per-call
                 # overhead of the kernel): bisect it again, without classifying in
                 # between, until it has min_level boxes (final boxes stay as they are)
@@ -1737,17 +1741,11 @@ def _run(
             p.close()
         if progress:
             print(file=sys.stderr)
-    outs = [c[0] for c in collected]
-
-    def cat(key: str, extra: list[np.ndarray] = ()) -> np.ndarray:  # type: ignore[assignment]
-        arrays = [o[key] for o in outs if len(o[key])] + list(extra)
-        return np.concatenate(arrays) if arrays else (np.zeros(0) if key == "margin" else np.zeros((0, d, 2)))
-
+    out = _joined({k: [c[0][k] for c in collected if len(c[0][k])] for k in collected[0][0]}, d)
+    if lost:
+        out["boundary"] = np.concatenate([out["boundary"], *lost])
     return {
-        "inside": cat("inside"),
-        "boundary": cat("boundary", lost),
-        "outside": cat("outside"),
-        "margin": cat("margin"),
+        **out,
         "complete": complete,
         "reason": reason,
         "levels": level,
