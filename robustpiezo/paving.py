@@ -315,11 +315,12 @@ def _as_bounds(x: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     return a, a
 
 
-def _sign(g: Any, n: int) -> np.ndarray:
-    """+1 where the enclosure is >= 0, -1 where <= 0, 0 where it straddles or is unknown."""
-    lo, hi = _as_bounds(g, n)
+def _signs(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """+1 where ``[lo, hi] >= 0``, -1 where ``<= 0``, 0 where it straddles 0 or is unknown (NaN)."""
     with np.errstate(invalid="ignore"):
-        return np.where(lo >= 0, 1, np.where(hi <= 0, -1, 0)).astype(np.int8)
+        s = np.where(lo >= 0, 1, np.where(hi <= 0, -1, 0)).astype(np.int8)
+    s[np.isnan(lo) | np.isnan(hi)] = 0
+    return s
 
 
 @dataclass
@@ -497,7 +498,7 @@ def _classify_constraint(
     new_cache = [tuple(a[q * n0 : (q + 1) * n0] for a in (glo, ghi, age)) for q in range(nq)]
     have = ~(np.isnan(glo) | np.isnan(ghi))
     with np.errstate(invalid="ignore"):
-        sign_all = np.where(have & (glo >= 0), 1, np.where(have & (ghi <= 0), -1, 0)).astype(np.int8)
+        sign_all = _signs(glo, ghi)
         mid_sign = np.where(have, np.sign(0.5 * np.nan_to_num(glo) + 0.5 * np.nan_to_num(ghi)), 0.0)
     sx = np.zeros((n, d), dtype=np.int8)
     sx[:, pc.cont] = sign_all[:, pc.cont]
@@ -658,13 +659,8 @@ def _corner_pieces(pc: _Prepared, cache: list[tuple[np.ndarray, np.ndarray, np.n
     need = np.ones((n, nq), dtype=bool)
     if not wide:
         return need
-    with np.errstate(invalid="ignore"):
-        sg = np.stack(
-            [
-                np.where(ck[0][:, d + np.array(wide)] >= 0, 1, np.where(ck[1][:, d + np.array(wide)] <= 0, -1, 0))
-                for ck in cache
-            ]
-        )  # (nq, n, wide): NaN compares False -> 0 (unknown)
+    cols = d + np.array(wide)
+    sg = np.stack([_signs(ck[0][:, cols], ck[1][:, cols]) for ck in cache])  # (nq, n, wide)
     mono = np.all(sg != 0, axis=(0, 2)) & np.all(sg == sg[:1], axis=(0, 2))
     if not mono.any():
         return need
@@ -701,7 +697,7 @@ def _classify_pieces(
     ins, out = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     margin = np.full(n, np.inf)
     evals = 0
-    new = [tuple(a.copy() for a in ck) for ck in cache]
+    new = cache  # updated in place, like the cache of _classify (the groups are disjoint rows)
     keys, group = np.unique(np.packbits(need, axis=1), axis=0, return_inverse=True)
     for gi in range(keys.shape[0]):
         rows = np.flatnonzero(group.ravel() == gi)

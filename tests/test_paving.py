@@ -460,10 +460,10 @@ def test_interrupt_during_final_refinement_keeps_every_box(monkeypatch):
 
 
 def test_time_limit_in_refinement_of_a_costly_constraint_is_kept(monkeypatch):
-    # a constraint that is cheap on the levels but costs 0.2 ms per row in the final
+    # a constraint that is cheap on the levels but costs 1 ms per row in the final
     # refinement: the refinement chunks are sized to the time limit, so the run stops
-    # near the limit instead of after one chunk of up to 32768 boxes (~5 s here), and
-    # every box is kept
+    # near the limit (chunks of about 1 s of work) instead of after one chunk of up to
+    # 32768 boxes (~9 s here: all of the finals), and every box is kept
     import time as _time
 
     import robustpiezo.paving as paving_module
@@ -480,13 +480,13 @@ def test_time_limit_in_refinement_of_a_costly_constraint_is_kept(monkeypatch):
     def costly(p):
         if refining:
             x = p["x"]
-            _time.sleep(2e-4 * getattr(x, "value", x).lo.size)  # AD numbers carry the interval
+            _time.sleep(1e-3 * getattr(x, "value", x).lo.size)  # AD numbers carry the interval
         return p["x"] ** 2 + p["y"] ** 2
 
     c = Constraint("r2", costly, hi=1.0)
     t = _time.perf_counter()
     pv = pave(Problem(_xy(eps=0.01), (c,)), nominal=False, workers=1, max_seconds=1.0)
-    assert _time.perf_counter() - t < 1.0 + 2.0
+    assert _time.perf_counter() - t < 1.0 + 2.5
     assert "final refinement cut short" in pv.stop_reason
     assert pv.total_volume == pytest.approx(16.0, rel=1e-12)
     assert np.all((_corners(pv.inside) ** 2).sum(-1) <= 1.0)
