@@ -795,9 +795,10 @@ def _round_out(
     operation, and +-1 keeps them NaN). Every NaN result is then recomputed with
     ``np.nextafter``, so specials and empties get the reference value.
 
-    ``exact_zero_lo`` (sums and differences): a lower bound that rounded to ``+0`` stays
-    0, because in round-to-nearest binary64 with gradual underflow ``fl(x + y) == 0``
-    only when ``x + y == 0`` exactly (a sum that small is representable, hence exact).
+    ``exact_zero_lo`` (sums and differences): a lower bound that rounded to ``+0`` or
+    ``-0`` stays 0, because in round-to-nearest binary64 with gradual underflow
+    ``fl(x + y) == 0`` only when ``x + y == 0`` exactly (a sum that small is
+    representable, hence exact).
     This costs nothing: ``pred(+0)`` is on the NaN path anyway. By the same argument an
     upper bound that rounded to ``+-0`` stays 0 (found by one comparison per block, only
     in blocks that are not all positive), so sums of exact zeros stay exact zeros (the
@@ -819,6 +820,10 @@ def _round_out(
             np.copyto(out_hi, _INF, where=hi_c == _INF)
             return True
         return False
+    if exact_zero_lo:
+        # -0 + 0 = +0 and x + 0 = x otherwise: a lower sum of -0 (exact, like +0, see
+        # below) takes the +0 path and stays 0, as in the whole-array path of add/sub
+        np.add(lo_c, 0.0, out=lo_c)
     np.right_shift(ci, 63, out=ti)
     np.bitwise_or(ti, 1, out=ti)  # s = +1 for c >= +0, -1 for c <= -0
     np.subtract(ci[:m], ti[:m], out=out_lo_i)

@@ -145,3 +145,30 @@ def test_operators_defer_to_duals() -> None:
     d = Dual(Interval(3.0, 4.0), Interval(np.ones(1), np.ones(1)))
     for r in (a * d, a + d, a - d, a / d):
         assert isinstance(r, Dual)
+
+
+@pytest.mark.parametrize("op", ["add", "sub"])
+def test_zero_sums_are_exact_in_both_paths(op: str) -> None:
+    """A sum or difference that rounds to -0 or +0 is exactly 0 (gradual underflow), so
+    its lower bound stays 0 in the blockwise kernel as in the whole-array code: the
+    bounds do not depend on the array size. (The kernel used to step a -0 lower bound
+    to -5e-324: sound, but looser, and only above _SMALL elements.)"""
+    rng = np.random.default_rng(7)
+    n = 300
+    signed_zero = rng.choice([-0.0, 0.0], n)
+    x = rng.uniform(-1, 1, n) * (rng.random(n) < 0.5)
+    a = Interval(np.minimum(signed_zero, x), np.maximum(signed_zero, x) + (rng.random(n) < 0.5))
+    b = Interval(np.where(rng.random(n) < 0.5, -0.0, 0.0), np.zeros(n))
+    f = (lambda u, v: u + v) if op == "add" else (lambda u, v: u - v)
+    whole = _with_small(10**18, lambda: f(a, b))
+    kernel = _with_small(-1, lambda: f(a, b))
+    assert np.array_equal(whole.lo, kernel.lo) and np.array_equal(whole.hi, kernel.hi)
+    exact_zero = (a.lo == 0) & (b.lo == 0) & (b.hi == 0)
+    assert np.all(kernel.lo[exact_zero] == 0.0)
+    # and the bounds still enclose the exact sums of the bounds (Fraction arithmetic)
+    from fractions import Fraction
+
+    for i in range(n):
+        lo_exact = Fraction(a.lo[i]) + (Fraction(b.lo[i]) if op == "add" else -Fraction(b.hi[i]))
+        hi_exact = Fraction(a.hi[i]) + (Fraction(b.hi[i]) if op == "add" else -Fraction(b.lo[i]))
+        assert Fraction(kernel.lo[i]) <= lo_exact and hi_exact <= Fraction(kernel.hi[i])
