@@ -299,6 +299,18 @@ class Dual:
         # (a^n)' = n a^(n-1) a'
         return self._same(self.value**n, (n * _expand(self.value ** (n - 1))) * self.part)
 
+    # -- building blocks for code outside the operators ----------------------------------
+    def chain(self, value: Any, slope: Any) -> Dual:
+        """The dual of ``g(self)``, given ``value`` enclosing ``g(self.value)`` and ``slope``
+        enclosing ``g'`` over it (chain rule: ``slope * self.grad``, the same columns)."""
+        return self._same(value, _expand(slope) * self.part)
+
+    def map_rows(self, f: Callable[[Any], Any]) -> Dual:
+        """``f`` applied to the value and to the kept partials (``f`` acts on the leading
+        batch axis only, e.g. selecting or scattering rows); the columns are kept, so a
+        partial that no operation touched stays the exact zero."""
+        return self._same(f(self.value), f(self.part))
+
     # -- math layer ------------------------------------------------------------------
     def sqrt(self) -> Dual:
         r = numeric.sqrt(self.value)

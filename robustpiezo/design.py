@@ -164,7 +164,7 @@ def _take(v: Any, rows: np.ndarray, n: int) -> Any:
     from .autodiff import Dual
 
     if isinstance(v, Dual):
-        return Dual(v.value[rows], v.grad[rows]) if tuple(v.shape) == (n,) else v
+        return v.map_rows(lambda x: x[rows]) if tuple(v.shape) == (n,) else v
     shape = v.shape if isinstance(v, Interval) else np.shape(v)
     return v[rows] if tuple(shape) == (n,) else v
 
@@ -183,7 +183,7 @@ def _scatter(v: Any, rows: np.ndarray, n: int) -> Any:
         return Interval._make(olo, ohi)
 
     if isinstance(v, Dual):
-        return Dual(put(v.value), put(v.grad))
+        return v.map_rows(put)
     return put(v)
 
 

@@ -425,7 +425,7 @@ def leak_excess(x: Any) -> Any:
     from .autodiff import Dual
 
     if isinstance(x, Dual):
-        return Dual(leak_excess(x.value), _leak_slope(x.value)[..., None] * x.grad)
+        return x.chain(leak_excess(x.value), _leak_slope(x.value))
     if isinstance(x, Interval):
         if not bool(np.all(x.lo >= 0)):
             return numeric.exp(-x) - 1 + x

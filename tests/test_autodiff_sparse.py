@@ -231,3 +231,31 @@ def test_dense_constructor_grad_property_and_kinds():
     assert isinstance(r, IntervalDual) and r.cols == (0, 1)
     assert float(r.grad[..., 0].lo) <= 2.0 and float(r.grad[..., 0].hi) >= 3.0
     assert "grad=" in repr(r)
+
+
+def test_chain_is_the_rule_of_a_unary_function():
+    # g = exp: chain(exp(v), exp(v)) gives the same dual as the math layer's rule
+    rng = np.random.default_rng(3)
+    box = interval_box(500, rng)
+    d = seed(box, ["x", "y", "z"])
+    u = d["x"] * d["y"]  # columns (0, 1): z's partial is an implicit zero
+    v = numeric.exp(u.value)
+    a, b = u.chain(v, v), numeric.exp(u)
+    assert a.cols == b.cols == (0, 1)
+    assert_same(a.value, b.value)
+    assert_same(a.part, b.part)
+
+
+def test_map_rows_keeps_the_columns_and_the_exact_zeros():
+    rng = np.random.default_rng(4)
+    box = interval_box(600, rng)
+    rows = np.flatnonzero(rng.random(600) < 0.3)
+    d = seed(box, ["x", "y", "z"])
+    u = d["x"] * d["x"] + d["z"]  # y's partial is exactly zero
+    sub = u.map_rows(lambda t: t[rows])
+    ref = (lambda p: p["x"] * p["x"] + p["z"])(seed({k: box[k][rows] for k in NAMES}, ["x", "y", "z"]))
+    assert sub.cols == ref.cols == (0, 2)
+    assert_same(sub.value, ref.value)
+    assert_same(sub.part, ref.part)
+    g = sub.grad[..., 1]  # the dense view: the untouched column is the exact zero
+    assert np.all(g.lo == 0) and np.all(g.hi == 0)
