@@ -46,9 +46,8 @@ intermediate is a function of the other variables alone and its partial derivati
 ``x_j`` is exactly 0 at every point: the degenerate enclosure ``[0, 0]``. The kept
 columns are computed as above with the missing operand columns as exact zeros, which is
 the dense computation, so the argument holds for them unchanged. (A dense gradient could
-lose a structurally zero column's exactness: ``-0`` bounds from a negation round out to
-the smallest subnormal in the kernel's blockwise sums, and ``[0, 0]`` times an empty
-value is empty; the sparse column stays the exact ``[0, 0]``, a subset and still true.)
+lose a structurally zero column's exactness: ``[0, 0]`` times an empty value is empty;
+the sparse column stays the exact ``[0, 0]``, a subset and still true.)
 
 Constants
 ---------

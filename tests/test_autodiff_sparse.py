@@ -98,7 +98,7 @@ def check_against_dense(f, box, wrt):
             assert_same(g, dense)
         elif isinstance(g, Interval):
             # never touched: exactly [0, 0]; the dense column may have lost the exact zero
-            # (-0 in sums rounds out to the smallest subnormal) but encloses 0
+            # (empty values) but encloses 0
             assert np.all(g.lo == 0) and np.all(g.hi == 0)
             assert np.all(dense.lo <= 0) and np.all(dense.hi >= 0)
         else:
@@ -169,8 +169,8 @@ def test_ignored_variable_gets_exact_zero_of_the_right_kind():
 
 
 def test_negated_zero_column_stays_exact():
-    # dense: -grad makes the untouched columns [-0, -0]; in the blockwise kernel
-    # -0 - 0 rounds out to [-5e-324, 0]. The sparse column is never touched: [0, 0].
+    # dense: -grad makes the untouched columns [-0, -0] (the blockwise kernel rounded
+    # -0 - 0 out to [-5e-324, 0] before 917a677). The sparse column is never touched: [0, 0].
     n = 5000
     box = {k: Interval(np.full(n, 1.0), np.full(n, 2.0)) for k in ("x", "y", "z")}
     f = lambda p: (-p["x"]) - p["y"]  # noqa: E731
