@@ -553,14 +553,12 @@ def _classify_constraint(
     mono_box = np.zeros(n0, dtype=bool)
     if nq > 1 and wide:
         sw = sp[:, wide].reshape(nq, n0, len(wide))
-        mono_box = np.all(sw != 0, axis=(0, 2)) & np.all(sw == sw[:1], axis=(0, 2))
-        p_lo = np.min(np.stack([pp[0] for pp in pc.pieces]), axis=0)[wide]
-        p_hi = np.max(np.stack([pp[1] for pp in pc.pieces]), axis=0)[wide]
+        mono_box = _monotone_in_p(sw)
         s_row = np.broadcast_to(sw[0], (nq, n0, len(wide))).reshape(n, len(wide))
-        at_lo, at_hi = plo[:, wide] == p_lo, phi[:, wide] == p_hi
+        holds_min, holds_max = _holds_corners(pc.pieces, wide, plo[:, wide], phi[:, wide], s_row)
         mrow = mono_box[rowbox]
-        need_lo = ~mrow | np.all(np.where(s_row > 0, at_lo, at_hi), axis=1)  # holds the minimising corner
-        need_hi = ~mrow | np.all(np.where(s_row > 0, at_hi, at_lo), axis=1)  # holds the maximising corner
+        need_lo = ~mrow | holds_min
+        need_hi = ~mrow | holds_max
     sides = []  # (bound face, p* face, rows needed for the inside test)
     if math.isfinite(c.lo):
         sides.append((0, 1, need_lo))
@@ -639,6 +637,25 @@ def _classify_constraint(
     return inside & ~outside, outside, margin, evals, new_cache
 
 
+def _monotone_in_p(signs: np.ndarray) -> np.ndarray:
+    """Per box: every wide ``dg/dp_j`` has one known sign, the same on every P-piece
+    (``signs``: ``(nq, n, wide)``, from :func:`_signs`)."""
+    return np.all(signs != 0, axis=(0, 2)) & np.all(signs == signs[:1], axis=(0, 2))
+
+
+def _holds_corners(
+    pieces: list[tuple[np.ndarray, np.ndarray]], wide: list[int], plo: np.ndarray, phi: np.ndarray, s: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Whether a piece ``[plo, phi]`` (its wide coordinates) holds the corner of ``P``
+    (the hull of ``pieces``) that minimises, and the one that maximises, a ``g`` with
+    the signs ``s`` of ``dg/dp_j`` (broadcast against the pieces; last axis: ``wide``)."""
+    p_lo = np.min(np.stack([p[0] for p in pieces]), axis=0)[wide]
+    p_hi = np.max(np.stack([p[1] for p in pieces]), axis=0)[wide]
+    at_lo, at_hi = plo == p_lo, phi == p_hi
+    pos = s > 0
+    return np.all(np.where(pos, at_lo, at_hi), axis=-1), np.all(np.where(pos, at_hi, at_lo), axis=-1)
+
+
 def _corner_pieces(pc: _Prepared, cache: list[tuple[np.ndarray, np.ndarray, np.ndarray]], d: int) -> np.ndarray:
     """Per box, the P-pieces its classification needs: a ``(n, nq)`` mask.
 
@@ -661,17 +678,13 @@ def _corner_pieces(pc: _Prepared, cache: list[tuple[np.ndarray, np.ndarray, np.n
         return need
     cols = d + np.array(wide)
     sg = np.stack([_signs(ck[0][:, cols], ck[1][:, cols]) for ck in cache])  # (nq, n, wide)
-    mono = np.all(sg != 0, axis=(0, 2)) & np.all(sg == sg[:1], axis=(0, 2))
+    mono = _monotone_in_p(sg)
     if not mono.any():
         return need
-    p_lo = np.min(np.stack([p[0] for p in pc.pieces]), axis=0)[wide]
-    p_hi = np.max(np.stack([p[1] for p in pc.pieces]), axis=0)[wide]
-    at_lo = np.stack([p[0][wide] == p_lo for p in pc.pieces])  # (nq, wide)
-    at_hi = np.stack([p[1][wide] == p_hi for p in pc.pieces])
-    s = sg[0]  # (n, wide), the common signs where mono
-    pos = s[None] > 0
-    holds_min = np.all(np.where(pos, at_lo[:, None], at_hi[:, None]), axis=2).T  # (n, nq)
-    holds_max = np.all(np.where(pos, at_hi[:, None], at_lo[:, None]), axis=2).T
+    # pieces (nq, 1, wide) against the common signs of each box (1, n, wide)
+    plo = np.stack([p[0][wide] for p in pc.pieces])[:, None]
+    phi = np.stack([p[1][wide] for p in pc.pieces])[:, None]
+    holds_min, holds_max = (h.T for h in _holds_corners(pc.pieces, wide, plo, phi, sg[0][None]))  # (n, nq)
     want = np.zeros((n, nq), dtype=bool)
     if math.isfinite(pc.c.lo):
         want |= holds_min
@@ -697,7 +710,6 @@ def _classify_pieces(
     ins, out = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     margin = np.full(n, np.inf)
     evals = 0
-    new = cache  # updated in place, like the cache of _classify (the groups are disjoint rows)
     keys, group = np.unique(np.packbits(need, axis=1), axis=0, return_inverse=True)
     for gi in range(keys.shape[0]):
         rows = np.flatnonzero(group.ravel() == gi)
@@ -706,10 +718,10 @@ def _classify_pieces(
         r = _classify_constraint(sub, lo[rows], hi[rows], [tuple(a[rows] for a in cache[q]) for q in qs])
         ins[rows], out[rows], margin[rows] = r[0], r[1], r[2]
         evals += r[3]
-        for q, ck in zip(qs, r[4], strict=True):
-            for t in range(3):
-                new[q][t][rows] = ck[t]
-    return ins, out, margin, evals, new
+        for q, ck in zip(qs, r[4], strict=True):  # in place, like _classify (disjoint rows)
+            for old, part in zip(cache[q], ck, strict=True):
+                old[rows] = part
+    return ins, out, margin, evals, cache
 
 
 def _restrict(faces: list[Any], sel: np.ndarray, n: int, mu: int) -> list[Any]:
@@ -1567,7 +1579,6 @@ class _Part:
 
 def _serve(conn: Any, part: _Part) -> None:
     """A worker process: run the commands of the parent on its part until "exit"."""
-    import signal
     import traceback
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is handled by the parent
