@@ -1693,7 +1693,7 @@ def _run(
                     reason, complete = stop, False
                     _call_all(parts, "stop")
                     break
-                if workers > 1 and len(parts) == 1 and total >= parallel_threshold:
+                if workers > 1 and not remotes and total >= parallel_threshold:
                     # deal the frontier out (interleaved, so that every worker gets a
                     # share of each region); the parent keeps what came out so far
                     for w in range(workers):
@@ -1726,13 +1726,10 @@ def _run(
                     )
             # final refinement: cut the finest boundary boxes across the boundary (see
             # _refine; every piece is decided soundly, so the boundary becomes thinner
-            # than eps). Skipped after a stop.
-            if complete:
-                if any(_call_all(parts, "refine", deadline, chunk_seconds)):
-                    # the rest stay boundary boxes at eps: complete, only less refined
-                    reason = f"resolution eps reached (final refinement cut short at {max_seconds} s)"
-            else:
-                _call_all(parts, "drop_finals")
+            # than eps). Skipped after a stop (whose "stop" made the finals boundary).
+            if complete and any(_call_all(parts, "refine", deadline, chunk_seconds)):
+                # the rest stay boundary boxes at eps: complete, only less refined
+                reason = f"resolution eps reached (final refinement cut short at {max_seconds} s)"
         except KeyboardInterrupt:
             reason, complete = "interrupted (Ctrl-C)", False
             # a worker may be in the middle of a command: give up on every worker and
