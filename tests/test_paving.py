@@ -294,10 +294,7 @@ def test_determinism():
 
 def test_early_stop_keeps_unfinished_boxes_as_boundary():
     c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
-    pv = pave(Problem(_xy(eps=0.001), (c,)), max_boxes=2000, nominal=False)
-    assert not pv.complete and "box limit" in pv.stop_reason
-    assert pv.total_volume == pytest.approx(16.0, rel=1e-12)
-    assert np.all((_corners(pv.inside) ** 2).sum(-1) <= 1.0)
+    _check_partial(pave(Problem(_xy(eps=0.001), (c,)), max_boxes=2000, nominal=False), "box limit")
 
 
 def test_best_inside_box_has_largest_margin():
