@@ -59,14 +59,16 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError, RobustPiezoError
-from .intervals import Interval, interval
+from .intervals import Interval, atan2, interval
 from .uncertainty import ToleranceSet
 
 __all__ = [
     "ControlExtraMissing",
     "Controller",
+    "DownwardGainMargin",
     "GainMargin",
     "IntervalPlant",
+    "PhaseMargin",
     "RobustStability",
     "Verdict",
     "controller_from",
@@ -424,6 +426,251 @@ def _db(k: float, side: str) -> Fraction:
     return Fraction(float(iv.lo if side == "down" else iv.hi))
 
 
+@dataclass(frozen=True)
+class PhaseMargin:
+    """Guaranteed bounds of the phase margins (deg) of the unity-feedback loop over the box.
+
+    ``lower``, ``upper`` (guaranteed): every gain crossover (``|L(jw)| = 1``) of every
+    part has its phase margin ``180 + arg L(jw)`` (in [-180, 180), python-control's
+    convention) in ``[lower, upper]``, whichever crossover one calls *the* margin
+    (python-control reports the one smallest in absolute value). ``inf`` for both when
+    no part has a gain crossover (the margin is infinite). ``attained``: a confirmed real
+    part (``witness``, with its crossover ``w`` in rad/s) has a crossover whose margin is
+    ``<= attained``, so the worst part's margin lies in ``[lower, attained]``.
+    ``crossovers``: rad/s, an enclosure of every crossover frequency (``hi = inf`` if the
+    tail above the last cell still holds one). ``UNDECIDED`` (``lower`` None) when a
+    possible crossover's phase is not resolved (``reason``).
+    """
+
+    controller: str
+    lower: float | None
+    upper: float | None
+    attained: float | None
+    witness: dict[str, float] | None
+    crossovers: tuple[float, float] | None
+    boxes: int
+    elapsed: float
+    stability: RobustStability = field(repr=False)
+    reason: str = ""
+
+    @property
+    def decided(self) -> bool:
+        return self.lower is not None
+
+    def __str__(self) -> str:
+        from .formatting import format_lower, format_upper
+
+        head = f"phase margin of {self.controller}"
+        if self.lower is None:
+            return f"{head}: UNDECIDED ({self.reason}; {self.boxes} boxes, {self.elapsed:.2g} s)"
+        if math.isinf(self.lower):
+            return f"{head}: no gain crossover for any part (|L(jw)| != 1 proved): infinite ({self.elapsed:.2g} s)"
+        lo, hi = self.crossovers or (math.nan, math.nan)
+        text = (
+            f"{head}: every gain crossover of every part in [{format_lower(self.lower, digits=5)}, "
+            f"{format_upper(self.upper, digits=5)}] deg (guaranteed; crossovers in "
+            f"[{format_lower(lo, digits=5)}, {format_upper(hi, digits=5)}] rad/s)"
+        )
+        if self.attained is not None and self.witness is not None:
+            text += (
+                f"; worst part <= {format_upper(self.attained, digits=5)} deg (attained by a confirmed part "
+                f"at w = {self.witness['w']:.5g} rad/s)"
+            )
+        if self.reason:
+            text += f"; {self.reason}"
+        return text + f" ({self.boxes} boxes, {self.elapsed:.2g} s)"
+
+
+@dataclass(frozen=True)
+class DownwardGainMargin:
+    """Bounds of the worst-case (over the box) downward gain margin, as a factor < 1: the
+    gain reduction at which a conditionally stable loop goes unstable.
+
+    ``upper`` (guaranteed): every part's loop is proved stable for every gain factor in
+    ``[upper, 1]``. ``lower`` (attained): a part whose loop is confirmed unstable at gain
+    factor ``lower`` (``None`` if none was found down to ``k_min``: the loop may stay
+    stable for every smaller gain too).
+    """
+
+    upper: float
+    lower: float | None
+    k_min: float
+    witness: dict[str, float] | None
+    elapsed: float
+    verdict: RobustStability = field(repr=False)
+
+    def __str__(self) -> str:
+        from .formatting import format_lower, format_upper
+
+        up_db = _db(self.upper, "up")
+        text = (
+            f"downward gain margin (worst part) <= {format_upper(self.upper, digits=5)} "
+            f"(= {format_upper(up_db, digits=4)} dB, guaranteed: stable for every gain factor in "
+            f"[{format_upper(self.upper, digits=5)}, 1])"
+        )
+        if self.lower is None:
+            return text + f"; no unstable part found down to k = {format_lower(self.k_min, digits=5)}"
+        lo_db = _db(self.lower, "down")
+        return (
+            text + f", >= {format_lower(self.lower, digits=5)} (= {format_lower(lo_db, digits=4)} dB, "
+            "attained by a confirmed unstable part)"
+        )
+
+
+# -- phase margin ------------------------------------------------------------------------------
+#
+# The loop L(jw) = C(jw) G(jw), G(jw) = K / (1 - r^2 + 2j zeta r), r = w/wr. A gain
+# crossover is a root of F = |Nc(jw)|^2 K^2 - |Dc(jw)|^2 |1 - r^2 + 2j zeta r|^2 (the sign
+# of |L| - 1, no division); its phase margin (python-control's convention) is the
+# representative in [-180, 180) deg of 180 + arg L = 180 + arg Nc - arg Dc - arg(1 - r^2 +
+# 2j zeta r) (+ 180 if K < 0). The frequency axis [0, inf) is covered by cells of w in
+# [0, w_b] and one cell of v = 1/w in [0, 1/w_b] (the tail: there
+# v^m Nc(j/v), v^m Dc(j/v) with m = deg Dc, and G = K u^2/(u^2 - 1 + 2j zeta u), u = wr v,
+# the same values times positive factors, so the same signs and angles).
+
+#: pi enclosed by the floats on either side of it (pi is not a float)
+_PI_DOWN = float.fromhex("0x1.921fb54442d18p+1")
+_PI_UP = float.fromhex("0x1.921fb54442d19p+1")
+_PI = Interval(_PI_DOWN, _PI_UP)
+#: 2 pi: doubling a float is exact, so the doubled ends still enclose 2 pi
+_TWO_PI = Interval(2 * _PI_DOWN, 2 * _PI_UP)
+
+#: Peak bytes per live box of the phase-margin search: about 150 interval temporaries
+#: (2 float64 ends, 16 B) while a box is evaluated, 12 float steering evaluations of ~10
+#: complex temporaries (16 B) and the box itself (8 float64 ends): 150*16 + 12*10*16 + 64.
+_BYTES_PER_BOX = 150 * 16 + 12 * 10 * 16 + 64
+#: bytes per stored live box: 8 float64 ends, 2 margin ends, spread, dimension, 2 flags,
+#: doubled for the copy made when the store is rebuilt: 2 * (8*8 + 2*8 + 8 + 8 + 2)
+_STORED_BYTES = 2 * (8 * 8 + 2 * 8 + 8 + 8 + 2)
+#: weight of the change of log|L| against that of the phase when choosing where to cut
+LM_WEIGHT = 1e-3
+#: boxes bisected per round at most (the most extreme first); bounds the live memory
+_ROUND = 8192
+
+
+def _jw_coefficients(p_asc: Sequence[Any], m: int | None) -> tuple[list[Any], list[Any]]:
+    """Real and imaginary coefficient lists (ascending powers of ``t``) of ``P(j t)``
+    (``m`` None) or of ``t^m P(j/t)`` (``m >= deg P``), ``p_asc`` ascending in ``s``.
+    ``j^k`` cycles through 1, j, -1, -j; negation is exact in every number kind."""
+    n = len(p_asc) if m is None else m + 1
+    re: list[Any] = [0.0] * n
+    im: list[Any] = [0.0] * n
+    for k, c in enumerate(p_asc):
+        i = k if m is None else m - k
+        q = k % 4
+        target = re if q in (0, 2) else im
+        target[i] = c if q in (0, 1) else -c
+    return re, im
+
+
+def _horner(c: Sequence[Any], x: Any) -> Any:
+    acc: Any = c[-1]
+    for a in reversed(c[:-1]):
+        acc = acc * x + a
+    return acc
+
+
+def _real_poly(c_asc: Sequence[Any], t: Any, x: Any) -> Any:
+    """``sum c_i t^i`` as ``E(t^2) + t O(t^2)`` (``x = t^2`` given): any number kind; on
+    intervals an enclosure for every ``t`` of ``t`` (``x`` must enclose ``t^2``)."""
+    even, odd = list(c_asc[0::2]), list(c_asc[1::2])
+    out = _horner(even, x) + (t * _horner(odd, x) if odd else 0.0)
+    return out + 0.0 * t  # a constant becomes an array of the shape of t ([0, 0] * t is exact)
+
+
+def _angle(re: Interval, im: Interval) -> tuple[Interval, np.ndarray]:
+    """Enclosure of the angle (rad, modulo 2 pi: the true angle is in it up to a multiple of
+    2 pi) of every point of the box ``re + j im``, and where it is defined (the box does
+    not contain 0). A box across the negative real axis is measured as ``-z`` (angle of
+    ``z`` = angle of ``-z`` + pi), where the kernel's atan2 is continuous."""
+    rl, rh, il, ih = re._lo, re._hi, im._lo, im._hi
+    origin = (rl <= 0) & (rh >= 0) & (il <= 0) & (ih >= 0)
+    cut = (rl < 0) & (il < 0) & (ih >= 0)
+    direct = atan2(im, re)
+    turned = atan2(-im, -re) + _PI
+    lo = np.where(cut, turned._lo, direct._lo)
+    hi = np.where(cut, turned._hi, direct._hi)
+    lo, hi = np.where(origin, 0.0, lo), np.where(origin, 0.0, hi)
+    return Interval._make(lo, hi), ~origin
+
+
+def _wrap_degrees(pm: Interval, defined: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ends (deg) enclosing the representative in [-180, 180) of the angle ``pm`` (rad,
+    modulo 2 pi). ``pm - 2 pi n`` (any integer ``n``, from floats) encloses a congruent
+    value; if that enclosure lies strictly inside (-pi, pi) (checked against pi's lower
+    float, below pi) it holds the representative itself. Else, or where the angle is not
+    defined, the whole range [-180, 180]."""
+    with np.errstate(invalid="ignore"):
+        n = np.floor((0.5 * (pm._lo + pm._hi) + math.pi) / (2 * math.pi))
+    n = np.where(np.isfinite(n), n, 0.0)
+    shifted = pm - n * _TWO_PI  # n is an exact integer float; the product rounds outward
+    inside = defined & (shifted._lo > -_PI_DOWN) & (shifted._hi < _PI_DOWN)
+    deg = shifted * 180.0 / _PI  # outward: 180 exact, division by pi's enclosure
+    return np.where(inside, deg._lo, -180.0), np.where(inside, deg._hi, 180.0)
+
+
+def _loop_enclosure(
+    ctrl: Controller, tail: bool, t: Interval, gain: Interval, wr: Interval, zeta: Interval
+) -> tuple[Interval, np.ndarray, np.ndarray]:
+    """On boxes ``t`` (w in rad/s, or ``tail``: v = 1/w in s/rad) x ``gain`` (K, m/V) x
+    ``wr`` (rad/s) x ``zeta``: the enclosure of ``F`` (its sign is that of ``|L| - 1``),
+    and ends (deg) enclosing the phase margin ``180 + arg L`` in [-180, 180) at every
+    point of the box (see the section comment)."""
+    m = len(ctrl.den) - 1 if tail else None
+    x = _sqr(t)
+    n_re, n_im = _jw_coefficients(list(reversed(ctrl.numerator_enclosure())), m)
+    d_re, d_im = _jw_coefficients(list(reversed(ctrl.den)), m)
+    nre, nim = _real_poly(n_re, t, x), _real_poly(n_im, t, x)
+    dre, dim = _real_poly(d_re, t, x), _real_poly(d_im, t, x)
+    if tail:
+        u = wr * t
+        xu = _sqr(u)
+        g_re, g_im = xu - 1.0, 2.0 * zeta * u
+        ng2 = _sqr(gain) * _sqr(xu)
+    else:
+        r = t / wr
+        g_re, g_im = 1.0 - _sqr(r), 2.0 * zeta * r
+        ng2 = _sqr(gain)
+    f = (_sqr(nre) + _sqr(nim)) * ng2 - (_sqr(dre) + _sqr(dim)) * (_sqr(g_re) + _sqr(g_im))
+    a_n, ok_n = _angle(nre, nim)
+    a_d, ok_d = _angle(dre, dim)
+    a_g, ok_g = _angle(g_re, g_im)
+    pm = _PI + a_n - a_d - a_g
+    if float(np.max(gain._hi)) < 0:  # a negative static gain turns the loop by pi
+        pm = pm + _PI
+    lo, hi = _wrap_degrees(pm, ok_n & ok_d & ok_g)
+    return f, lo, hi
+
+
+def _sqr(x: Any) -> Any:
+    return np.square(x)
+
+
+def _loop_float(
+    ctrl: Controller, tail: np.ndarray, t: np.ndarray, gain: np.ndarray, wr: np.ndarray, zeta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Floats (steering and estimates only, no claim): ``log |L|`` (nepers) and the phase
+    margin (deg, [-180, 180)) at the points, ``tail`` marking ``t = v = 1/w``."""
+    m = len(ctrl.den) - 1
+    num = np.asarray(ctrl.num, dtype=float)[::-1]
+    den = np.asarray(ctrl.den, dtype=float)[::-1]
+    powers = 1j ** np.arange(m + 1)
+    with np.errstate(all="ignore"):
+        # w cells: P(jw) = sum p_k j^k w^k; tail: v^m P(j/v) = sum p_k j^k v^(m-k)
+        c_w = np.polynomial.polynomial.polyval(t, num * powers[: len(num)]) / np.polynomial.polynomial.polyval(
+            t, den * powers[: len(den)]
+        )
+        rev_n = np.zeros(m + 1, dtype=complex)
+        rev_n[m - np.arange(len(num))] = num * powers[: len(num)]
+        rev_d = (den * powers)[::-1]
+        c_v = np.polynomial.polynomial.polyval(t, rev_n) / np.polynomial.polynomial.polyval(t, rev_d)
+        r, u = t / wr, wr * t
+        g_w = gain / (1 - r * r + 2j * zeta * r)
+        g_v = gain * u * u / (u * u - 1 + 2j * zeta * u)
+        loop = np.where(tail, c_v * g_v, c_w * g_w)
+        return np.log(np.abs(loop)), np.remainder(np.angle(loop, deg=True), 360.0) - 180.0
+
+
 # -- the interval plant -----------------------------------------------------------------------
 
 
@@ -573,10 +820,16 @@ class IntervalPlant:
             return RobustStability(
                 Verdict.UNSTABLE, str(ctrl), witness, poles, hull, 0, 0, time.perf_counter() - start, "", modal
             )
-        # 2. bisection of the hull until every piece is proved Hurwitz
-        names = list(hull)
-        lo = np.array([[float(hull[n].lo) for n in names]])
-        hi = np.array([[float(hull[n].hi) for n in names]])
+        # 2. bisection of the hull until every piece is proved Hurwitz. The loop reads k
+        # and K only through their product k K (``characteristic``), so the proof runs on
+        # the hull of k K (the product of the two enclosures, outward: it holds every
+        # k K of the box): one dimension fewer to bisect, the same set of polynomials
+        space = dict(hull)
+        if "k" in space:
+            space["K"] = space.pop("k") * space["K"]
+        names = list(space)
+        lo = np.array([[float(space[n].lo) for n in names]])
+        hi = np.array([[float(space[n].hi) for n in names]])
         # a dimension is cut relative to its width in the hull; one that is thin there (an
         # exact parameter's enclosure, a few floats wide) is never cut
         width = hi[0] - lo[0]
@@ -595,9 +848,7 @@ class IntervalPlant:
                 return undecided("budget exhausted")
             examined += len(lo)
             iv = {n: Interval._make(lo[:, j], hi[:, j]) for j, n in enumerate(names)}
-            coefs = characteristic(
-                ctrl.numerator_enclosure(), ctrl.den, iv["K"], iv["wr"], iv["zeta"], iv.get("k", 1.0)
-            )
+            coefs = characteristic(ctrl.numerator_enclosure(), ctrl.den, iv["K"], iv["wr"], iv["zeta"])
             coefs = _as_intervals(_positive_leading(coefs), (len(lo),))
             ok = _proved_hurwitz(coefs)
             proved += int(ok.sum())
@@ -681,6 +932,55 @@ class IntervalPlant:
         if not k_max > 1:
             raise InputError("k_max", k_max, "", "must be > 1 (a gain factor)")
         start = time.perf_counter()
+        proved, failed, witness, base = self._margin_search(
+            ctrl, k_max, _positive(rel_tol, "rel_tol", ""), max_pieces, max_seconds, samples, seed
+        )
+        return GainMargin(proved, failed, k_max, witness, time.perf_counter() - start, base)
+
+    def downward_gain_margin(
+        self,
+        controller: Any,
+        *,
+        k_min: float = 1e-4,
+        rel_tol: float = 1e-3,
+        max_pieces: int = 20000,
+        max_seconds: float = 20.0,
+        samples: int = 256,
+        seed: int = 0,
+    ) -> DownwardGainMargin:
+        """Guaranteed upper bound (and attained lower bound) of the largest downward gain
+        margin over the box: the gain reduction factor below which a conditionally stable
+        loop goes unstable, by bisection on ``k`` in ``[k_min, 1)`` (``k_min``
+        dimensionless in (0, 1); ``rel_tol`` the relative gap at which the bisection
+        stops). Each step proves robust stability over the box times ``[k, 1]`` (the
+        factor an interval dimension); each proof gets ``max_pieces`` and ``max_seconds``."""
+        ctrl = controller_from(controller)
+        k_min = _gain(k_min, "k_min", "")
+        if not 0 < k_min < 1:
+            raise InputError("k_min", k_min, "", "must be in (0, 1) (a gain reduction factor)")
+        start = time.perf_counter()
+        proved, failed, witness, base = self._margin_search(
+            ctrl, k_min, _positive(rel_tol, "rel_tol", ""), max_pieces, max_seconds, samples, seed
+        )
+        return DownwardGainMargin(proved, failed, k_min, witness, time.perf_counter() - start, base)
+
+    def _margin_search(
+        self,
+        ctrl: Controller,
+        end: float,
+        rel_tol: float,
+        max_pieces: int,
+        max_seconds: float,
+        samples: int,
+        seed: int,
+    ) -> tuple[float, float | None, dict[str, float] | None, RobustStability]:
+        """The gain factor search from 1 towards ``end`` (> 1 upward, < 1 downward):
+        ``proved``, the farthest factor such that every part is proved stable for every
+        factor between 1 and it (one proof over the box times that range); ``failed``, the
+        nearest factor with a confirmed unstable part (and its ``witness``), or None.
+        Doubling (halving) until a proof fails, bisection (geometric) of the proof's
+        frontier, then of the gap between the frontier and ``failed`` by counterexamples
+        alone (each confirmed), until the gaps are below ``rel_tol`` (relative)."""
         base = self._decide(ctrl, (1.0, 1.0), max_pieces, max_seconds, 256, samples, seed)
         if base.verdict is not Verdict.STABLE:
             raise InputError(
@@ -689,38 +989,297 @@ class IntervalPlant:
                 "",
                 f"the loop is not proved stable at k = 1 ({base.verdict.value}): no gain margin",
             )
+        up = end > 1
         proved, failed, witness = 1.0, None, None
-        # doubling then bisection (geometric), keeping the largest proved k and the least
-        # k with a confirmed unstable part
-        k = 2.0
-        while True:
-            trial = min(k, k_max)
-            res = self._decide(ctrl, (1.0, trial), max_pieces, max_seconds, 64, samples, seed)
+
+        def prove(k: float) -> bool:
+            nonlocal failed, witness
+            res = self._decide(ctrl, (1.0, k) if up else (k, 1.0), max_pieces, max_seconds, 64, samples, seed)
             if res.verdict is Verdict.STABLE:
-                proved = trial
-                if trial >= k_max:
-                    break
-                k *= 2
-                continue
+                return True
+            found = None
             if res.verdict is Verdict.UNSTABLE and res.witness is not None:
-                failed, witness = res.witness.get("k", trial), res.witness
-            hi = trial
-            while hi / proved - 1 > rel_tol:
-                mid = math.sqrt(proved * hi)
-                res = self._decide(ctrl, (1.0, mid), max_pieces, max_seconds, 64, samples, seed)
-                if res.verdict is Verdict.STABLE:
+                found = (res.witness.get("k", k), res.witness)
+            else:  # undecided: a part of the box unstable at the gain factor k itself?
+                point = self._counterexample(ctrl, (k, k), 256, samples, seed)
+                if point is not None:
+                    found = (k, dict(point[0]) | {"k": k})
+            if found is not None and (failed is None or abs(math.log(found[0])) < abs(math.log(failed))):
+                failed, witness = found
+            return False
+
+        def far(a: float, b: float) -> bool:  # a and b more than rel_tol apart (relative)
+            return max(a, b) / min(a, b) - 1 > rel_tol
+
+        k, frontier = (2.0 if up else 0.5), None
+        while frontier is None:
+            trial = min(k, end) if up else max(k, end)
+            if not prove(trial):
+                frontier = trial
+            else:
+                proved = trial
+                if trial == end:
+                    break
+                k = k * 2 if up else k / 2
+        if frontier is not None:
+            while far(proved, frontier):
+                mid = math.sqrt(proved * frontier)
+                if prove(mid):
                     proved = mid
-                    continue
-                hi = mid
-                if res.verdict is Verdict.UNSTABLE and res.witness is not None:
-                    failed, witness = res.witness.get("k", mid), res.witness
-                    continue
-                # undecided: a part of the box unstable at the gain factor mid itself?
-                found = self._counterexample(ctrl, (mid, mid), 256, samples, seed)
-                if found is not None:
-                    failed, witness = mid, dict(found[0]) | {"k": mid}
-            break
-        return GainMargin(proved, failed, k_max, witness, time.perf_counter() - start, base)
+                else:
+                    frontier = mid
+            # the attained side: the nearest confirmed unstable factor, by counterexamples
+            # between the frontier and the nearest one found so far
+            if failed is not None:
+                near = frontier
+                while far(near, failed):
+                    mid = math.sqrt(near * failed)
+                    point = self._counterexample(ctrl, (mid, mid), 256, samples, seed)
+                    if point is not None:
+                        failed, witness = mid, dict(point[0]) | {"k": mid}
+                    else:
+                        near = mid
+        return proved, failed, witness, base
+
+    def phase_margin(
+        self,
+        controller: Any,
+        *,
+        tol_deg: float = 0.01,
+        band: tuple[float, float] | None = None,
+        cells: int = 64,
+        max_boxes: int = 200_000,
+        max_seconds: float = 20.0,
+        samples: int = 256,
+        seed: int = 0,
+    ) -> PhaseMargin:
+        """Guaranteed bounds (deg) of the phase margin at every gain crossover of every part
+        of the box (see :class:`PhaseMargin`), by interval enclosures of ``|L(jw)|`` and
+        ``arg L(jw)`` on boxes (frequency cell x piece of the hull of ``K``, ``wr``,
+        ``zeta``) bisected until the bounds are within ``tol_deg`` (deg) of what the boxes
+        can resolve, or ``max_boxes`` boxes or ``max_seconds`` (s) are spent (the bounds
+        then still hold, only looser). The whole axis ``0 <= w < inf`` is covered whatever
+        ``band``: ``band = (w_lo, w_hi)`` (rad/s, default from the controller's corner
+        frequencies and ``wr``, three decades beyond) only places the ``cells`` initial
+        log-spaced cells; below ``w_lo`` one cell, above ``w_hi`` one cell of ``1/w``."""
+        ctrl = controller_from(controller)
+        tol_deg = _positive(tol_deg, "tol_deg", "deg")
+        max_seconds = _positive(max_seconds, "max_seconds", "s")
+        cells = _count(cells, "cells", "frequency cells")
+        max_boxes = _count(max_boxes, "max_boxes", "boxes")
+        _check_memory(cells, max_boxes)
+        if band is not None:
+            band = _band(band)
+        start = time.perf_counter()
+        stability = self.robust_stability(ctrl, max_seconds=max_seconds)
+        hull = self.hull()
+        gain, wr, zeta = hull["K"], hull["wr"], hull["zeta"]
+
+        def outcome(
+            lo: float | None, hi: float | None, cross: tuple[float, float] | None, n: int, why: str
+        ) -> PhaseMargin:
+            attained, witness = (None, None)
+            if lo is not None and not math.isinf(lo):
+                attained, witness = self._attained_margin(ctrl, found)
+            return PhaseMargin(
+                str(ctrl), lo, hi, attained, witness, cross, n, time.perf_counter() - start, stability, why
+            )
+
+        if not (gain.lo > 0 or gain.hi < 0):
+            return outcome(None, None, None, 0, "the static gain K's enclosure contains 0")
+        w_a, w_b = band if band is not None else self._default_band(ctrl)
+        # the margins of real parts' crossovers (floats) steer the refinement: a box is cut
+        # only while it may hold a margin beyond them by more than tol_deg (no claim rests
+        # on these floats; they decide only where to spend the budget)
+        found = self._real_crossovers(ctrl, w_a, w_b, samples, seed)
+        est_lo = float(found["pm"].min()) if len(found["pm"]) else math.inf
+        est_hi = float(found["pm"].max()) if len(found["pm"]) else -math.inf
+        cuts = np.geomspace(w_a, w_b, cells + 1)
+        cuts[0], cuts[-1] = w_a, w_b
+        t_lo = np.concatenate([[0.0], cuts[:-1], [0.0]])
+        t_hi = np.concatenate([[w_a], cuts[1:], [math.nextafter(1.0 / w_b, math.inf)]])  # >= 1/w_b
+        tail = np.zeros(len(t_lo), dtype=bool)
+        tail[-1] = True
+        ends = [(float(iv.lo), float(iv.hi)) for iv in (gain, wr, zeta)]
+        lo = np.column_stack([t_lo, *(np.full(len(t_lo), a) for a, _ in ends)])
+        hi = np.column_stack([t_hi, *(np.full(len(t_lo), b) for _, b in ends)])
+        store = self._margin_boxes(ctrl, tail, lo, hi)
+        examined, exhausted = len(t_lo), False
+        while len(store["lo"]):
+            pml, pmh = store["pml"], store["pmh"]
+            low, high = float(pml.min()), float(pmh.max())
+            # cut a box only while it may hold a margin beyond the real parts' by more than
+            # tol_deg and it is among those setting the bound, and its enclosure is wider
+            # than tol_deg / 4
+            need = (
+                (
+                    ((pml < est_lo - tol_deg) & (pml < low + tol_deg))
+                    | ((pmh > est_hi + tol_deg) & (pmh > high - tol_deg))
+                )
+                & (pmh - pml > tol_deg / 4)
+                & store["open"]
+            )
+            if not need.any():
+                break
+            if examined >= max_boxes or time.perf_counter() - start > max_seconds:
+                exhausted = True
+                break
+            idx = np.flatnonzero(need)
+            if len(idx) > _ROUND:  # the most extreme first
+                idx = idx[np.argsort(np.minimum(pml[idx] - low, high - pmh[idx]))[:_ROUND]]
+            b_lo, b_hi, dim = store["lo"][idx], store["hi"][idx], store["dim"][idx]
+            rows = np.arange(len(idx))
+            mid = 0.5 * (b_lo[rows, dim] + b_hi[rows, dim])
+            can = (mid > b_lo[rows, dim]) & (mid < b_hi[rows, dim])
+            store["open"][idx[~can]] = False  # at float resolution in its best dimension
+            idx, b_lo, b_hi, dim, mid = idx[can], b_lo[can], b_hi[can], dim[can], mid[can]
+            rows = np.arange(len(idx))
+            left_hi, right_lo = b_hi.copy(), b_lo.copy()
+            left_hi[rows, dim], right_lo[rows, dim] = mid, mid
+            children = self._margin_boxes(
+                ctrl,
+                np.concatenate([store["tail"][idx]] * 2),
+                np.vstack([b_lo, right_lo]),
+                np.vstack([left_hi, b_hi]),
+            )
+            examined += 2 * len(idx)
+            keep = np.ones(len(store["lo"]), dtype=bool)
+            keep[idx] = False
+            store = {k: np.concatenate([v[keep], children[k]]) for k, v in store.items()}
+        if not len(store["lo"]):
+            return outcome(math.inf, math.inf, None, examined, "")
+        lower, upper = float(store["pml"].min()), float(store["pmh"].max())
+        cross = _crossover_range(store["tail"], store["lo"][:, 0], store["hi"][:, 0])
+        if lower <= -180.0:
+            return outcome(
+                None,
+                None,
+                cross,
+                examined,
+                "the phase at a possible crossover is not resolved (the loop's value may be 0 there, "
+                "or its phase spans the -180/180 deg wrap)" + ("; budget exhausted" if exhausted else ""),
+            )
+        why = "budget exhausted: the bounds hold, the refinement stopped early" if exhausted else ""
+        return outcome(lower, upper, cross, examined, why)
+
+    def _default_band(self, ctrl: Controller) -> tuple[float, float]:
+        """rad/s: three decades below and above the controller's non-zero corner
+        frequencies and the hull of ``wr`` (only where the initial cells go)."""
+        hull = self.hull()
+        corners = [float(hull["wr"].lo), float(hull["wr"].hi)]
+        for poly in (ctrl.num, ctrl.den):
+            if len(poly) > 1:
+                corners += [abs(r) for r in np.roots(poly) if abs(r) > 0 and math.isfinite(abs(r))]
+        return min(corners) * 1e-3, max(corners) * 1e3
+
+    def _margin_boxes(
+        self, ctrl: Controller, tail: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """Evaluate boxes (columns t, K, wr, zeta) and keep those where a crossover may lie
+        (``F`` contains 0), with their phase-margin ends (deg), the bisection dimension
+        and the float spread (deg) steering the refinement."""
+        keep = np.zeros(len(lo), dtype=bool)
+        pml, pmh = np.empty(len(lo)), np.empty(len(lo))
+        for kind in (False, True):
+            sel = np.flatnonzero(tail == kind)
+            if not len(sel):
+                continue
+            iv = [Interval._make(lo[sel, j].copy(), hi[sel, j].copy()) for j in range(4)]
+            f, a, b = _loop_enclosure(ctrl, kind, *iv)
+            keep[sel] = (f._lo <= 0) & (f._hi >= 0)
+            pml[sel], pmh[sel] = a, b
+        lo, hi, tail, pml, pmh = lo[keep], hi[keep], tail[keep], pml[keep], pmh[keep]
+        # steering (floats, no claim): the change of the phase (deg) and of log|L| (as deg,
+        # 1 neper ~ 57.3 deg) across the box in each dimension; bisect the largest
+        centre = 0.5 * (lo + hi)
+        spread = np.zeros((len(lo), 4))
+        for j in range(4):
+            vals = []
+            for end in (lo, hi):
+                p = centre.copy()
+                p[:, j] = end[:, j]
+                vals.append(_loop_float(ctrl, tail, *p.T))
+            d_pm = np.abs(np.remainder(vals[1][1] - vals[0][1] + 180.0, 360.0) - 180.0)
+            d_lm = np.abs(vals[1][0] - vals[0][0]) * (180.0 / math.pi)
+            with np.errstate(invalid="ignore"):
+                s = d_pm + LM_WEIGHT * d_lm
+            spread[:, j] = np.where(np.isfinite(s), s, np.inf)
+        # a dimension at float resolution cannot be cut
+        spread[np.nextafter(lo, np.inf) >= hi] = 0.0
+        return {
+            "lo": lo,
+            "hi": hi,
+            "tail": tail,
+            "pml": pml,
+            "pmh": pmh,
+            "dim": np.argmax(spread, axis=1) if len(lo) else np.zeros(0, dtype=int),
+            "var": spread.sum(axis=1) if len(lo) else np.zeros(0),
+            "open": np.ones(len(lo), dtype=bool),
+        }
+
+    def _real_crossovers(self, ctrl: Controller, w_lo: float, w_hi: float, samples: int, seed: int) -> dict[str, Any]:
+        """Floats (estimates, no claim): the gain crossovers in ``[w_lo/10, 10 w_hi]`` (rad/s)
+        of real parts (nominal, extreme corners, corners, samples) and their phase margins
+        (deg), from sign changes of ``log |L|`` on a log grid refined by bisection."""
+        parts = [
+            self.tolerances.nominal(),
+            *self._extreme_corners(),
+            *self.corner_points(256),
+            *self.sample_points(samples, seed),
+        ]
+        names = self.tolerances.uncertain_names()
+        cols = {n: np.array([p[n] for p in parts]) for n in names}
+        shape = (len(parts),)
+        batch = self.tolerances.nominal() | cols | {"u": 1.0}
+        gain, wr, zeta = (np.broadcast_to(np.asarray(v, dtype=float), shape) for v in self.modal(batch))
+        grid = np.geomspace(w_lo * 0.1, w_hi * 10.0, 2000)
+        flat = np.zeros(1, dtype=bool)
+        args = [np.broadcast_to(v[:, None], (len(parts), len(grid))) for v in (gain, wr, zeta)]
+        lm, _ = _loop_float(ctrl, flat, np.broadcast_to(grid, args[0].shape), *args)
+        with np.errstate(invalid="ignore"):
+            flips = np.flatnonzero((np.sign(lm[:, :-1]) * np.sign(lm[:, 1:]) < 0).ravel())
+        i, j = np.divmod(flips, len(grid) - 1)
+        a, b = np.log(grid[j]), np.log(grid[j + 1])
+        sa = np.sign(lm[i, j])
+        for _ in range(60):  # bisection of each bracket in log w
+            m = 0.5 * (a + b)
+            sm = np.sign(_loop_float(ctrl, flat, np.exp(m), gain[i], wr[i], zeta[i])[0])
+            a, b = np.where(sm == sa, m, a), np.where(sm == sa, b, m)
+        w0 = np.exp(0.5 * (a + b))
+        _, pm = _loop_float(ctrl, flat, w0, gain[i], wr[i], zeta[i])
+        return {"w": w0, "pm": pm, "parts": [{n: float(cols[n][k]) for n in names} for k in i]}
+
+    def _attained_margin(
+        self, ctrl: Controller, found: Mapping[str, Any]
+    ) -> tuple[float | None, dict[str, float] | None]:
+        """The smallest phase margin (deg) at a crossover of a real part among ``found``
+        (:meth:`_real_crossovers`), confirmed in interval arithmetic: that part's margin
+        is ``<=`` the returned value (the upper end of a proved enclosure); with the part
+        and ``w`` (rad/s). ``(None, None)`` if none is confirmed."""
+        for k in np.argsort(found["pm"])[:8]:
+            hi = self._confirm_crossover(ctrl, found["parts"][k], float(found["w"][k]))
+            if hi is not None:
+                return hi, found["parts"][k] | {"w": float(found["w"][k])}
+        return None, None
+
+    def _confirm_crossover(self, ctrl: Controller, part: Mapping[str, float], w0: float) -> float | None:
+        """For the real part ``part`` and a float estimate ``w0`` (rad/s) of a crossover: the
+        upper end (deg) of a proved enclosure of the phase margin there, or None. Proof: a
+        thin box holding the exact part; ``F`` has proved opposite signs at the ends of
+        ``[w0 (1 - e), w0 (1 + e)]`` (so, ``F`` being continuous, a crossover lies inside),
+        and the margin is enclosed over that interval."""
+        thin = self._box | {n: Interval(v) for n, v in part.items()}
+        gain, wr, zeta = self.modal(thin)
+        for e in (1e-10, 1e-8, 1e-6, 1e-4):
+            a, b = w0 * (1 - e), w0 * (1 + e)
+            f, _, _ = _loop_enclosure(ctrl, False, Interval(np.array([a, b])), *(_row(v, 2) for v in (gain, wr, zeta)))
+            if (f._lo[0] > 0 and f._hi[1] < 0) or (f._hi[0] < 0 and f._lo[1] > 0):
+                _, _, pm_hi = _loop_enclosure(
+                    ctrl, False, Interval(np.array([a]), np.array([b])), *(_row(v, 1) for v in (gain, wr, zeta))
+                )
+                if pm_hi[0] < 180.0:
+                    return float(pm_hi[0])
+        return None
 
     def sampled_margins(self, controller: Any, n: int = 64, seed: int = 0) -> dict[str, float]:
         """ESTIMATE (not guaranteed): the smallest gain margin (factor) and phase margin
@@ -764,3 +1323,66 @@ def _as_intervals(coefs: list[Any], shape: tuple[int, ...]) -> list[Interval]:
         lo, hi = (c._lo, c._hi) if isinstance(c, Interval) else (np.float64(c), np.float64(c))
         out.append(Interval._make(np.broadcast_to(lo, shape).copy(), np.broadcast_to(hi, shape).copy()))
     return out
+
+
+def _row(v: Any, n: int) -> Interval:
+    """A scalar enclosure (Interval or exact float) as an Interval array of ``n`` copies."""
+    lo, hi = (v._lo, v._hi) if isinstance(v, Interval) else (np.float64(v), np.float64(v))
+    return Interval._make(np.full(n, lo, dtype=float), np.full(n, hi, dtype=float))
+
+
+def _positive(value: Any, name: str, unit: str) -> float:
+    v = _gain(value, name, unit)
+    if not v > 0:
+        raise InputError(name, value, unit, "must be > 0")
+    return v
+
+
+def _count(value: Any, name: str, unit: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise InputError(name, value, unit, "must be a whole number >= 1")
+    return int(value)
+
+
+def _check_memory(cells: int, max_boxes: int) -> None:
+    """Refuse, before any work, a search whose boxes would not fit in memory: the initial
+    cells are evaluated at once (``_BYTES_PER_BOX`` each); every live box is stored
+    (``_STORED_BYTES``, at most ``max_boxes`` of them) while a round evaluates up to
+    2 x ``_ROUND`` boxes."""
+    from .dynamics import MEMORY_LIMIT_BYTES
+
+    for name, n, unit, need in (
+        ("cells", cells, "frequency cells", cells * _BYTES_PER_BOX),
+        ("max_boxes", max_boxes, "boxes", max_boxes * _STORED_BYTES + 2 * _ROUND * _BYTES_PER_BOX),
+    ):
+        if need > MEMORY_LIMIT_BYTES:
+            raise InputError(
+                name,
+                n,
+                unit,
+                f"the search would need about {need / 1024**3:.3g} GiB, over the "
+                f"{MEMORY_LIMIT_BYTES / 1024**3:.3g} GiB limit: use fewer",
+            )
+
+
+def _band(band: Any) -> tuple[float, float]:
+    """``(w_lo, w_hi)`` in rad/s, finite, ``0 < w_lo < w_hi``."""
+    if not isinstance(band, (tuple, list)) or len(band) != 2:
+        raise InputError("band", band, "rad/s", "must be a pair (w_lo, w_hi)")
+    w_lo, w_hi = (_gain(w, "band", "rad/s") for w in band)
+    if not w_lo > 0:
+        raise InputError("band", list(band), "rad/s", f"w_lo = {w_lo!r} rad/s must be > 0 (a frequency)")
+    if not w_hi > w_lo:
+        raise InputError("band", list(band), "rad/s", f"w_hi = {w_hi!r} rad/s must be > w_lo = {w_lo!r} rad/s")
+    return w_lo, w_hi
+
+
+def _crossover_range(tail: np.ndarray, t_lo: np.ndarray, t_hi: np.ndarray) -> tuple[float, float]:
+    """rad/s enclosing the frequencies of the boxes: w cells as they are; a tail box
+    ``v in [v_lo, v_hi]`` is ``w in [1/v_hi, 1/v_lo]``, each quotient stepped one float
+    outward (a correctly rounded quotient is within half a float of the exact one)."""
+    lows, highs = list(t_lo[~tail]), list(t_hi[~tail])
+    for v_lo, v_hi in zip(t_lo[tail], t_hi[tail], strict=True):
+        lows.append(math.nextafter(1.0 / v_hi, 0.0))
+        highs.append(math.inf if v_lo == 0 else math.nextafter(1.0 / v_lo, math.inf))
+    return min(lows), max(highs)
