@@ -462,7 +462,7 @@ class PhaseMargin:
 
         head = f"phase margin of {self.controller}"
         if self.lower is None:
-            return f"{head}: UNDECIDED ({self.reason}; {self.boxes} boxes, {self.elapsed:.2g} s)"
+            return f"{head}: UNDECIDED ({self.reason}; {self.boxes} boxes) ({self.elapsed:.2g} s)"
         if math.isinf(self.lower):
             return f"{head}: no gain crossover for any part (|L(jw)| != 1 proved): infinite ({self.elapsed:.2g} s)"
         lo, hi = self.crossovers or (math.nan, math.nan)
@@ -478,7 +478,7 @@ class PhaseMargin:
             )
         if self.reason:
             text += f"; {self.reason}"
-        return text + f" ({self.boxes} boxes, {self.elapsed:.2g} s)"
+        return text + f"; {self.boxes} boxes ({self.elapsed:.2g} s)"
 
 
 @dataclass(frozen=True)

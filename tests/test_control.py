@@ -320,3 +320,273 @@ def test_readme_control_example_prints_what_it_says():
         return [re.sub(r" \([0-9.e+-]+ s\)$", "", line) for line in text.strip().splitlines()]
 
     assert untimed(out.getvalue()) == untimed(printed)
+
+
+# -- phase margin ------------------------------------------------------------------------------
+
+
+def _p_control_margins(a: float, zeta: float) -> list[tuple[float, float]]:
+    """Crossovers ``r = w/wr`` and phase margins (deg) of ``L = a/(1 - r^2 + 2j zeta r)``
+    (proportional control, ``a = kp K``), by hand: ``|L| = 1`` is
+    ``x^2 - (2 - 4 zeta^2) x + 1 - a^2 = 0`` in ``x = r^2``, and the margin is
+    ``180 + arg L = 180 - atan2(2 zeta r, 1 - r^2)``."""
+    mp = pytest.importorskip("mpmath")
+    mp.mp.dps = 40
+    a, z = mp.mpf(a), mp.mpf(zeta)
+    disc = (1 - 2 * z**2) ** 2 - 1 + a**2
+    out = []
+    for sign in (1, -1):
+        x = (1 - 2 * z**2) + sign * mp.sqrt(disc)
+        if x > 0:
+            r = mp.sqrt(x)
+            out.append((float(r), float(180 - mp.degrees(mp.atan2(2 * z * r, 1 - x)))))
+    return out
+
+
+def test_phase_margin_of_proportional_control_matches_the_closed_form_thin_box():
+    plant, gain, wr, zeta = _thin_plant()
+    kp = 0.5 / float(gain)  # kp K = 0.5: two crossovers, either side of the resonance
+    exact = _p_control_margins(float(gain) * kp, float(zeta))
+    assert len(exact) == 2
+    pm = plant.phase_margin(pid(kp), tol_deg=0.01)
+    lo_exact, hi_exact = min(m for _, m in exact), max(m for _, m in exact)
+    # guaranteed: every crossover's margin inside; tight: within 2 tol of the hand values
+    assert pm.lower <= lo_exact <= pm.lower + 0.02
+    assert pm.upper - 0.02 <= hi_exact <= pm.upper
+    assert lo_exact - 1e-9 <= pm.attained <= lo_exact + 1e-6  # a proved enclosure's upper end
+    lo_w, hi_w = pm.crossovers
+    assert all(lo_w <= r * float(wr) <= hi_w for r, _ in exact)
+    # python-control reports the crossover of the smallest |margin|: the same number
+    g = plant.nominal()
+    assert control.stability_margins(pid(kp).transfer_function() * g)[1] == pytest.approx(lo_exact, abs=1e-6)
+    assert "guaranteed" in str(pm) and "attained" in str(pm)
+
+
+def test_phase_margin_over_a_zeta_interval_contains_the_closed_form_range():
+    tol = ToleranceSet.exact_nominal(hal="150e-6").updated(zeta={"interval": ["0.01", "0.03"]})
+    plant = IntervalPlant(tol)
+    _, gain, _, _ = _thin_plant()
+    kp = 0.5 / float(gain)
+    values = [m for z in np.linspace(0.01, 0.03, 201) for _, m in _p_control_margins(0.5, float(z))]
+    pm = plant.phase_margin(pid(kp), tol_deg=0.01)
+    assert pm.lower <= min(values) <= pm.lower + 0.02
+    assert max(values) <= pm.upper
+
+
+@pytest.fixture(scope="module")
+def pi_phase_margin(default_plant):
+    return default_plant.phase_margin(pid(1e5, 1e7))
+
+
+def test_phase_margin_encloses_python_control_margins_of_sampled_and_corner_plants(default_plant, pi_phase_margin):
+    pm = pi_phase_margin
+    assert pm.decided and pm.stability.verdict is Verdict.STABLE
+    ctrl = pid(1e5, 1e7).transfer_function()
+    seen = []
+    for g in default_plant.samples(150, seed=21) + default_plant.corners(64):
+        reported = control.stability_margins(ctrl * g)[1]
+        every = control.stability_margins(ctrl * g, returnall=True)[1]
+        assert len(every) == 3  # low-frequency crossover and two around the resonance
+        for m in [reported, *every]:
+            assert pm.lower <= m <= pm.upper, (m, str(pm))
+        lo_w, hi_w = pm.crossovers
+        assert all(lo_w <= w <= hi_w for w in control.stability_margins(ctrl * g, returnall=True)[4])
+        seen.append(reported)
+    # the worst part is bracketed tightly: lower <= worst <= attained, 0.05 deg apart
+    assert pm.lower <= pm.attained <= pm.lower + 0.05
+    assert pm.lower <= min(seen)
+
+
+def test_phase_margin_attained_witness_is_a_real_part_with_that_margin(default_plant, pi_phase_margin):
+    pm = pi_phase_margin
+    part = {n: v for n, v in pm.witness.items() if n != "w"}
+    assert _inside_box(default_plant.tolerances, part)
+    g = default_plant._tf(default_plant.tolerances.nominal() | part)
+    margins = control.stability_margins(pid(1e5, 1e7).transfer_function() * g, returnall=True)
+    near = [m for m, w in zip(margins[1], margins[4], strict=True) if abs(w / pm.witness["w"] - 1) < 1e-6]
+    assert near and near[0] <= pm.attained + 1e-9 and near[0] >= pm.lower
+
+
+def test_phase_margin_without_crossover_is_infinite(default_plant):
+    # |L| <= K kp / (2 zeta) ~ 1e-4 everywhere: no gain crossover for any part
+    pm = default_plant.phase_margin(pid(1.0))
+    assert pm.lower == pm.upper == math.inf
+    assert control.stability_margins(pid(1.0).transfer_function() * default_plant.nominal())[1] == math.inf
+    assert "no gain crossover" in str(pm)
+
+
+@pytest.mark.parametrize("budget", [{"max_boxes": 1}, {"max_boxes": 3000}])
+def test_phase_margin_on_a_small_budget_still_holds_or_is_undecided(default_plant, budget):
+    ctrl = pid(1e5, 1e7)
+    pm = default_plant.phase_margin(ctrl, **budget)
+    if not pm.decided:
+        assert "not resolved" in pm.reason and "UNDECIDED" in str(pm)
+        return
+    assert "budget exhausted" in pm.reason
+    for g in default_plant.samples(40, seed=4):
+        for m in control.stability_margins(ctrl.transfer_function() * g, returnall=True)[1]:
+            assert pm.lower <= m <= pm.upper
+
+
+def test_angle_enclosures_contain_the_angles_of_sampled_points():
+    from robustpiezo.control import _angle, _wrap_degrees
+    from robustpiezo.intervals import Interval
+
+    rng = np.random.default_rng(3)
+    lo = rng.uniform(-2, 2, size=(2, 400))
+    hi = lo + rng.uniform(0, 1.5, size=(2, 400))
+    re, im = Interval(lo[0], hi[0]), Interval(lo[1], hi[1])
+    ang, defined = _angle(re, im)
+    deg_lo, deg_hi = _wrap_degrees(ang, defined)
+    for k in range(400):
+        x = rng.uniform(lo[0, k], hi[0, k], 50)
+        y = rng.uniform(lo[1, k], hi[1, k], 50)
+        # the representative in [-180, 180) of the angle
+        t = np.remainder(np.degrees(np.arctan2(y, x)) + 180.0, 360.0) - 180.0
+        assert np.all((deg_lo[k] <= t) & (t <= deg_hi[k])), (k, deg_lo[k], deg_hi[k], t.min(), t.max())
+        if defined[k]:  # the angle itself, modulo 2 pi, in the unwrapped enclosure
+            a = np.arctan2(y, x)
+            a = a + 2 * np.pi * np.ceil((ang.lo[k] - a) / (2 * np.pi))  # the first congruent value >= lo
+            assert np.all(a <= ang.hi[k] + 1e-12)
+    # boxes across the negative real axis are resolved (less than half a turn), though
+    # their margins then straddle the +-180 deg wrap
+    cut = defined & (hi[0] < 0) & (lo[1] < 0) & (hi[1] > 0)
+    assert np.any(cut) and np.all(ang.hi[cut] - ang.lo[cut] < np.pi)
+
+
+# -- downward gain margin ----------------------------------------------------------------------
+
+
+def _routh_stable(c: list[Fraction]) -> bool:
+    """Exact Routh test (highest power first, c[0] > 0): every first-column entry > 0
+    (a zero entry counts as not stable: it is a boundary case)."""
+    rows = [c[0::2], c[1::2] + [Fraction(0)] * (len(c[0::2]) - len(c[1::2]))]
+    while len(rows) < len(c):
+        up, lo = rows[-2], rows[-1]
+        if lo[0] <= 0:
+            return False
+        new = [(lo[0] * up[j + 1] - up[0] * (lo[j + 1] if j + 1 < len(lo) else 0)) / lo[0] for j in range(len(up) - 1)]
+        rows.append((new or [Fraction(0)]) + [Fraction(0)])
+    return all(r[0] > 0 for r in rows)
+
+
+def _conditional_controller(gain: Fraction) -> tuple[Controller, Fraction, Fraction]:
+    """``C = kc (s + a)^2 / s^3``: at low frequency ``k L ~ k kc K (s + a)^2/s^3``, stable
+    only for ``k kc K > a/2`` (Routh of ``s^3 + g s^2 + 2 g a s + g a^2``): conditionally
+    stable, with a downward gain margin near ``a / (2 kc K)``."""
+    a = Fraction(10)
+    kc = Fraction(float(20 / gain))
+    ctrl = controller_from(control.tf([float(kc), float(2 * kc * a), float(kc * a * a)], [1, 0, 0, 0]))
+    return ctrl, kc, a
+
+
+def test_downward_gain_margin_brackets_the_exact_routh_limit_thin_box():
+    plant, gain, wr, zeta = _thin_plant()
+    ctrl, kc, a = _conditional_controller(gain)
+    a1, a0, b0 = 2 * zeta * wr, wr * wr, gain * wr * wr
+
+    def stable(k: Fraction) -> bool:
+        g = k * b0 * kc
+        return _routh_stable([Fraction(1), a1, a0, g, 2 * g * a, g * a * a])
+
+    assert stable(Fraction(1)) and not stable(Fraction(1, 10))
+    lo, hi = Fraction(1, 10), Fraction(1)
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        lo, hi = (lo, mid) if stable(mid) else (mid, hi)
+    exact = hi  # within 2^-60 of the limit
+    dm = plant.downward_gain_margin(ctrl, rel_tol=1e-4)
+    assert dm.lower is not None
+    assert Fraction(dm.lower) <= exact <= Fraction(dm.upper) * (1 + Fraction(1, 10**12))
+    assert dm.upper / dm.lower - 1 < 1e-3
+    assert float(exact) == pytest.approx(float(a / (2 * kc * gain)), rel=0.01)  # the low-frequency estimate
+
+
+def test_downward_gain_margin_holds_for_sampled_plants(default_plant):
+    _, gain, _, _ = _thin_plant()
+    ctrl, _, _ = _conditional_controller(gain)
+    dm = default_plant.downward_gain_margin(ctrl, rel_tol=1e-3)
+    assert dm.lower is not None and dm.lower <= dm.upper < 1
+    c_tf = ctrl.transfer_function()
+    worst = 0.0
+    for g in default_plant.samples(100, seed=13) + default_plant.corners(64):
+        gms = control.stability_margins(c_tf * g, returnall=True)[0]
+        down = max((m for m in gms if m < 1), default=0.0)  # the largest gain reduction that destabilises
+        assert down <= dm.upper
+        worst = max(worst, down)
+    assert dm.lower <= dm.upper and worst > 0
+    # the witness is unstable at its factor
+    part = {n: v for n, v in dm.witness.items() if n != "k"}
+    assert _inside_box(default_plant.tolerances, part)
+    g = default_plant._tf(default_plant.tolerances.nominal() | part)
+    assert np.any(np.asarray(control.poles(control.feedback(dm.witness["k"] * c_tf * g, 1))).real > 0)
+    assert "guaranteed" in str(dm) and "attained" in str(dm)
+
+
+def test_downward_gain_margin_of_a_pi_loop_reaches_k_min(default_plant):
+    # s^3 + a1 s^2 + (a0 + k b0 kp) s + k b0 ki is Hurwitz for every small k > 0
+    dm = default_plant.downward_gain_margin(pid(1e5, 1e7), k_min=1e-3)
+    assert dm.upper == 1e-3 and dm.lower is None
+    assert "no unstable part found" in str(dm)
+
+
+@pytest.mark.parametrize(
+    "call, words",
+    [
+        ({"tol_deg": 0.0}, ["tol_deg", "deg", "> 0"]),
+        ({"tol_deg": float("nan")}, ["tol_deg", "finite"]),
+        ({"band": (0.0, 1e4)}, ["band", "rad/s", "w_lo", "> 0"]),
+        ({"band": (-10.0, 1e4)}, ["band", "rad/s", "> 0"]),
+        ({"band": (1e4, 10.0)}, ["band", "w_hi", "> w_lo"]),
+        ({"band": (10.0, float("inf"))}, ["band", "finite"]),
+        ({"band": 100.0}, ["band", "pair"]),
+        ({"cells": 0}, ["cells", "whole number"]),
+        ({"cells": 10**9}, ["cells", "GiB", "limit"]),
+        ({"max_boxes": 10**9}, ["max_boxes", "GiB", "limit"]),
+        ({"max_seconds": -1.0}, ["max_seconds", " s:", "> 0"]),
+    ],
+    ids=[
+        "control-pm-tol-zero",
+        "control-pm-tol-nan",
+        "control-pm-band-zero",
+        "control-pm-band-negative",
+        "control-pm-band-reversed",
+        "control-pm-band-inf",
+        "control-pm-band-not-pair",
+        "control-pm-cells-zero",
+        "control-pm-cells-memory",
+        "control-pm-boxes-memory",
+        "control-pm-seconds-negative",
+    ],
+)
+def test_phase_margin_bad_input_is_refused_before_work(call, words):
+    with pytest.raises(InputError) as info:
+        IntervalPlant().phase_margin(pid(1e5, 1e7), **call)
+    for w in words:
+        assert w in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize(
+    "make, words",
+    [
+        (lambda: IntervalPlant().phase_margin(control.tf([1, 0, 0], [1, 1])), ["improper"]),
+        (lambda: IntervalPlant().phase_margin(pid(float("nan"))), ["kp", "finite"]),
+        (lambda: IntervalPlant().downward_gain_margin(pid(1e5, 1e7), k_min=1.0), ["k_min", "(0, 1)"]),
+        (lambda: IntervalPlant().downward_gain_margin(pid(1e5, 1e7), k_min=0.0), ["k_min", "(0, 1)"]),
+        (lambda: IntervalPlant().downward_gain_margin(pid(1e5, 1e7), rel_tol=0.0), ["rel_tol", "> 0"]),
+        (lambda: IntervalPlant().downward_gain_margin(pid(1e5, 1e9)), ["not proved stable"]),
+    ],
+    ids=[
+        "control-pm-improper",
+        "control-pm-nan-gain",
+        "control-dgm-k-min-one",
+        "control-dgm-k-min-zero",
+        "control-dgm-rel-tol",
+        "control-dgm-unstable-loop",
+    ],
+)
+def test_margin_bad_input_is_refused(make, words):
+    with pytest.raises(InputError) as info:
+        make()
+    for w in words:
+        assert w in str(info.value), str(info.value)
