@@ -7,12 +7,11 @@ The first bending mode seen from the drive (physics/actuation.py's ``SecondOrder
 
 with ``K`` the static gain (m/V, Eq. 1 as corrected: ``y/u``), ``wr = 2 pi f_r``
 (rad/s, Eq. 6) and ``zeta`` the modal damping ratio (dimensionless). The paper gives no
-damping; the registry's default ``zeta = 0.02`` with +-50 % ([0.01, 0.03]) is the light
-damping of the first mode of a PZT bimorph cantilever in air: a few per cent at most
-(Erturk & Inman, Smart Mater. Struct. 18 (2009) 025009, identify a first-mode ratio of
-a few per cent from a measured bimorph frequency response; Preumont, *Vibration Control
-of Active Structures*, 3rd ed. (2011), Sec. 2.1, takes 0.01-0.02 as typical of lightly
-damped structures).
+damping; the registry's default ``zeta = 0.02`` with +-50 % ([0.01, 0.03]) is an
+*assumption*, the light damping of a bonded multilayer cantilever in air, taken wide
+because its sources (material losses, adhesive, clamp, air) are not in the paper's data.
+No checkable source gives it for this stack (docs/MODEL.md, "The damping box is an
+assumption", which also says how to measure it).
 
 Every response is a closed-form function of the parameters and of the time ``t`` (s),
 so that it runs on floats, arrays, intervals (enclosures), mpmath reference intervals
