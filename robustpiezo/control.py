@@ -37,12 +37,25 @@ for the margin). It depends on the parameters only through ``theta = (K, wr, zet
    pole in the open right half-plane. Without proof of either the verdict is
    ``UNDECIDED``.
 
-Gain margin (:meth:`IntervalPlant.gain_margin`): the factor ``k`` joins ``theta`` as an
-interval dimension. ``lower`` is guaranteed: every part stays stable for every gain
-factor in ``[1, lower]`` (proved over the whole range, not only at its end). ``upper``
-is attained: a confirmed part whose loop is unstable at gain factor ``upper``. The
-phase margin is *estimated* only (python-control's ``stability_margins`` on sampled
-plants, :meth:`IntervalPlant.sampled_margins`): no guarantee is claimed for it.
+Gain margins (:meth:`IntervalPlant.gain_margin`, :meth:`IntervalPlant.downward_gain_margin`):
+the factor ``k`` joins ``theta`` as an interval dimension (the proof runs on the hull of
+the product ``k K``, which is all the loop reads). Upward, ``lower`` is guaranteed: every
+part stays stable for every gain factor in ``[1, lower]`` (proved over the whole range,
+not only at its end); ``upper`` is attained: a confirmed part whose loop is unstable at
+gain factor ``upper``. Downward (conditionally stable loops, which go unstable when the
+gain is *reduced*), ``upper`` is guaranteed (stable for every factor in ``[upper, 1]``)
+and ``lower`` attained.
+
+Phase margin (:meth:`IntervalPlant.phase_margin`): on boxes (a frequency cell times a
+piece of the hull of ``(K, wr, zeta)``) the sign of ``|L(jw)| - 1`` and the phase
+``180 + arg L(jw)`` are enclosed in interval arithmetic (the kernel's ``atan2``, angles
+kept modulo 2 pi and wrapped into [-180, 180) only when the enclosure proves it lies
+inside); boxes where ``|L| != 1`` is proved hold no crossover and are dropped, the others
+are bisected (steered by float estimates, on which no claim rests). The whole axis
+``0 <= w < inf`` is covered (the last cell in ``v = 1/w``). The result bounds the margin
+of *every* gain crossover of every part, and a confirmed real part brackets the worst
+one from above. ``UNDECIDED`` when a possible crossover's phase is not resolved.
+:meth:`IntervalPlant.sampled_margins` remains as the sampled (unguaranteed) estimate.
 """
 
 from __future__ import annotations

@@ -590,3 +590,14 @@ def test_margin_bad_input_is_refused(make, words):
         make()
     for w in words:
         assert w in str(info.value), str(info.value)
+
+
+def test_control_margins_example_refuses_a_negative_sample_count(tmp_path):
+    import subprocess
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "examples" / "control_margins.py"
+    proc = subprocess.run(
+        [sys.executable, str(script), "--samples", "-1"], capture_output=True, text=True, cwd=tmp_path, timeout=120
+    )
+    assert proc.returncode == 2 and "--samples = -1 plants" in proc.stderr and "Traceback" not in proc.stderr
