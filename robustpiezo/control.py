@@ -1069,12 +1069,14 @@ class IntervalPlant:
         """Guaranteed bounds (deg) of the phase margin at every gain crossover of every part
         of the box (see :class:`PhaseMargin`), by interval enclosures of ``|L(jw)|`` and
         ``arg L(jw)`` on boxes (frequency cell x piece of the hull of ``K``, ``wr``,
-        ``zeta``) bisected until the bounds are within ``tol_deg`` (deg) of what the boxes
-        can resolve, or ``max_boxes`` boxes or ``max_seconds`` (s) are spent (the bounds
-        then still hold, only looser). The whole axis ``0 <= w < inf`` is covered whatever
-        ``band``: ``band = (w_lo, w_hi)`` (rad/s, default from the controller's corner
-        frequencies and ``wr``, three decades beyond) only places the ``cells`` initial
-        log-spaced cells; below ``w_lo`` one cell, above ``w_hi`` one cell of ``1/w``."""
+        ``zeta``) bisected while a box may hold a margin more than ``tol_deg`` (deg) beyond
+        those found at real parts' crossovers (a float search, which only steers) and its
+        enclosure is wider than ``tol_deg / 4``, or until ``max_boxes`` boxes or
+        ``max_seconds`` (s) are spent (the bounds then still hold, only looser). The whole
+        axis ``0 <= w < inf`` is covered whatever ``band``: ``band = (w_lo, w_hi)``
+        (rad/s; default: the controller's corner frequencies and ``wr``, three decades
+        beyond) only places the ``cells`` initial log-spaced cells; below ``w_lo`` one
+        cell, above ``w_hi`` one cell of ``1/w``."""
         ctrl = controller_from(controller)
         tol_deg = _positive(tol_deg, "tol_deg", "deg")
         max_seconds = _positive(max_seconds, "max_seconds", "s")

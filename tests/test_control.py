@@ -601,3 +601,19 @@ def test_control_margins_example_refuses_a_negative_sample_count(tmp_path):
         [sys.executable, str(script), "--samples", "-1"], capture_output=True, text=True, cwd=tmp_path, timeout=120
     )
     assert proc.returncode == 2 and "--samples = -1 plants" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_phase_margin_at_the_wrap_is_undecided_not_a_bound(default_plant):
+    # kp K spans 1 over the box: parts with kp K just below 1 cross |L| = 1 near w = 0
+    # where L ~ +1, a margin just below +180 deg (next to -180 in [-180, 180)); the
+    # enclosures there straddle the wrap, so no bound is claimed
+    kp = 1 / QUANTITIES["K"](default_plant.tolerances.nominal() | {"u": 1.0})
+    pm = default_plant.phase_margin(pid(kp), max_boxes=5000)
+    assert not pm.decided and pm.lower is None and pm.upper is None
+    assert "wrap" in pm.reason and "UNDECIDED" in str(pm)
+    # python-control agrees: a part with kp K < 1 has a crossover with a margin near 180 deg
+    nominal = default_plant.tolerances.nominal()
+    below = [p for p in default_plant.sample_points(20, seed=0) if QUANTITIES["K"](nominal | p | {"u": 1.0}) * kp < 1]
+    part = below[0]
+    every = control.stability_margins(pid(kp).transfer_function() * default_plant._tf(nominal | part), returnall=True)
+    assert max(every[1]) > 170
