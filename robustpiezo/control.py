@@ -565,6 +565,8 @@ def _jw_coefficients(p_asc: Sequence[Any], m: int | None) -> tuple[list[Any], li
     """Real and imaginary coefficient lists (ascending powers of ``t``) of ``P(j t)``
     (``m`` None) or of ``t^m P(j/t)`` (``m >= deg P``), ``p_asc`` ascending in ``s``.
     ``j^k`` cycles through 1, j, -1, -j; negation is exact in every number kind."""
+    if m is not None and len(p_asc) > m + 1:
+        raise ValueError(f"t^{m} P(j/t) needs deg P <= {m}, got {len(p_asc) - 1}")  # a proper controller has it
     n = len(p_asc) if m is None else m + 1
     re: list[Any] = [0.0] * n
     im: list[Any] = [0.0] * n
