@@ -196,13 +196,17 @@ def _free_port() -> int:
 
 
 @pytest.mark.parametrize("address", ["notanaddress", "", "tcp://host", "tcp://host:8786/path", "http://host:8786"])
-def test_malformed_scheduler_address_is_refused_at_once(address):
+def test_malformed_scheduler_address_is_refused_at_once(address, monkeypatch):
     # dask's Client would raise only after half-building itself (and then block the
-    # interpreter's exit for 10 s): the address is checked first
-    t = time.perf_counter()
+    # interpreter's exit for 10 s): the address is checked first, so no Client is built
+    distributed = pytest.importorskip("distributed")
+
+    def no_client(*args, **kwargs):
+        raise AssertionError(f"a Client was built for the malformed address {address!r}")
+
+    monkeypatch.setattr(distributed, "Client", no_client)
     with pytest.raises(ClusterError, match="not an address of the form tcp://HOST:PORT"):
         executors.connect(address, timeout=1.0)
-    assert time.perf_counter() - t < 1.0
 
 
 def test_scheduler_that_does_not_answer_is_named(tmp_path):
