@@ -13,6 +13,9 @@ and the destination is untouched.
   link is written through: its target is replaced, the link stays.
 - A write that fails (``ENOSPC``: disk full, ``EDQUOT``, ``EROFS``, ...) raises
   :class:`OutputError` naming the file.
+- :func:`write_stream` writes a large file piece by piece (a paving's box arrays): the
+  caller's ``write(fh)`` fills the temporary file, nothing is held in memory; inside a
+  transaction it runs at the commit, like the other writes.
 - :func:`transaction` groups several writes (the JSON, the figure and the NPZ of one
   command, the ten files of ``paper``): inside it the writes are only checked and
   collected; at its end every temporary file is written first, and only when all of them
@@ -30,9 +33,9 @@ import signal
 import stat
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from .errors import RobustPiezoError
 
@@ -44,8 +47,12 @@ __all__ = [
     "save_figure",
     "transaction",
     "write_bytes",
+    "write_stream",
     "write_text",
 ]
+
+#: What a write puts in its temporary file: the bytes, or a function that writes them.
+_Content = bytes | Callable[[IO[bytes]], None]
 
 
 class OutputError(RobustPiezoError, OSError):
@@ -88,9 +95,9 @@ def check_output(path: str | os.PathLike[str], what: str = "output") -> Path:
 
 class _Transaction:
     def __init__(self) -> None:
-        self.pending: dict[Path, tuple[str, bytes]] = {}
+        self.pending: dict[Path, tuple[str, _Content]] = {}
 
-    def add(self, target: Path, shown: str, data: bytes) -> None:
+    def add(self, target: Path, shown: str, data: _Content) -> None:
         self.pending[target] = (shown, data)
 
     def commit(self) -> None:
@@ -154,15 +161,19 @@ def deferred_interrupt() -> Iterator[None]:
         raise KeyboardInterrupt
 
 
-def _write_temporary(target: Path, shown: str, data: bytes) -> str:
-    """``data`` in a flushed temporary file next to ``target``; its name. Nothing left on error."""
+def _write_temporary(target: Path, shown: str, data: _Content) -> str:
+    """``data`` (bytes, or a function writing them to a binary file) in a flushed temporary
+    file next to ``target``; its name. Nothing left on error."""
     try:
         fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
     except OSError as exc:
         raise OutputError(f"{shown}: cannot be written ({exc.strerror})") from None
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+            if callable(data):
+                data(fh)
+            else:
+                fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         try:
@@ -203,6 +214,32 @@ def write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
         tx.add(target, shown, bytes(data))
         return Path(path)
     tmp = _write_temporary(target, shown, bytes(data))
+    try:
+        _replace(tmp, target, shown)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+    return Path(path)
+
+
+def write_stream(path: str | os.PathLike[str], write: Callable[[IO[bytes]], None]) -> Path:
+    """Write ``path`` atomically with ``write(fh)``, which writes the content to the binary
+    file ``fh`` piece by piece (for a file too large to hold as one ``bytes``).
+
+    As :func:`write_bytes`: the path is checked at once, the content goes to a temporary
+    file that replaces ``path`` only when complete (an error or Ctrl-C inside ``write``
+    leaves the destination untouched and no temporary file). Inside a
+    :func:`transaction`, ``write`` runs at the commit, in the order of the writes.
+    """
+    if not callable(write):
+        raise TypeError(f"write_stream: write must be a function of a binary file, not {type(write).__name__}")
+    target = check_output(path)
+    shown = os.fspath(path)
+    tx = getattr(_local, "current", None)
+    if tx is not None:
+        tx.add(target, shown, write)
+        return Path(path)
+    tmp = _write_temporary(target, shown, write)
     try:
         _replace(tmp, target, shown)
     finally:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
-import sys
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -15,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..files import deferred_interrupt as _deferred_interrupt
+from ..progress import Progress, levels_left, remaining_bisections
 from .bisection import _bisect, _bisection_plan, _initial_boxes, _joined, _refine
 from .classify import _classify, _prepare, _Prepared, _State
 from .problem import BOUNDARY, INSIDE, OUTSIDE, Problem, Variable
@@ -220,7 +220,12 @@ class _Part:
             self._refined = 0
         self.finals.clear()
 
-    def refine(self, deadline: float | None, chunk_seconds: float | None) -> bool:
+    def refine(
+        self,
+        deadline: float | None,
+        chunk_seconds: float | None,
+        report: Callable[[int, int], None] | None = None,
+    ) -> bool:
         """The final refinement of the finals (:func:`_refine`), in chunks; past
         ``deadline`` the rest stay boundary boxes at eps. Returns whether it was cut.
 
@@ -228,7 +233,7 @@ class _Part:
         ``chunk_seconds`` of work (a refinement chunk of a costly constraint could
         otherwise overrun the limit by minutes). A chunk leaves the finals only when its
         pieces are output (Ctrl-C deferred), so an interrupt (:meth:`stop`) reports every
-        box not refined yet as boundary.
+        box not refined yet as boundary. ``report(done, total)``: after each chunk.
         """
         if not self.finals:
             return False
@@ -257,6 +262,8 @@ class _Part:
                 self._add("boundary", parts["boundary"])
                 self._add("outside", parts["outside"])
                 self._refined = e
+            if report is not None:
+                report(e, n)
         self.finals, self._refined = [], 0
         return False
 
@@ -498,7 +505,7 @@ def _run(
     tasks: int,
     max_seconds: float | None,
     max_boxes: int | None,
-    progress: bool,
+    progress: bool | Callable[[str], Progress],
     should_stop: Callable[[], bool] | None,
     label: str,
     refine_slices: int,
@@ -521,22 +528,54 @@ def _run(
     deadline = None if max_seconds is None else t0 + max_seconds
     chunk_seconds = None if max_seconds is None else max(1.0, max_seconds / 20)
 
-    def show(text: str) -> None:
-        print(f"\r{label}: {text}  {time.perf_counter() - t0:6.1f} s", end="", file=sys.stderr, flush=True)
+    # progress (robustpiezo.progress): one line per stage, each with its fraction and time left
+    make = progress if callable(progress) else (Progress if progress else None)
+    lines: list[Progress] = []
+
+    def stage(name: str | None) -> Progress | None:
+        """Close the open line; start the line of stage ``name`` (None: none)."""
+        for line in lines:
+            line.close()
+        lines.clear()
+        if make is not None and name is not None:
+            lines.append(make(f"{label} {name}"))
+        return lines[0] if lines else None
+
+    levels_line = stage("paving")
+    cut_dims = max(1, int(np.sum(np.isfinite(eps) & (eps > 0))))
+    seen = {"t": levels_line.clock() if levels_line else 0.0, "front": part.size(), "done": 0}
 
     def report_level(level: int, c: dict[str, int], total: int) -> None:
-        show(
+        assert levels_line is not None
+        now = levels_line.clock()
+        boxes = max(1, seen["front"])
+        seen["done"] += boxes
+        # the levels to come, from the frontier's growth and the bisections it still needs
+        left_boxes, left_s = levels_left(
+            total, boxes, (now - seen["t"]) / boxes, remaining_bisections(part.lo, part.hi, eps), cut_dims
+        )
+        seen["t"], seen["front"] = now, total
+        early = level < 3  # the first levels grow the frontier without classifying: no rate yet
+        levels_line.update(
+            0.0 if early else seen["done"] / (seen["done"] + left_boxes),
             f"level {level:3d}  frontier {total:8d}  inside {c['inside']:8d}  boundary {c['boundary']:8d}  "
-            f"outside {c['outside']:8d}"
+            f"outside {c['outside']:8d}",
+            left=None if early else left_s,
         )
 
     def report_task(done: int, total: int, c: dict[str, int]) -> None:
-        spent = time.perf_counter() - t_tasks
-        left = spent / done * (total - done)
-        show(
-            f"tasks {done:4d}/{total} ({100 * done / total:3.0f} %)  inside {c['inside']:8d}  "
-            f"boundary {c['boundary']:8d}  outside {c['outside']:8d}  about {left:5.1f} s left"
-        )
+        if lines:
+            lines[0].count(
+                done,
+                total,
+                "tasks",
+                f"inside {c['inside']:8d}  boundary {c['boundary']:8d}  outside {c['outside']:8d}",
+                force=done == total,
+            )
+
+    def report_refined(done: int, total: int) -> None:
+        if lines:
+            lines[0].count(done, total, "boxes", force=done == total)
 
     results: list[SubPaving | None] = []
     shares: list[Task] = []
@@ -566,7 +605,7 @@ def _run(
                     _portable_filters(),
                 )
                 shares = _split(part, n_tasks, options)
-                t_tasks = time.perf_counter()
+                stage(f"paving, {n_tasks} sub-pavings")
                 results, stop = _run_tasks(
                     runner(),
                     which,
@@ -588,7 +627,9 @@ def _run(
                         if reason.startswith("box limit"):  # a task's share: name the caller's limit
                             reason = f"box limit {max_boxes}"
             if complete:
-                if part.refine(deadline, chunk_seconds):
+                if part.finals:
+                    stage("final refinement")
+                if part.refine(deadline, chunk_seconds, report=report_refined if make else None):
                     reason = "resolution eps reached (final refinement cut short at the time limit)"
             else:
                 part.stop()
@@ -596,8 +637,7 @@ def _run(
             complete, reason = False, "interrupted (Ctrl-C)"
             part.stop()
     finally:
-        if progress:
-            print(file=sys.stderr)
+        stage(None)
     if reason.startswith("time limit"):
         reason = reason.replace("time limit", f"time limit {max_seconds} s", 1)
     reason = reason.replace("at the time limit", f"at {max_seconds} s")
@@ -656,7 +696,7 @@ def pave(
     tasks: int = 16,
     max_seconds: float | None = None,
     max_boxes: int | None = None,
-    progress: bool = False,
+    progress: bool | Callable[[str], Progress] = False,
     should_stop: Callable[[], bool] | None = None,
     max_memory: int | None = None,
     refine_slices: int = 8,
