@@ -69,6 +69,7 @@ __all__ = [
     "paving_claims",
     "paving_coverage",
     "paving_result",
+    "paving_result_compact",
     "quantities",
     "requirement_text",
     "run",
@@ -749,8 +750,43 @@ def paving_result(spec: DesignSpec, pv: paving.Paving) -> dict[str, Any]:
     and one "outside" claim over the outside boxes it proves violated at a point of the
     uncertain box (``payload["outside_proof_i"]``, :func:`_outside_proofs`).
     ``tolerances`` and ``parameters`` are stored exactly (decimal strings).
+    The box arrays are JSON lists here; :func:`paving_result_compact` keeps them apart.
     """
-    from .results import encode_exact, make_result
+    from .results import make_result
+
+    head, payload, arrays = _paving_parts(spec, pv)
+    for key, arr in arrays.items():
+        if key == "inside_margin":
+            payload[key] = [m if math.isfinite(m) else None for m in arr.tolist()]
+        else:
+            payload[key] = arr.tolist()
+    return make_result("paving", payload=payload, **head)
+
+
+def paving_result_compact(
+    spec: DesignSpec, pv: paving.Paving, side_name: str, progress: Any = None
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The envelope of :func:`paving_result` with every box array replaced by a reference
+    into the side file ``side_name`` (:mod:`robustpiezo.paving.storage`), and the arrays.
+
+    The same claims, spec, counts and volumes; the references carry each array's shape
+    and SHA-256, so the envelope's hash covers the side file's content. ``progress(f)``:
+    the fraction of the outside proofs done (the slow part: the claims are proved here)."""
+    from .paving.storage import side_references
+    from .results import make_result
+
+    head, payload, arrays = _paving_parts(spec, pv, progress)
+    payload.update(side_references(arrays, side_name))
+    return make_result("paving", payload=payload, **head), arrays
+
+
+def _paving_parts(
+    spec: DesignSpec, pv: paving.Paving, progress: Any = None
+) -> tuple[dict[str, Any], dict[str, Any], dict[str, np.ndarray]]:
+    """What both result forms share: the envelope's fields but the payload, the payload
+    without its box arrays (summary, spec, ``None`` for an absent nominal set) and the
+    box arrays by payload field (the outside proofs included)."""
+    from .results import encode_exact
     from .uncertainty import ToleranceSet
 
     prob = spec.problem()
@@ -759,26 +795,34 @@ def paving_result(spec: DesignSpec, pv: paving.Paving) -> dict[str, Any]:
     record = _spec_record(spec, tol, uncertain)
     parameters = {k: encode_exact(tol[k].nominal) for k in prob.fixed}
     tolerances = {k: (tol[k].lo, tol[k].hi) for k in uncertain}
-    payload = json.loads(pv.to_json())
+    payload = json.loads(pv.to_json(boxes=False))
     payload["spec"] = record
     claims = paving_claims(record)
-    payload.update(
+    arrays: dict[str, np.ndarray] = {"inside": pv.inside, "boundary": pv.boundary, "outside": pv.outside}
+    for key in ("nominal_inside", "nominal_boundary"):
+        arr = getattr(pv, key)
+        if arr is None:
+            payload[key] = None
+        else:
+            arrays[key] = arr
+    arrays["inside_margin"] = pv.inside_margin
+    arrays.update(
         _outside_proofs(
             record,
             claims,
             {k: (tol[k].lo, tol[k].hi) for k in uncertain},
             {k: Fraction(tol[k].nominal) for k in prob.fixed},
             pv.outside,
+            progress,
         )
     )
-    return make_result(
-        "paving",
-        parameters=parameters,
-        tolerances=tolerances,
-        resolution={v.name: v.eps for v in prob.variables},
-        claims=claims,
-        payload=payload,
-    )
+    head = {
+        "parameters": parameters,
+        "tolerances": tolerances,
+        "resolution": {v.name: v.eps for v in prob.variables},
+        "claims": claims,
+    }
+    return head, payload, arrays
 
 
 def max_workers() -> int:
@@ -915,8 +959,13 @@ def _point_ranges(record: Mapping[str, Any], r: Mapping[str, Any], tolerances: M
 
 
 def _outside_proofs(
-    record: Mapping[str, Any], claims: list[dict[str, Any]], tolerances: Any, parameters: Any, outside: np.ndarray
-) -> dict[str, list[Any]]:
+    record: Mapping[str, Any],
+    claims: list[dict[str, Any]],
+    tolerances: Any,
+    parameters: Any,
+    outside: np.ndarray,
+    progress: Any = None,
+) -> dict[str, np.ndarray]:
     """For each requirement, the outside boxes it proves violated at one point of the
     uncertain box: ``payload["outside_proof_i"]`` rows ``design box + [p, p] per point
     column`` (:func:`paving_claims`' outside claims re-prove them).
@@ -925,17 +974,21 @@ def _outside_proofs(
     the exact range): per column the end that moves the quantity away from the target,
     judged by float evaluations at the box centre (a heuristic: only the interval
     evaluation of the whole box at that point decides, and only the rows it proves are
-    kept; the others stay unproved outside boxes, reported as such by ``verify``)."""
+    kept; the others stay unproved outside boxes, reported as such by ``verify``).
+    ``progress(f)``: after each chunk, ``f`` the fraction of the proofs done."""
     import warnings
 
     from .results import OUTSIDE_CHUNK, OUTSIDE_ROUNDS, base_box, claim_function, parse_claim, prove_rows
 
-    out: dict[str, list[Any]] = {}
+    out: dict[str, np.ndarray] = {}
     todo = np.arange(outside.shape[0])
     base = base_box(parameters, tolerances)
     d = len(record["variables"])
-    for c in claims:
-        if "outside" not in c or not todo.size:
+    proofs = [c for c in claims if "outside" in c]
+    for n_done, c in enumerate(proofs):
+        if progress is not None:
+            progress(n_done / len(proofs))
+        if not todo.size:
             continue
         claim = parse_claim(c)
         i = int(claim.rows[0].rsplit("_", 1)[1])
@@ -982,17 +1035,18 @@ def _outside_proofs(
         pts = np.stack([pick, pick], axis=-1)
         candidate = np.concatenate([rows, pts], axis=1)
         # the verifier's own batched bisection decides which rows are kept
-        proved = np.concatenate(
-            [
-                prove_rows(func, box, cols, candidate[a : a + OUTSIDE_CHUNK], "outside", claim.target, OUTSIDE_ROUNDS)[
-                    0
-                ]
-                for a in range(0, candidate.shape[0], OUTSIDE_CHUNK)
-            ]
-        )
+        proved_parts = []
+        for a in range(0, candidate.shape[0], OUTSIDE_CHUNK):
+            part = candidate[a : a + OUTSIDE_CHUNK]
+            proved_parts.append(prove_rows(func, box, cols, part, "outside", claim.target, OUTSIDE_ROUNDS)[0])
+            if progress is not None:
+                progress((n_done + (a + part.shape[0]) / candidate.shape[0]) / len(proofs))
+        proved = np.concatenate(proved_parts)
         if proved.any():
-            out[claim.rows[0]] = candidate[proved].tolist()
+            out[claim.rows[0]] = candidate[proved]
             todo = todo[~proved]
+    if progress is not None:
+        progress(1.0)
     return out
 
 
@@ -1193,6 +1247,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="override a variable's resolution (SI units), e.g. --eps L=0.2e-3",
     )
     parser.add_argument("--json", metavar="PATH", nargs="?", const="-", help="write the paving as JSON (- = stdout)")
+    parser.add_argument(
+        "--json-boxes",
+        choices=("auto", "inline", "side"),
+        default=None,
+        help="where --json FILE puts the box arrays: in the JSON (inline), in the side file FILE.boxes.npz next "
+        "to it (side: a compact result, written and read fast; verify finds it), or auto (default: side above "
+        "500000 numbers)",
+    )
     parser.add_argument("--npz", metavar="PATH", help="write the box arrays as .npz")
     parser.add_argument("--plot", metavar="PNG", nargs="?", const="design.png", help="draw the paving")
     parser.add_argument("--axes", metavar="X,Y", help="variables of the plot (default: the first two)")
@@ -1204,7 +1266,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="let a partial paving (time limit, Ctrl-C) replace existing output files (default: refused)",
     )
-    parser.add_argument("--progress", action="store_true", help="progress line on stderr")
+    parser.add_argument(
+        "--progress",
+        action="store_true",
+        help="progress lines on stderr (fraction done, time left) for the paving, the refinement and the writing "
+        "(default: when stderr is a terminal)",
+    )
     parser.add_argument(
         "--workers",
         type=_int_argument,
@@ -1237,7 +1304,13 @@ def _check_arguments(args: argparse.Namespace, spec: DesignSpec) -> float | None
         if len(axes) != 2 or len(set(axes)) != 2 or not set(axes) <= set(names):
             raise InputError("--axes", inputs.shown(args.axes), "", f"must be X,Y: two different variables of {names}")
     outputs = {}
-    for option, path in (("--json", args.json), ("--npz", args.npz), ("--plot", args.plot)):
+    boxes = getattr(args, "json_boxes", None)
+    if boxes is not None and args.json is None:
+        raise InputError("--json-boxes", boxes, "", "needs --json FILE (where the result goes)")
+    if boxes == "side" and args.json == "-":
+        raise InputError("--json-boxes", boxes, "", "needs --json FILE: a side file cannot go to stdout")
+    side = _side_path(args)
+    for option, path in (("--json", args.json), ("--json side file", side), ("--npz", args.npz), ("--plot", args.plot)):
         if path is not None and not (option == "--json" and path == "-"):
             target = check_output(path, option)
             if target in outputs.values():
@@ -1248,8 +1321,32 @@ def _check_arguments(args: argparse.Namespace, spec: DesignSpec) -> float | None
     return max_seconds
 
 
+def _side_path(args: argparse.Namespace) -> str | None:
+    """The side file ``--json FILE`` may write (``FILE.boxes.npz``), unless ``--json-boxes inline``
+    or stdout; checked before the paving, whether or not ``auto`` then writes it."""
+    from .paving.storage import side_file_path
+
+    if args.json is None or args.json == "-" or getattr(args, "json_boxes", None) == "inline":
+        return None
+    return str(side_file_path(args.json))
+
+
+def _use_side_file(args: argparse.Namespace, pv: paving.Paving) -> bool:
+    """Whether ``--json FILE`` keeps the box arrays in the side file (``--json-boxes``)."""
+    from .paving.storage import SIDE_THRESHOLD
+
+    mode = getattr(args, "json_boxes", None) or "auto"
+    if _side_path(args) is None:
+        return False
+    if mode == "side":
+        return True
+    arrays = (pv.inside, pv.boundary, pv.outside, pv.nominal_inside, pv.nominal_boundary)
+    return sum(a.size for a in arrays if a is not None) > SIDE_THRESHOLD
+
+
 def _existing_outputs(args: argparse.Namespace) -> list[str]:
-    return [p for p in (args.json, args.npz, args.plot) if p and p != "-" and os.path.exists(p)]
+    paths = (args.json, _side_path(args), args.npz, args.plot)
+    return [p for p in paths if p and p != "-" and os.path.exists(p)]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -1287,10 +1384,11 @@ def run(args: argparse.Namespace) -> int:
             spec.param_splits,
         )
     max_seconds = _check_arguments(args, spec)
+    show_progress = bool(args.progress or sys.stderr.isatty())
     pv = solve(
         spec,
         max_seconds=max_seconds,
-        progress=args.progress,
+        progress=show_progress,
         workers=args.workers or None,
         scheduler=getattr(args, "scheduler", None),
     )
@@ -1324,7 +1422,11 @@ def run(args: argparse.Namespace) -> int:
         return 130
     notes: list[tuple[str, Any]] = []
     with transaction():  # every file or none; nothing before the paving is done
-        if args.json:
+        if args.json and _use_side_file(args, pv):
+            _write_compact(spec, pv, args.json, show_progress)
+            notes.append((f"  result: {args.json} with its box arrays in {_side_path(args)}", out))
+            notes.append((f"  (check it with: robustpiezo verify {args.json})", out))
+        elif args.json:
             from .results import write_result
 
             result = paving_result(spec, pv)
@@ -1347,6 +1449,31 @@ def run(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------------
 # the printed summary: every number on the side of its claim
 # ---------------------------------------------------------------------------------
+
+
+def _write_compact(spec: DesignSpec, pv: paving.Paving, json_path: str, show_progress: bool) -> None:
+    """The compact result: the side file, then the JSON envelope (inside the caller's
+    transaction, so both files or none; the side file is renamed first). With
+    ``show_progress``, one line for the outside proofs and one for the side file."""
+    from .paving.storage import side_file_path, write_side_file
+    from .progress import Progress
+    from .results import write_result
+
+    side = side_file_path(json_path)
+    proofs = Progress("writing: outside proofs") if show_progress else None
+    result, arrays = paving_result_compact(spec, pv, side.name, None if proofs is None else proofs.update)
+    if proofs is not None:
+        proofs.close()
+    line = Progress(f"writing: {side}") if show_progress else None
+
+    def report(done: int, total: int) -> None:
+        if line is not None:
+            line.update(done / total if total else 1.0, f"{done / 1e6:.1f}/{total / 1e6:.1f} MB", force=done == total)
+            if done == total:
+                line.close()
+
+    write_side_file(side, arrays, report)
+    write_result(json_path, result)
 
 
 def _display(v: paving.Variable) -> tuple[str, int]:

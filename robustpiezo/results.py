@@ -1103,6 +1103,8 @@ def payload_boxes(payload: Mapping[str, Any], key: str, where: str) -> np.ndarra
     raw = payload.get(key)
     if raw is None:
         return np.zeros((0, 0, 2))
+    if isinstance(raw, dict) and "side_file" in raw:  # compact result: the caller passes the arrays
+        raise ResultError(f"{where}: in the side file {_short(raw['side_file'])}, which was not read")
     if not isinstance(raw, list):
         raise ResultError(f"{where} = {_short(raw)}: must be a list of boxes")
     if not raw:
@@ -1269,10 +1271,20 @@ def _verify_rows(
     )
 
 
-def verify(result: Mapping[str, Any], *, max_evaluations: int = 4096, where: str = "result") -> VerifyReport:
-    """Check the content hash, the coverage of the payload and every claim (module docstring)."""
+def verify(
+    result: Mapping[str, Any],
+    *,
+    max_evaluations: int = 4096,
+    where: str = "result",
+    arrays: Mapping[str, np.ndarray] | None = None,
+) -> VerifyReport:
+    """Check the content hash, the coverage of the payload and every claim (module docstring).
+
+    ``arrays``: the payload's box arrays kept in a side file (compact paving results,
+    :func:`robustpiezo.paving.storage.read_side_file`), by payload field."""
     data = dict(result)
     env = parse_envelope(data, where)
+    env.arrays.update(arrays or {})  # side-file arrays: read and checked by the caller
     report = VerifyReport(hash_ok=data["sha256"] == content_hash(data))
     try:
         coverage = KINDS[data["kind"]].derive(env)
@@ -1431,14 +1443,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--all", action="store_true", help="print every claim (default: only those that fail)")
 
 
+def _side_file(data: Mapping[str, Any], args: argparse.Namespace) -> Any:
+    """The side file of a compact paving result, next to the JSON (None when it has none)."""
+    from .paving.storage import has_side_file, read_side_file
+
+    return read_side_file(data, args.result, args.max_bytes) if has_side_file(data) else None
+
+
 def run(args: argparse.Namespace) -> int:
     """``robustpiezo verify RESULT.json``: hash, coverage, then every claim re-evaluated."""
     if args.max_evaluations <= 0:
         raise ResultError(f"--max-evaluations = {args.max_evaluations}: must be > 0")
     data = load_result(args.result, check_hash=False, max_bytes=args.max_bytes)
+    side = _side_file(data, args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        report = verify(data, max_evaluations=args.max_evaluations, where=str(args.result))
+        report = verify(
+            data,
+            max_evaluations=args.max_evaluations,
+            where=str(args.result),
+            arrays=None if side is None else side.arrays,
+        )
     print(f"{args.result}: {data['kind']} result, robustpiezo {data['robustpiezo_version']}")
     # the model's warnings (e.g. a drive field beyond the coercive field) hold for the
     # claims' boxes: reported once each, not once per evaluation
@@ -1452,6 +1477,15 @@ def run(args: argparse.Namespace) -> int:
         print("  content hash: ok")
     else:
         print("  content hash: MISMATCH (the file was modified after it was written): REJECTED")
+    if side is not None:
+        if side.mismatched:
+            report.hash_ok = False
+            print(
+                f"  side file {side.path}: sha256 MISMATCH for {', '.join(side.mismatched)} "
+                "(the side file was modified after it was written): REJECTED"
+            )
+        else:
+            print(f"  side file {side.path}: {len(side.arrays)} arrays, sha256 ok")
     for line in report.statement:
         print(f"  statement: {line}")
     for p in report.problems:

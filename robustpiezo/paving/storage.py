@@ -1,0 +1,318 @@
+"""Compact paving results: the JSON envelope, with the box arrays in an NPZ side file.
+
+A fine paving holds millions of numbers; as JSON text they take ~22 bytes each, minutes
+to write and to parse. The compact form keeps the result one JSON envelope
+(:mod:`robustpiezo.results`: kind, parameters, tolerances, spec, claims, counts, volumes,
+hash), small and readable, and moves every box array of the payload into one side file
+next to it, ``NAME.boxes.npz`` for ``NAME.json``. Why a side file and not one NPZ
+holding everything: ``robustpiezo verify NAME.json`` and every reader of the envelope
+stay as they are (the claims and the spec are text a person can read), and the arrays
+are binary float64, exactly the floats of the paving, read without parsing.
+
+The side file
+-------------
+A zip archive (numpy's NPZ: ``numpy.load`` opens it, ``allow_pickle=False``), stored
+without compression, holding
+
+* ``robustpiezo.json``: ``{"format": "robustpiezo-side-file", "format_version": 1}``;
+* one ``KEY.npy`` per array (``numpy.lib.format`` version 1.0, dtype ``<f8``, C order)
+  for each payload field ``KEY`` whose value in the envelope is a *reference*::
+
+      "inside": {"side_file": "out.boxes.npz", "shape": [118158, 2, 2],
+                 "dtype": "float64", "sha256": "..."}
+
+``sha256`` is the SHA-256 of the array's data: its little-endian float64 values in C
+order (the ``.npy`` member after its header). The envelope's own ``sha256`` covers the
+references, so it covers the side file's content; a side file whose data does not give
+the recorded digests is REJECTED by ``verify`` (as a modified JSON is), and a forger who
+recomputes the documented digests and hash is caught, as in the JSON form, by the
+claims and the coverage that ``verify`` re-proves. Box arrays are finite with
+``lo <= hi``; ``inside_margin`` may hold ``inf`` (the JSON form writes ``null``); NaN is
+refused everywhere. The side file's name is a plain file name in the JSON's directory.
+
+Writing is streamed (each array goes to the file in pieces, with a progress line) and
+all-or-none with the JSON (:func:`robustpiezo.files.transaction`: both files or none).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import stat
+import zipfile
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from ..errors import RobustPiezoError
+
+__all__ = [
+    "ARRAY_FIELDS",
+    "SIDE_FORMAT",
+    "SIDE_THRESHOLD",
+    "SideFile",
+    "array_digest",
+    "has_side_file",
+    "read_side_file",
+    "side_file_path",
+    "side_references",
+    "write_side_file",
+]
+
+SIDE_FORMAT = "robustpiezo-side-file"
+SIDE_VERSION = 1
+#: ``--json-boxes auto``: a side file when the paving's box arrays hold more numbers than
+#: this (as JSON text about 11 MB; written inline it costs about 1 s per 2 MB).
+SIDE_THRESHOLD = 500_000
+_MARKER = "robustpiezo.json"
+_PIECE = 1 << 22  # bytes written or hashed at a time
+#: the payload fields that may live in the side file (``outside_proof_i``: any i)
+ARRAY_FIELDS = ("inside", "boundary", "outside", "nominal_inside", "nominal_boundary", "inside_margin")
+_PROOF = re.compile(r"outside_proof_\d{1,4}")
+_REF_KEYS = {"side_file", "shape", "dtype", "sha256"}
+_HEX = re.compile(r"[0-9a-f]{64}")
+
+
+class SideFileError(RobustPiezoError, ValueError):
+    """A side file that cannot be read as the one the envelope names (exit 2)."""
+
+
+def _is_array_field(key: str) -> bool:
+    return key in ARRAY_FIELDS or bool(_PROOF.fullmatch(key))
+
+
+def side_file_path(json_path: str | os.PathLike[str]) -> Path:
+    """The side file of ``json_path``: ``out.json`` -> ``out.boxes.npz`` (same directory)."""
+    p = Path(json_path)
+    stem = p.name[: -len(".json")] if p.name.lower().endswith(".json") and len(p.name) > 5 else p.name
+    return p.with_name(stem + ".boxes.npz")
+
+
+def _data(arr: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(arr, dtype="<f8")
+
+
+def array_digest(arr: np.ndarray) -> str:
+    """SHA-256 (hex) of an array's little-endian float64 values in C order."""
+    h = hashlib.sha256()
+    flat = _data(arr).reshape(-1).view(np.uint8)
+    for i in range(0, flat.size, _PIECE):
+        h.update(flat[i : i + _PIECE])
+    return h.hexdigest()
+
+
+def side_references(arrays: Mapping[str, np.ndarray], name: str) -> dict[str, dict[str, Any]]:
+    """The envelope's reference to each array (module docstring); ``name``: the side file's."""
+    refs = {}
+    for key, arr in arrays.items():
+        if not _is_array_field(key):
+            raise ValueError(f"side file: {key!r} is not a box-array field of a paving payload")
+        a = _data(arr)
+        if np.isnan(a).any():
+            raise ValueError(f"side file: payload.{key} holds NaN; a result stores no NaN")
+        refs[key] = {"side_file": name, "shape": list(a.shape), "dtype": "float64", "sha256": array_digest(a)}
+    return refs
+
+
+def write_side_file(
+    path: str | os.PathLike[str],
+    arrays: Mapping[str, np.ndarray],
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Write ``arrays`` as the side file ``path`` (atomic; inside a transaction at its
+    end), piece by piece; ``progress(bytes_done, bytes_total)`` after each piece."""
+    from ..files import write_stream
+
+    data = {k: _data(a) for k, a in arrays.items()}
+    total = sum(a.nbytes for a in data.values())
+
+    def write(fh: IO[bytes]) -> None:
+        done = 0
+        with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+            zf.writestr(_MARKER, json.dumps({"format": SIDE_FORMAT, "format_version": SIDE_VERSION}))
+            for key, a in data.items():
+                with zf.open(key + ".npy", "w", force_zip64=True) as member:
+                    np.lib.format.write_array_header_1_0(member, np.lib.format.header_data_from_array_1_0(a))
+                    flat = a.reshape(-1).view(np.uint8)
+                    for i in range(0, flat.size, _PIECE):
+                        member.write(flat[i : i + _PIECE].tobytes())
+                        done += min(_PIECE, flat.size - i)
+                        if progress is not None:
+                            progress(done, total)
+        if progress is not None and total == 0:
+            progress(0, 0)
+
+    return write_stream(path, write)
+
+
+def has_side_file(result: Mapping[str, Any]) -> bool:
+    """Whether a result's payload keeps arrays in a side file."""
+    payload = result.get("payload")
+    return isinstance(payload, dict) and any(
+        isinstance(v, dict) and "side_file" in v for k, v in payload.items() if isinstance(k, str)
+    )
+
+
+class SideFile:
+    """The arrays read from a result's side file, and the fields whose data do not give
+    the recorded digest (``mismatched``: the side file was modified after it was written)."""
+
+    def __init__(self, path: Path, arrays: dict[str, np.ndarray], mismatched: list[str]) -> None:
+        self.path, self.arrays, self.mismatched = path, arrays, mismatched
+
+
+def _references(result: Mapping[str, Any], where: str) -> tuple[str, dict[str, dict[str, Any]]]:
+    """The checked references of the payload: (side file name, field -> reference)."""
+    payload = result.get("payload") if isinstance(result.get("payload"), dict) else {}
+    refs = {k: v for k, v in payload.items() if isinstance(v, dict) and "side_file" in v}
+    names = set()
+    for key, ref in refs.items():
+        w = f"{where}.payload.{key}"
+        if not _is_array_field(key):
+            raise SideFileError(f"{w}: only box arrays may be in a side file")
+        if set(ref) != _REF_KEYS:
+            raise SideFileError(f"{w}: a side-file reference has the keys {sorted(_REF_KEYS)}, got {sorted(ref)}")
+        name, shape, dtype, digest = ref["side_file"], ref["shape"], ref["dtype"], ref["sha256"]
+        if not isinstance(name, str) or not name or os.path.basename(name) != name or name in (".", ".."):
+            raise SideFileError(f"{w}.side_file = {name!r}: must be a plain file name (in the JSON's directory)")
+        ndim = 1 if key == "inside_margin" else 3
+        if (
+            not isinstance(shape, list)
+            or len(shape) != ndim
+            or not all(isinstance(n, int) and not isinstance(n, bool) and 0 <= n < 2**40 for n in shape)
+            or (ndim == 3 and shape[2] != 2)
+        ):
+            want = "[n]" if ndim == 1 else "[n, variables, 2]"
+            raise SideFileError(f"{w}.shape = {shape!r}: must be {want} (non-negative integers)")
+        if dtype != "float64":
+            raise SideFileError(f"{w}.dtype = {dtype!r}: must be 'float64'")
+        if not isinstance(digest, str) or not _HEX.fullmatch(digest):
+            raise SideFileError(f"{w}.sha256 = {digest!r}: must be 64 lowercase hex digits")
+        names.add(name)
+    if len(names) > 1:
+        raise SideFileError(f"{where}.payload: arrays in several side files {sorted(names)}; a result has one")
+    return (names.pop() if names else ""), refs
+
+
+def read_side_file(
+    result: Mapping[str, Any], json_path: str | os.PathLike[str], max_bytes: int | None = None
+) -> SideFile | None:
+    """The side file of ``result`` (read from ``json_path``'s directory), its arrays
+    checked against the references; None when the result has none.
+
+    Raises :class:`SideFileError` naming the file and the field for a missing, truncated
+    or foreign side file, a missing array, a shape or dtype other than the reference's,
+    NaN (or, in a box array, inf or ``lo > hi``). Data that do not give the recorded
+    digest are returned and listed in ``mismatched`` (REJECTED by ``verify``)."""
+    where = os.fspath(json_path)
+    name, refs = _references(result, where)
+    if not refs:
+        return None
+    path = Path(json_path).parent / name
+    shown = os.fspath(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise SideFileError(f"{shown}: side file not found (payload.{next(iter(refs))} of {where} is in it)") from None
+    except OSError as exc:
+        raise SideFileError(f"{shown}: side file cannot be read ({exc.strerror})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise SideFileError(f"{shown}: side file is not a regular file")
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise SideFileError(f"{shown}: {st.st_size} bytes, more than the {max_bytes} a result may have (--max-bytes)")
+    arrays: dict[str, np.ndarray] = {}
+    mismatched: list[str] = []
+    try:
+        with zipfile.ZipFile(path) as zf:
+            _check_marker(zf, shown)
+            for key, ref in refs.items():
+                a, digest = _read_array(zf, key, ref, shown)
+                _check_values(a, key, shown)
+                arrays[key] = a
+                if digest != ref["sha256"]:
+                    mismatched.append(key)
+    except zipfile.BadZipFile as exc:
+        raise SideFileError(f"{shown}: not a side file (truncated, or not an NPZ archive: {exc})") from None
+    except (OSError, EOFError, zipfile.LargeZipFile) as exc:
+        raise SideFileError(f"{shown}: side file cannot be read (truncated?): {exc}") from None
+    return SideFile(path, arrays, mismatched)
+
+
+def _check_marker(zf: zipfile.ZipFile, shown: str) -> None:
+    try:
+        info = zf.getinfo(_MARKER)
+    except KeyError:
+        raise SideFileError(f"{shown}: not a robustpiezo side file (no {_MARKER} member): a foreign archive") from None
+    if info.file_size > 4096:
+        raise SideFileError(f"{shown}: {_MARKER}: {info.file_size} bytes, not a side-file marker")
+    try:
+        marker = json.loads(zf.read(info))
+    except (ValueError, UnicodeDecodeError):
+        raise SideFileError(f"{shown}: {_MARKER}: not JSON; not a robustpiezo side file") from None
+    if not isinstance(marker, dict) or marker.get("format") != SIDE_FORMAT:
+        raise SideFileError(f"{shown}: {_MARKER}: format is not {SIDE_FORMAT!r}; a foreign archive")
+    if marker.get("format_version") != SIDE_VERSION:
+        version = marker.get("format_version")
+        raise SideFileError(f"{shown}: {_MARKER}: format_version = {version!r}; this robustpiezo reads {SIDE_VERSION}")
+
+
+def _read_array(zf: zipfile.ZipFile, key: str, ref: Mapping[str, Any], shown: str) -> tuple[np.ndarray, str]:
+    """The member ``key.npy``, its header checked against ``ref`` before any data is read."""
+    field = f"{shown}: array {key!r}"
+    try:
+        info = zf.getinfo(key + ".npy")
+    except KeyError:
+        raise SideFileError(f"{field}: missing (the envelope's payload.{key} refers to it)") from None
+    shape = tuple(ref["shape"])
+    nbytes = 8 * int(np.prod(shape, dtype=np.int64))
+    if info.file_size > nbytes + 65536 + 16:  # header (< 64 kB) + data: no more is read
+        raise SideFileError(f"{field}: {info.file_size} bytes, more than an array of shape {list(shape)} needs")
+    with zf.open(info) as fh:
+        try:
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                hshape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+            elif version == (2, 0):
+                hshape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+            else:
+                raise ValueError(f"npy format version {version}")
+        except ValueError as exc:
+            raise SideFileError(f"{field}: not a .npy array ({exc})") from None
+        if dtype != np.dtype("<f8"):
+            raise SideFileError(f"{field}: dtype {dtype}, expected float64 (little-endian)")
+        if tuple(hshape) != shape:
+            raise SideFileError(f"{field}: shape {list(hshape)}, the envelope records {list(shape)}")
+        if fortran and len(shape) > 1:
+            raise SideFileError(f"{field}: Fortran order; a side file holds C-order arrays")
+        h = hashlib.sha256()
+        buf = bytearray(nbytes)
+        view = memoryview(buf)
+        got = 0
+        while got < nbytes:
+            piece = fh.read(min(_PIECE, nbytes - got))
+            if not piece:
+                raise SideFileError(f"{field}: truncated ({got} of {nbytes} data bytes)")
+            view[got : got + len(piece)] = piece
+            h.update(piece)
+            got += len(piece)
+        if fh.read(1):
+            raise SideFileError(f"{field}: data beyond the {nbytes} bytes of shape {list(shape)}")
+    return np.frombuffer(buf, dtype="<f8").reshape(shape), h.hexdigest()
+
+
+def _check_values(a: np.ndarray, key: str, shown: str) -> None:
+    field = f"{shown}: array {key!r}"
+    if np.isnan(a).any():
+        row = int(np.flatnonzero(np.isnan(a).reshape(a.shape[0], -1).any(axis=1))[0])
+        raise SideFileError(f"{field}: holds NaN (row {row}); a result stores no NaN")
+    if key == "inside_margin":
+        return
+    if not np.isfinite(a).all():
+        raise SideFileError(f"{field}: holds inf; a box is finite")
+    if a.size and (a[:, :, 0] > a[:, :, 1]).any():
+        row = int(np.flatnonzero((a[:, :, 0] > a[:, :, 1]).any(axis=1))[0])
+        raise SideFileError(f"{field}: box {row} has lo > hi")
