@@ -11,8 +11,10 @@ are binary float64, exactly the floats of the paving, read without parsing.
 
 The side file
 -------------
-A zip archive (numpy's NPZ: ``numpy.load`` opens it, ``allow_pickle=False``), stored
-without compression, holding
+A zip archive (numpy's NPZ: ``numpy.load`` opens it, ``allow_pickle=False``), its
+members deflated at level 1 (measured on the fine paving of the README: 24.2 MB of
+arrays become 9.9 MB for about 1 s of compression; level 6 gives 9.0 MB for 2.6 s),
+holding
 
 * ``robustpiezo.json``: ``{"format": "robustpiezo-side-file", "format_version": 1}``;
 * one ``KEY.npy`` per array (``numpy.lib.format`` version 1.0, dtype ``<f8``, C order)
@@ -132,7 +134,7 @@ def write_side_file(
 
     def write(fh: IO[bytes]) -> None:
         done = 0
-        with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+        with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1, allowZip64=True) as zf:
             zf.writestr(_MARKER, json.dumps({"format": SIDE_FORMAT, "format_version": SIDE_VERSION}))
             for key, a in data.items():
                 with zf.open(key + ".npy", "w", force_zip64=True) as member:
