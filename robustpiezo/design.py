@@ -75,6 +75,7 @@ __all__ = [
     "run",
     "solve",
     "summary_lines",
+    "write_paving_result",
 ]
 
 #: Display units: name -> factor to SI.
@@ -1331,17 +1332,60 @@ def _side_path(args: argparse.Namespace) -> str | None:
     return str(side_file_path(args.json))
 
 
-def _use_side_file(args: argparse.Namespace, pv: paving.Paving) -> bool:
-    """Whether ``--json FILE`` keeps the box arrays in the side file (``--json-boxes``)."""
+def _use_side_file(boxes: str, pv: paving.Paving) -> bool:
+    """Whether the box arrays go to the side file: ``boxes`` ``"side"``, or ``"auto"`` and
+    more numbers than :data:`robustpiezo.paving.storage.SIDE_THRESHOLD`."""
     from .paving.storage import SIDE_THRESHOLD
 
-    mode = getattr(args, "json_boxes", None) or "auto"
-    if _side_path(args) is None:
-        return False
-    if mode == "side":
-        return True
+    if boxes not in ("auto", "inline", "side"):
+        raise ValueError(f"boxes = {boxes!r}: must be 'auto', 'inline' or 'side'")
+    if boxes != "auto":
+        return boxes == "side"
     arrays = (pv.inside, pv.boundary, pv.outside, pv.nominal_inside, pv.nominal_boundary)
     return sum(a.size for a in arrays if a is not None) > SIDE_THRESHOLD
+
+
+def write_paving_result(
+    spec: DesignSpec,
+    pv: paving.Paving,
+    path: str | os.PathLike[str],
+    *,
+    boxes: str = "auto",
+    progress: bool = False,
+) -> tuple[Path, ...]:
+    """Write the paving's result to ``path`` (JSON), atomically; the files written.
+
+    ``boxes``: ``"inline"``: one JSON holding every box (:func:`paving_result`);
+    ``"side"``: the compact form, the envelope in ``path`` and the box arrays in the side
+    file ``path``'s ``.boxes.npz`` (:func:`paving_result_compact`,
+    :mod:`robustpiezo.paving.storage`), both files or neither; ``"auto"``: the side file
+    above :data:`~robustpiezo.paving.storage.SIDE_THRESHOLD` numbers. ``progress``: lines
+    on stderr for the outside proofs and the side file (fraction, time left)."""
+    from .files import transaction
+    from .paving.storage import side_file_path, write_side_file
+    from .progress import Progress
+    from .results import write_result
+
+    if not _use_side_file(boxes, pv):
+        write_result(path, paving_result(spec, pv))
+        return (Path(path),)
+    side = side_file_path(path)
+    with transaction():  # the side file first: renamed before the JSON that names it
+        proofs = Progress("writing: outside proofs") if progress else None
+        result, arrays = paving_result_compact(spec, pv, side.name, None if proofs is None else proofs.update)
+        if proofs is not None:
+            proofs.close()
+        line = Progress(f"writing: {side}") if progress else None
+
+        def report(done: int, total: int) -> None:
+            if line is not None:
+                line.update(total and done / total, f"{done / 1e6:.1f}/{total / 1e6:.1f} MB", force=done == total)
+                if done == total:
+                    line.close()
+
+        write_side_file(side, arrays, report)
+        write_result(path, result)
+    return Path(path), side
 
 
 def _existing_outputs(args: argparse.Namespace) -> list[str]:
@@ -1422,18 +1466,15 @@ def run(args: argparse.Namespace) -> int:
         return 130
     notes: list[tuple[str, Any]] = []
     with transaction():  # every file or none; nothing before the paving is done
-        if args.json and _use_side_file(args, pv):
-            _write_compact(spec, pv, args.json, show_progress)
-            notes.append((f"  result: {args.json} with its box arrays in {_side_path(args)}", out))
-            notes.append((f"  (check it with: robustpiezo verify {args.json})", out))
+        if args.json == "-":
+            notes.append((json.dumps(paving_result(spec, pv), sort_keys=True, allow_nan=False), sys.stdout))
         elif args.json:
-            from .results import write_result
-
-            result = paving_result(spec, pv)
-            if args.json == "-":
-                notes.append((json.dumps(result, sort_keys=True, allow_nan=False), sys.stdout))
+            boxes = "inline" if _side_path(args) is None else (getattr(args, "json_boxes", None) or "auto")
+            written = write_paving_result(spec, pv, args.json, boxes=boxes, progress=show_progress)
+            if len(written) > 1:
+                notes.append((f"  result: {args.json} with its box arrays in {written[1]}", out))
+                notes.append((f"  (check it with: robustpiezo verify {args.json})", out))
             else:
-                write_result(args.json, result)
                 notes.append((f"  result: {args.json} (check it with: robustpiezo verify {args.json})", out))
         if args.npz:
             pv.save_npz(args.npz)
@@ -1449,31 +1490,6 @@ def run(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------------
 # the printed summary: every number on the side of its claim
 # ---------------------------------------------------------------------------------
-
-
-def _write_compact(spec: DesignSpec, pv: paving.Paving, json_path: str, show_progress: bool) -> None:
-    """The compact result: the side file, then the JSON envelope (inside the caller's
-    transaction, so both files or none; the side file is renamed first). With
-    ``show_progress``, one line for the outside proofs and one for the side file."""
-    from .paving.storage import side_file_path, write_side_file
-    from .progress import Progress
-    from .results import write_result
-
-    side = side_file_path(json_path)
-    proofs = Progress("writing: outside proofs") if show_progress else None
-    result, arrays = paving_result_compact(spec, pv, side.name, None if proofs is None else proofs.update)
-    if proofs is not None:
-        proofs.close()
-    line = Progress(f"writing: {side}") if show_progress else None
-
-    def report(done: int, total: int) -> None:
-        if line is not None:
-            line.update(done / total if total else 1.0, f"{done / 1e6:.1f}/{total / 1e6:.1f} MB", force=done == total)
-            if done == total:
-                line.close()
-
-    write_side_file(side, arrays, report)
-    write_result(json_path, result)
 
 
 def _display(v: paving.Variable) -> tuple[str, int]:

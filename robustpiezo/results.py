@@ -27,6 +27,23 @@ allow_nan=False)`` encoded as UTF-8. The hash only detects accidental edits: it 
 documented, so a forger recomputes it; what protects a result is that ``verify``
 re-proves it (below).
 
+Compact paving results
+----------------------
+In a paving result each box array of the payload (``inside``, ``boundary``, ``outside``,
+``nominal_inside``, ``nominal_boundary``, ``inside_margin``, ``outside_proof_i``) may
+be, instead of a list, a *reference* into one NPZ side file next to the JSON
+(``robustpiezo design --json FILE`` writes ``FILE.boxes.npz`` for a large paving; the
+format is in :mod:`robustpiezo.paving.storage`)::
+
+    "inside": {"side_file": "out.boxes.npz", "shape": [n, d, 2], "dtype": "float64",
+               "sha256": "..."}   # SHA-256 of the little-endian float64 values in C order
+
+The envelope's ``sha256`` covers the references, hence the side file's content.
+``robustpiezo verify RESULT.json`` reads the side file, checks each array against its
+reference (shape, dtype, finite values: exit 2 otherwise; data that do not give the
+recorded SHA-256 are REJECTED like a hash mismatch) and then verifies exactly as for
+the inline form; from Python, ``verify(result, arrays=read_side_file(result, path).arrays)``.
+
 Claims
 ------
 A claim is an object with these keys (every other key is refused)::

@@ -344,3 +344,18 @@ def test_write_stream_in_a_transaction_is_all_or_none(tmp_path):
         files.write_stream(b, lambda fh: (fh.write(b"x"), (_ for _ in ()).throw(RuntimeError("halfway"))))
     assert a.read_text() == "new a" and b.read_bytes()[:1] == b"\x00"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.bin"]
+
+
+@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes into a read-only directory")
+def test_read_only_output_directory_is_refused_before_the_paving(tmp_path, monkeypatch, capsys):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    monkeypatch.setattr(design, "solve", lambda *a, **k: pytest.fail("paved before refusing the output"))
+    try:
+        assert cli.main([*COARSE, "--json", str(ro / "r.json")]) == 2
+    finally:
+        ro.chmod(0o755)
+    err = capsys.readouterr().err
+    assert "is not writable" in err and "r.json" in err and len(err.strip().splitlines()) == 1
+    assert list(ro.iterdir()) == []

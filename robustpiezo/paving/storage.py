@@ -57,6 +57,7 @@ __all__ = [
     "SIDE_FORMAT",
     "SIDE_THRESHOLD",
     "SideFile",
+    "SideFileError",
     "array_digest",
     "has_side_file",
     "read_side_file",
