@@ -16,6 +16,7 @@ import json
 import math
 import os
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -346,16 +347,31 @@ def test_write_stream_in_a_transaction_is_all_or_none(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.bin"]
 
 
-@pytest.mark.skipif(hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes into a read-only directory")
-def test_read_only_output_directory_is_refused_before_the_paving(tmp_path, monkeypatch, capsys):
+def _read_only_directory(tmp_path):
+    """A directory this process may not write into: a 0555 one, or for root (who may write
+    there) a read-only file system such as /proc/sys; None if there is none."""
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o555)
+    if not os.access(ro, os.W_OK):
+        return ro
+    ro.chmod(0o755)
+    for d in ("/proc/sys", "/sys/fs/cgroup"):
+        if os.path.isdir(d) and not os.access(d, os.W_OK):
+            return Path(d)
+    return None
+
+
+def test_read_only_output_directory_is_refused_before_the_paving(tmp_path, monkeypatch, capsys):
+    ro = _read_only_directory(tmp_path)
+    if ro is None:
+        pytest.skip("no directory here that this process may not write into")
     monkeypatch.setattr(design, "solve", lambda *a, **k: pytest.fail("paved before refusing the output"))
     try:
         assert cli.main([*COARSE, "--json", str(ro / "r.json")]) == 2
     finally:
-        ro.chmod(0o755)
+        if ro.is_relative_to(tmp_path):
+            ro.chmod(0o755)
     err = capsys.readouterr().err
     assert "is not writable" in err and "r.json" in err and len(err.strip().splitlines()) == 1
-    assert list(ro.iterdir()) == []
+    assert not (ro / "r.json").exists() and not (ro / "r.boxes.npz").exists()
