@@ -976,7 +976,8 @@ def _outside_proofs(
     judged by float evaluations at the box centre (a heuristic: only the interval
     evaluation of the whole box at that point decides, and only the rows it proves are
     kept; the others stay unproved outside boxes, reported as such by ``verify``).
-    ``progress(f)``: after each chunk, ``f`` the fraction of the proofs done."""
+    ``progress(f)``: after each chunk, ``f`` the fraction of the rows to try done (a
+    lower bound: a later requirement tries at most the rows still unproved)."""
     import warnings
 
     from .results import OUTSIDE_CHUNK, OUTSIDE_ROUNDS, base_box, claim_function, parse_claim, prove_rows
@@ -986,9 +987,8 @@ def _outside_proofs(
     base = base_box(parameters, tolerances)
     d = len(record["variables"])
     proofs = [c for c in claims if "outside" in c]
+    rows_done = 0
     for n_done, c in enumerate(proofs):
-        if progress is not None:
-            progress(n_done / len(proofs))
         if not todo.size:
             continue
         claim = parse_claim(c)
@@ -1040,8 +1040,12 @@ def _outside_proofs(
         for a in range(0, candidate.shape[0], OUTSIDE_CHUNK):
             part = candidate[a : a + OUTSIDE_CHUNK]
             proved_parts.append(prove_rows(func, box, cols, part, "outside", claim.target, OUTSIDE_ROUNDS)[0])
+            rows_done += part.shape[0]
             if progress is not None:
-                progress((n_done + (a + part.shape[0]) / candidate.shape[0]) / len(proofs))
+                # work = rows tried; the later claims get at most the rows not proved yet
+                left = candidate.shape[0] - a - part.shape[0]
+                later = (todo.size - sum(int(x.sum()) for x in proved_parts)) * (len(proofs) - n_done - 1)
+                progress(rows_done / (rows_done + left + later))
         proved = np.concatenate(proved_parts)
         if proved.any():
             out[claim.rows[0]] = candidate[proved]
@@ -1310,8 +1314,9 @@ def _check_arguments(args: argparse.Namespace, spec: DesignSpec) -> float | None
         raise InputError("--json-boxes", boxes, "", "needs --json FILE (where the result goes)")
     if boxes == "side" and args.json == "-":
         raise InputError("--json-boxes", boxes, "", "needs --json FILE: a side file cannot go to stdout")
-    side = _side_path(args)
-    for option, path in (("--json", args.json), ("--json side file", side), ("--npz", args.npz), ("--plot", args.plot)):
+    for option, path in (("--json", args.json), ("--json side file", None), ("--npz", args.npz), ("--plot", args.plot)):
+        if option == "--json side file":
+            path = _side_path(args)  # once --json is known to be a file name
         if path is not None and not (option == "--json" and path == "-"):
             target = check_output(path, option)
             if target in outputs.values():

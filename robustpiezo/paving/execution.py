@@ -729,6 +729,9 @@ def pave(
     box, cut by bisection across the boundary (0 or 1: no final refinement).
     ``min_level``: while the frontier holds fewer boxes, it is bisected again before
     being classified (1: classify after every bisection; a task uses its share).
+    ``progress``: True for one line per stage on stderr (levels, sub-pavings, final
+    refinement: the fraction done and the time left, :mod:`robustpiezo.progress`), or a
+    function ``label -> Progress`` making the lines (e.g. with another stream or clock).
     """
     from .executors import available_cores
 

@@ -91,6 +91,8 @@ def _is_array_field(key: str) -> bool:
 def side_file_path(json_path: str | os.PathLike[str]) -> Path:
     """The side file of ``json_path``: ``out.json`` -> ``out.boxes.npz`` (same directory)."""
     p = Path(json_path)
+    if not p.name or p.name in (".", ".."):
+        raise ValueError(f"{os.fspath(json_path)!r}: not a file name (the side file is named after the JSON)")
     stem = p.name[: -len(".json")] if p.name.lower().endswith(".json") and len(p.name) > 5 else p.name
     return p.with_name(stem + ".boxes.npz")
 
