@@ -375,3 +375,16 @@ def test_read_only_output_directory_is_refused_before_the_paving(tmp_path, monke
     err = capsys.readouterr().err
     assert "is not writable" in err and "r.json" in err and len(err.strip().splitlines()) == 1
     assert not (ro / "r.json").exists() and not (ro / "r.boxes.npz").exists()
+
+
+def test_a_json_written_through_a_symlink_has_its_side_file_next_to_the_target(tmp_path, capsys):
+    real = tmp_path / "store"
+    real.mkdir()
+    (real / "target.json").write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(real / "target.json")
+    assert cli.main([*COARSE, "--json", str(link), "--json-boxes", "side"]) == 0
+    assert link.is_symlink() and (real / "target.boxes.npz").exists() and not (tmp_path / "link.boxes.npz").exists()
+    for path in (link, real / "target.json"):  # verify finds it by either name
+        status, out, err = _verify(path, capsys)
+        assert status == 0 and "target.boxes.npz" in out and "VERIFIED" in out, out + err

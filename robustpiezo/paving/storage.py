@@ -89,8 +89,12 @@ def _is_array_field(key: str) -> bool:
 
 
 def side_file_path(json_path: str | os.PathLike[str]) -> Path:
-    """The side file of ``json_path``: ``out.json`` -> ``out.boxes.npz`` (same directory)."""
-    p = Path(json_path)
+    """The side file of ``json_path``: ``out.json`` -> ``out.boxes.npz`` (same directory).
+
+    A symbolic link is followed (the JSON is written through it, see
+    :func:`robustpiezo.files.check_output`): the side file goes next to the file the
+    link names, where ``verify`` looks for it whichever path it is given."""
+    p = Path(os.path.realpath(json_path)) if os.path.islink(json_path) else Path(json_path)
     if not p.name or p.name in (".", ".."):
         raise ValueError(f"{os.fspath(json_path)!r}: not a file name (the side file is named after the JSON)")
     stem = p.name[: -len(".json")] if p.name.lower().endswith(".json") and len(p.name) > 5 else p.name
@@ -217,7 +221,7 @@ def read_side_file(
     name, refs = _references(result, where)
     if not refs:
         return None
-    path = Path(json_path).parent / name
+    path = Path(os.path.realpath(json_path)).parent / name  # next to the JSON itself (a link followed)
     shown = os.fspath(path)
     try:
         st = os.stat(path)
