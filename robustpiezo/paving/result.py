@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
-from ..files import save_figure, write_bytes
+from ..files import save_figure, write_bytes, write_stream
 from .problem import BOUNDARY, INSIDE, OUTSIDE, Variable
 
 __all__ = ["Paving"]
@@ -165,15 +165,22 @@ class Paving:
         return text
 
     def save_npz(self, path: str | os.PathLike[str]) -> None:
-        """All box arrays and the summary (as JSON text) in one ``.npz``, written atomically."""
+        """All box arrays and the summary (as JSON text) in one ``.npz`` (``numpy.load``
+        reads it), written atomically and streamed: each array is compressed into the
+        file as it is written, never held as a whole archive in memory."""
         arrays = {k: getattr(self, k) for k in ("inside", "boundary", "outside", "inside_margin")}
         for k in ("nominal_inside", "nominal_boundary"):
             if getattr(self, k) is not None:
                 arrays[k] = getattr(self, k)
         arrays["summary_json"] = np.array(self.to_json(boxes=False))
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **arrays)
-        write_bytes(path, buf.getvalue())
+
+        def write(fh: IO[bytes]) -> None:
+            with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+                for key, arr in arrays.items():
+                    with zf.open(key + ".npy", "w", force_zip64=True) as member:
+                        np.lib.format.write_array(member, np.asanyarray(arr), allow_pickle=False)
+
+        write_stream(path, write)
 
     # -- plot -----------------------------------------------------------------
     def title(self, x: str | None = None, y: str | None = None) -> str:
