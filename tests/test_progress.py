@@ -139,3 +139,19 @@ def test_progress_goes_to_stderr_never_into_the_json_on_stdout():
     result = json.loads(out)  # nothing else on stdout
     assert result["kind"] == "paving" and "\r" not in out and "about" not in out
     assert "\rrobust paving: done in" in err and "left" in err and "\rnominal final refinement: 100.0 %" in err
+
+
+def test_design_shows_progress_only_on_a_terminal_unless_asked(monkeypatch):
+    from robustpiezo import cli
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    argv = ["design", "--eps", "L=0.4e-3", "--eps", "h=2e-6", "--workers", "1"]
+    cases = ((Terminal(), [], True), (io.StringIO(), [], False), (io.StringIO(), ["--progress"], True))
+    for stream, extra, shown in cases:
+        monkeypatch.setattr(sys, "stderr", stream)
+        monkeypatch.setattr(sys, "stdout", io.StringIO())
+        assert cli.main([*argv, *extra]) == 0
+        assert ("robust paving: done in" in stream.getvalue()) == shown, (extra, stream.getvalue()[:200])
