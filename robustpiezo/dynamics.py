@@ -61,6 +61,8 @@ __all__ = [
     "ModalEnclosure",
     "Tube",
     "TubeSlice",
+    "dynamics_claims",
+    "dynamics_coverage",
     "frequency_cells",
     "frequency_envelope",
     "modal_enclosure",
@@ -949,64 +951,170 @@ def summary_lines(report: DynamicsReport) -> list[str]:
     return lines
 
 
-def result(report: DynamicsReport, box: Mapping[str, Any], uncertain: Sequence[str], claims_per_tube: int = 10) -> dict:
-    """The re-checkable JSON envelope: the modal enclosures and ``claims_per_tube`` cells
-    of each tube (evenly spread) as claims that ``robustpiezo verify`` re-checks on the
-    full model; every cell's codomain and attained range are in the payload."""
+# --------------------------------------------------------------------------- the JSON result
+#: The enclosures over the declared box that the first-mode tube claims are ``given``
+#: (their reduced boxes, method step 2); each is a claim of its own.
+GIVEN = ("K", "omega_r", "K_omega_r", "K_omega_r2")
+
+
+def _tube_fixed(name: str, settings: DynamicsSettings) -> dict[str, Any]:
+    """The drive values a tube's cells share (the claim's box besides the cell)."""
+    if name == "y_step":
+        return {"u": interval(settings.amplitude)}
+    if name in ("uo_sine", "yhat_error_sine"):
+        return {"u": interval(settings.amplitude), "f": interval("1")}
+    return {}
+
+
+def result(report: DynamicsReport, box: Mapping[str, Any], uncertain: Sequence[str]) -> dict:
+    """The re-checkable JSON envelope (:mod:`robustpiezo.results`): the payload holds the
+    modal enclosures, the enclosures of ``K``, ``omega_r``, ``K omega_r``, ``K omega_r^2``
+    over the box (:data:`GIVEN`) and every cell of every tube; the claims are
+    :func:`dynamics_claims` of that payload (every modal enclosure, every given
+    enclosure, one claim per tube for the outer bound of every cell)."""
     from . import results
 
     b = as_box(box)
-    claims: list[dict[str, Any]] = [
-        {"label": f"{name} enclosure", "quantity": name, "within": e.outer} for name, e in report.modal.items()
-    ]
-    period = 1.0 / float(report.modal["f_r"].outer.mid())
-    for tube, coord, extra in (
-        (report.step, "t", {"u": interval(report.settings.amplitude)}),
-        (report.gain, "f", {}),
-        (report.phase, "f", {}),
-    ):
-        n = len(tube)
-        if tube is report.step:
-            # step cells of the first 0.8 period only: later cells are re-checked by verify
-            # on the full model (every parameter, no K-wr reduction), which does not finish
-            # them in its budget (measured on the defaults: > 20 s per cell from the end of
-            # the first period on, then "unproved"; none refuted)
-            n = max(1, int(np.searchsorted(tube.domain.hi, 0.8 * period)))
-        for k in sorted(set(np.linspace(0, n - 1, min(claims_per_tube, n)).astype(int).tolist())):
-            claims.append(
-                {
-                    "label": f"{tube.quantity} tube cell {k}",
-                    "quantity": tube.quantity,
-                    "box": {coord: tube.domain[k], **extra},
-                    "within": tube.codomain[k],
-                }
-            )
-    payload: dict[str, Any] = {
-        "settings": dict(report.settings.__dict__),
-        "claims_note": (
-            f"modal enclosures and {claims_per_tube} cells per tube (evenly spread; step cells of the first 0.8 period)"
-        ),
-    }
+    modal_box = {k: v for k, v in b.items() if k not in _NOT_MODAL}
+    given = {name: bound(model.QUANTITIES[name].func, modal_box).outer for name in GIVEN}
+    tubes: dict[str, Any] = {}
     for tube in (report.step, report.gain, report.phase, *report.sine):
-        payload[tube.quantity] = {
+        tubes[tube.quantity] = {
             "unit": tube.unit,
-            "cells_lo": tube.domain.lo.tolist(),
-            "cells_hi": tube.domain.hi.tolist(),
-            "outer_lo": tube.codomain.lo.tolist(),
-            "outer_hi": tube.codomain.hi.tolist(),
-            "inner_lo": tube.attained.lo.tolist(),
-            "inner_hi": tube.attained.hi.tolist(),
+            "coordinate": "f" if tube.quantity.startswith("G_") else "t",
+            "cells": np.column_stack([tube.domain.lo, tube.domain.hi]),
+            "outer": np.column_stack([tube.codomain.lo, tube.codomain.hi]),
+            "inner": np.column_stack([tube.attained.lo, tube.attained.hi]),
             "elapsed_s": tube.elapsed,
         }
+    payload = results.jsonable(
+        {
+            "settings": dict(report.settings.__dict__),
+            "uncertain": sorted(set(uncertain)),
+            "modal": {
+                name: {"unit": model.QUANTITIES[name].unit, "outer": e.outer, "inner": e.inner}
+                for name, e in report.modal.items()
+            },
+            "given": given,
+            "tubes": tubes,
+        },
+        "payload",
+    )
     return results.make_result(
         "dynamics",
         parameters={k: float(v.mid()) for k, v in b.items()},
         tolerances={k: v for k, v in b.items() if k in set(uncertain)},
         resolution={"time_cells": report.settings.time_cells, "frequency_cells": report.settings.frequency_cells},
         box=b,
-        claims=claims,
+        claims=dynamics_claims(payload),
         payload=payload,
     )
+
+
+def dynamics_claims(payload: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The claims (stored form) a dynamics payload needs: each modal enclosure and each
+    given enclosure over the declared box, and for each tube one claim whose rows are its
+    cells and whose per-row targets are the cells' outer bounds (``rows.within``), given
+    the enclosures of :data:`GIVEN` when the quantity is a first-mode form
+    (``model.MODAL_FORMS``). Used by the writer and by :func:`dynamics_coverage`."""
+    from . import results
+
+    settings = DynamicsSettings.from_mapping(payload["settings"])
+    claims: list[dict[str, Any]] = [
+        {"label": f"{name} enclosure", "quantity": name, "within": e["outer"]} for name, e in payload["modal"].items()
+    ]
+    given = payload["given"]
+    claims += [
+        {"label": f"{name} over the box (given to the tube claims)", "quantity": name, "within": given[name]}
+        for name in GIVEN
+    ]
+    for name, tube in payload["tubes"].items():
+        outer = tube["outer"]
+        claim: dict[str, Any] = {
+            "label": f"{name} tube: the outer bound of each of its {len(outer)} cells",
+            "quantity": name,
+            "box": _tube_fixed(name, settings),
+            "rows": {
+                "payload": f"tubes.{name}.cells",
+                "columns": [tube["coordinate"]],
+                "within": f"tubes.{name}.outer",
+            },
+            "within": [min(float(a) for a, _ in outer), max(float(b) for _, b in outer)],
+        }
+        if name in model.MODAL_FORMS:
+            claim["given"] = {k: given[k] for k in GIVEN}
+        claims.append(claim)
+    return [results.encode_claim(c, f"claims[{i}]") for i, c in enumerate(claims)]
+
+
+def dynamics_coverage(env: Any) -> Any:
+    """What a dynamics payload asserts, for ``verify`` (:class:`robustpiezo.results.Coverage`).
+
+    Required: :func:`dynamics_claims` (every modal enclosure, every given enclosure, every
+    cell's outer bound of every tube). Checked: the tubes are those the settings ask for,
+    with the settings' numbers of cells, tiling their range without a gap (time tubes
+    from 0); every attained range lies in its guaranteed one; the uncertain parameters
+    listed are the declared tolerances. Informative: the attained (inner) ranges (values
+    at points the analysis found, not re-proved), the run times.
+    """
+    from .results import Coverage, ResultError
+
+    cov = Coverage()
+    p, where = env.payload, f"{env.where}.payload"
+    try:
+        settings = DynamicsSettings.from_mapping(p["settings"])
+        cov.required = dynamics_claims(p)
+        tubes, modal = p["tubes"], p["modal"]
+        arrays = {
+            name: {
+                key: np.asarray(tube[key], dtype=float).reshape(len(tube[key]), 2)
+                for key in ("cells", "outer", "inner")
+            }
+            for name, tube in tubes.items()
+        }
+        inner_modal = {name: (float(e["inner"][0]), float(e["inner"][1])) for name, e in modal.items()}
+        outer_modal = {name: (float(e["outer"][0]), float(e["outer"][1])) for name, e in modal.items()}
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        if isinstance(exc, ResultError):
+            raise
+        raise ResultError(f"{where}: not a dynamics payload: {exc!r}") from None
+    if sorted(modal) != sorted(n for n, _ in MODAL_TABLE):
+        cov.problems.append(f"payload.modal names {sorted(modal)}, expected {[n for n, _ in MODAL_TABLE]}")
+    want = {"y_step": settings.time_cells, "G_db": settings.frequency_cells, "G_phase": settings.frequency_cells}
+    if settings.sine_cells:
+        want.update({"uo_sine": settings.sine_cells, "yhat_error_sine": settings.sine_cells})
+    if sorted(tubes) != sorted(want):
+        cov.problems.append(f"payload.tubes names {sorted(tubes)}, the settings give {sorted(want)}")
+    if p.get("uncertain") != sorted(env.tolerances):
+        cov.problems.append(
+            f"payload.uncertain = {p.get('uncertain')!r}, the declared tolerances {sorted(env.tolerances)}"
+        )
+    for name, (lo, hi) in inner_modal.items():
+        if not outer_modal[name][0] <= lo <= hi <= outer_modal[name][1]:
+            cov.problems.append(f"payload.modal.{name}: the attained range is not inside the guaranteed one")
+    for name, a in arrays.items():
+        cells, outer, inner = a["cells"], a["outer"], a["inner"]
+        if name in want and cells.shape[0] != want[name]:
+            cov.problems.append(f"payload.tubes.{name}: {cells.shape[0]} cells, the settings give {want[name]}")
+        if not (cells.shape == outer.shape == inner.shape) or not cells.shape[0]:
+            cov.problems.append(f"payload.tubes.{name}: cells, outer and inner differ in length")
+            continue
+        gap = (cells[:, 0] >= cells[:, 1]).any() or (cells[1:, 0] != cells[:-1, 1]).any()
+        start = cells[0, 0] == 0.0 if tubes[name]["coordinate"] == "t" else cells[0, 0] > 0.0
+        if gap or not start:
+            cov.problems.append(f"payload.tubes.{name}: the cells do not tile a range (from 0 for time) without a gap")
+        if name in ("uo_sine", "yhat_error_sine") and cells[-1, 1] != settings.sine_duration:
+            cov.problems.append(f"payload.tubes.{name}: the cells end at {cells[-1, 1]!r} s, not the sine_duration")
+        if ((inner[:, 0] < outer[:, 0]) | (inner[:, 1] > outer[:, 1]) | (inner[:, 0] > inner[:, 1])).any():
+            cov.problems.append(f"payload.tubes.{name}: an attained range is not inside the cell's guaranteed one")
+    tube_text = ", ".join(
+        f"{name} over {len(a['cells'])} cells of [{float(a['cells'][0, 0])!r}, {float(a['cells'][-1, 1])!r}] "
+        f"{'Hz' if tubes[name]['coordinate'] == 'f' else 's'}"
+        for name, a in arrays.items()
+    )
+    cov.statement.append(f"modal enclosures {', '.join(sorted(modal))}; the outer bound of every cell: {tube_text}")
+    cov.informative.append("attained (inner) ranges of the modal quantities and of every cell; run times")
+    return cov
 
 
 def plot(report: DynamicsReport, path: str) -> Any:

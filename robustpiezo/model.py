@@ -33,7 +33,16 @@ from robustpiezo.physics import actuation, calibration, circuit, dynamics, obser
 from robustpiezo.physics._checks import check_parameter_values
 from robustpiezo.physics.stack import cantilever_from_parameters
 
-__all__ = ["OBSERVER_DESIGN", "QUANTITIES", "Quantity", "default_observer", "evaluate", "make_yhat_error"]
+__all__ = [
+    "MODAL_FORMS",
+    "OBSERVER_DESIGN",
+    "QUANTITIES",
+    "ModalForm",
+    "Quantity",
+    "default_observer",
+    "evaluate",
+    "make_yhat_error",
+]
 
 
 @dataclass(frozen=True)
@@ -268,8 +277,50 @@ def _hz(omega: Any) -> Any:
     return omega / (2 * numeric.constant("pi", omega))
 
 
+@dataclass(frozen=True)
+class ModalForm:
+    """A first-mode quantity as a function of its modal values: ``func(k, wr, p)`` with
+    ``k`` the static gain ``K`` (m/V, Eq. 1), ``wr`` the natural angular frequency (rad/s, Eq.
+    6) and ``p`` supplying only the parameters in ``reads``. The quantity of the same name
+    is ``func(K(p), wr(p), p)``, so that an enclosure of ``func`` over enclosures of
+    ``K`` and ``wr`` (the dynamics tubes' reduced boxes) encloses the quantity."""
+
+    reads: tuple[str, ...]
+    func: Callable[[Any, Any, Mapping[str, Any]], Any]
+
+
+#: The dynamic quantities that depend on the material and geometry only through ``(K, wr)``.
+MODAL_FORMS: dict[str, ModalForm] = {
+    "y_step": ModalForm(("zeta", "u", "t"), lambda k, wr, p: dynamics.step_response(k, wr, p["zeta"], p["u"], p["t"])),
+    "G_mag": ModalForm(("zeta", "f"), lambda k, wr, p: dynamics.magnitude(k, wr, p["zeta"], _omega(p))),
+    "G_db": ModalForm(("zeta", "f"), lambda k, wr, p: dynamics.gain_db(k, wr, p["zeta"], _omega(p))),
+    "G_phase": ModalForm(("zeta", "f"), lambda k, wr, p: dynamics.phase(wr, p["zeta"], _omega(p))),
+}
+
+
+def _modal_form(name: str) -> Callable[[Mapping[str, Any]], Any]:
+    form = MODAL_FORMS[name].func
+
+    def quantity(p: Mapping[str, Any]) -> Any:
+        beam = _beam(p)
+        return form(actuation.static_gain(beam), dynamics.natural_angular_frequency(beam), p)
+
+    return quantity
+
+
+def _gain_times_wr(power: int) -> Callable[[Mapping[str, Any]], Any]:
+    def quantity(p: Mapping[str, Any]) -> Any:
+        beam = _beam(p)
+        # one expression: the engine sees the shared L and thicknesses of K and wr
+        return actuation.static_gain(beam) * dynamics.natural_angular_frequency(beam) ** power
+
+    return quantity
+
+
 DYNAMIC_QUANTITIES: list[Quantity] = [
     _Q("omega_r", "rad/s", "first-mode natural angular frequency 2 pi f_r (Eq. 6)", lambda p: _omega_r(p)),
+    _Q("K_omega_r", "m/(V s)", "K omega_r: static gain times the natural angular frequency", _gain_times_wr(1)),
+    _Q("K_omega_r2", "m/(V s^2)", "K omega_r^2: the high-frequency gain of the first mode", _gain_times_wr(2)),
     _Q(
         "f_d",
         "Hz",
@@ -286,7 +337,7 @@ DYNAMIC_QUANTITIES: list[Quantity] = [
         "y_step",
         "m",
         "tip deflection at t = p['t'] after a step of p['u'] V at t = 0 from rest (first mode)",
-        lambda p: dynamics.step_response(*_modal(p), p["u"], p["t"]),
+        _modal_form("y_step"),
     ),
     _Q(
         "y_sine",
@@ -310,19 +361,19 @@ DYNAMIC_QUANTITIES: list[Quantity] = [
         "G_mag",
         "m/V",
         "|G(j 2 pi f)| at f = p['f'] (first mode)",
-        lambda p: dynamics.magnitude(*_modal(p), _omega(p)),
+        _modal_form("G_mag"),
     ),
     _Q(
         "G_db",
         "dB",
         "20 log10(|G(j 2 pi f)| / (1 um/V)) at f = p['f']",
-        lambda p: dynamics.gain_db(*_modal(p), _omega(p)),
+        _modal_form("G_db"),
     ),
     _Q(
         "G_phase",
         "rad",
         "phase of G(j 2 pi f) at f = p['f'], in (-pi, 0)",
-        lambda p: dynamics.phase(_modal(p)[1], p["zeta"], _omega(p)),
+        _modal_form("G_phase"),
     ),
     _Q(
         "f_peak",

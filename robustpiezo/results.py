@@ -151,13 +151,16 @@ __all__ = [
     "encode_exact",
     "encode_interval",
     "exact_value",
+    "jsonable",
     "load_result",
     "make_result",
     "parse_claim",
     "parse_envelope",
     "payload_boxes",
+    "payload_pairs",
     "probe_point",
     "prove_rows",
+    "prove_sides",
     "verify",
     "verify_claim",
     "write_result",
@@ -169,7 +172,9 @@ FORMAT_VERSION = 2
 MAX_BYTES = 2**31
 _REQUIRED = ("format", "format_version", "kind", "robustpiezo_version", "parameters", "tolerances", "resolution")
 _OPTIONAL = ("created", "box", "claims", "payload", "sha256")
-_CLAIM_KEYS = {"label", "quantity", "args", "abs", "tie", "box", "rows", "parts", "within", "outside"}
+_CLAIM_KEYS = {"label", "quantity", "args", "abs", "tie", "box", "rows", "given", "parts", "within", "outside"}
+#: Enclosures a claim may be ``given`` (each over the declared box, each a claim of its own)
+_LEMMAS = ("K", "omega_r", "K_omega_r", "K_omega_r2")
 _MAX_DIGITS = 1000  # digits of a decimal string or integer (an exact binary64 has at most 767)
 _MAX_EXPONENT = 1000  # |exponent| of a decimal string (binary64 spans 1e-324 .. 1e308)
 _MAX_DEPTH = 32  # nesting of the envelope's values outside the box arrays
@@ -351,6 +356,13 @@ def _jsonable(x: Any, where: str = "result") -> Any:
     raise ResultError(f"{where}: cannot store {type(x).__name__} {x!r} in a JSON result")
 
 
+def jsonable(x: Any, where: str = "payload") -> Any:
+    """``x`` as the JSON values a result stores (Intervals as ``[lo, hi]``, arrays as
+    lists, exact ``Fraction`` s as decimal strings); ``ResultError`` naming ``where`` for
+    what cannot be stored (NaN, unknown types)."""
+    return _jsonable(x, where)
+
+
 # ---------------------------------------------------------------------------------
 # hashing: the canonical JSON, streamed
 # ---------------------------------------------------------------------------------
@@ -422,6 +434,10 @@ def encode_claim(c: Mapping[str, Any], where: str = "claim") -> dict[str, Any]:
         claim["tie"] = {str(k): str(v) for k, v in dict(c["tie"]).items()}
     if c.get("rows"):
         claim["rows"] = {"payload": str(c["rows"]["payload"]), "columns": [str(k) for k in c["rows"]["columns"]]}
+        if c["rows"].get("within"):
+            claim["rows"]["within"] = str(c["rows"]["within"])
+    if c.get("given"):
+        claim["given"] = {str(k): encode_interval(v, f"{where}.given.{k}") for k, v in dict(c["given"]).items()}
     if c.get("parts"):
         claim["parts"] = str(c["parts"])
     mode = "within" if "within" in c else "outside"
@@ -593,6 +609,10 @@ class Claim:
     mode: str
     target: Interval
     raw: dict[str, Any]
+    #: the payload path of the rows' own targets ``(n, 2)`` (a tube's outer bounds), if any
+    row_targets: str | None = None
+    #: enclosures over the declared box the claim may use (lemmas: each must be a holding claim)
+    given: dict[str, Interval] = field(default_factory=dict)
 
 
 @dataclass
@@ -712,25 +732,38 @@ def _parse_claim(c: Any, i: int, where: str, tols: Mapping[str, Any]) -> Claim:
     _check_names(box, f"{where}.box")
     decoded = {k: decode_interval(v, f"{where}.box.{k}") for k, v in box.items()}
     rows = c.get("rows")
+    row_targets = None
     if rows is not None:
         ok = (
             isinstance(rows, dict)
-            and set(rows) == {"payload", "columns"}
+            and {"payload", "columns"} <= set(rows) <= {"payload", "columns", "within"}
             and isinstance(rows["payload"], str)
+            and isinstance(rows.get("within", ""), str)
             and isinstance(rows["columns"], list)
             and rows["columns"]
             and all(isinstance(k, str) for k in rows["columns"])
         )
         if not ok:
-            raise ResultError(f"{where}.rows = {_short(rows)}: must be {{'payload': name, 'columns': [names]}}")
+            raise ResultError(
+                f"{where}.rows = {_short(rows)}: must be {{'payload': name, 'columns': [names]}}"
+                " (and optionally 'within': name)"
+            )
         _check_names(rows["columns"], f"{where}.rows.columns")
+        row_targets = rows.get("within")
         rows = (rows["payload"], tuple(rows["columns"]))
+    given = c.get("given", {})
+    if not isinstance(given, dict):
+        raise ResultError(f"{where}.given = {_short(given)}: must be an object of [lo, hi] enclosures")
+    unknown = sorted(k for k in given if k not in _LEMMAS)
+    if unknown:
+        raise ResultError(f"{where}.given: unknown enclosure(s) {unknown}; known {list(_LEMMAS)}")
+    given = {k: decode_interval(v, f"{where}.given.{k}") for k, v in given.items()}
     parts = c.get("parts")
     if parts is not None and parts != "nominal":
         raise ResultError(f"{where}.parts = {_short(parts)}: the only value is 'nominal'")
     mode = "within" if "within" in c else "outside"
     target = decode_interval(c[mode], f"{where}.{mode}")
-    return Claim(i, label, q, args, a, dict(tie), decoded, rows, parts, mode, target, c)
+    return Claim(i, label, q, args, a, dict(tie), decoded, rows, parts, mode, target, c, row_targets, given)
 
 
 # ---------------------------------------------------------------------------------
@@ -1089,6 +1122,17 @@ def _claim_problem(claim: Claim, tols: Mapping[str, tuple[Fraction, Fraction]]) 
         )
     if claim.rows is not None and targets & set(claim.rows[1]):
         return f"tie targets {sorted(targets & set(claim.rows[1]))} are also row columns"
+    if claim.given:
+        from . import model
+
+        if claim.quantity not in model.MODAL_FORMS:
+            return f"given enclosures are for the first-mode quantities {sorted(model.MODAL_FORMS)}"
+        reads = set(model.MODAL_FORMS[claim.quantity].reads)
+        changed = set(claim.box) | set(claim.tie) | set(claim.rows[1] if claim.rows else ())
+        if changed - reads:
+            # the given enclosures hold over the declared box: the claim may not change
+            # what K and omega_r read
+            return f"a claim with given enclosures may only set {sorted(reads)}, not {sorted(changed - reads)}"
     return None
 
 
@@ -1288,6 +1332,306 @@ def _verify_rows(
     )
 
 
+# ---------------------------------------------------------------------------------
+# claims with one target per row (tube cells): batched centred-form proofs
+# ---------------------------------------------------------------------------------
+
+CELL_ROUNDS = 24  # rounds of batched bisection per stage of a cells claim
+CELL_PIECES = 1 << 16  # pieces evaluated at most per round (then the tasks left stay unproved)
+CELL_REFUTE = 4  # unproved rows searched for a counterexample (each a short engine run)
+
+
+def payload_pairs(payload: Mapping[str, Any], path: str, where: str) -> np.ndarray:
+    """The ``(n, 2)`` float array of finite ``[lo, hi]`` pairs at ``path`` (dotted keys) of
+    ``payload`` (``ResultError`` if it is missing or not such an array)."""
+    node: Any = payload
+    for key in path.split("."):
+        if not isinstance(node, dict) or key not in node:
+            raise ResultError(f"{where}: no payload field {path!r}")
+        node = node[key]
+    if not isinstance(node, list) or not node:
+        raise ResultError(f"{where} = {_short(node)}: must be a non-empty list of [lo, hi] pairs")
+    try:
+        arr = np.asarray(node, dtype=np.float64)
+    except (ValueError, TypeError, OverflowError):
+        raise ResultError(f"{where}: not a list of [lo, hi] pairs (numbers)") from None
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ResultError(f"{where}: pairs of shape {arr.shape[1:]}, expected (2,)")
+    if not np.isfinite(arr).all() or (arr[:, 0] > arr[:, 1]).any():
+        raise ResultError(f"{where}: a pair that is non-finite or has lo > hi")
+    return arr
+
+
+def _ad(func: Any, const: Mapping[str, Interval], names: Sequence[str], lo: np.ndarray, hi: np.ndarray) -> Any:
+    """Value ``(m,)`` and gradient ``(m, k)`` enclosures of ``func`` over ``m`` pieces
+    (NaN, where the function is undefined, becomes the whole line: no information)."""
+    from .autodiff import value_and_gradient
+
+    m = lo.shape[0]
+    p = dict(const)
+    p.update({k: Interval._make(lo[:, j], hi[:, j]) for j, k in enumerate(names)})
+    value, grads = value_and_gradient(func, p, names)
+
+    def batch(x: Any) -> tuple[np.ndarray, np.ndarray]:
+        if not isinstance(x, Interval):
+            x = Interval(np.asarray(x, dtype=np.float64))
+        xl, xh = np.broadcast_to(x.lo, (m,)).astype(float), np.broadcast_to(x.hi, (m,)).astype(float)
+        bad = np.isnan(xl) | np.isnan(xh)
+        return np.where(bad, -np.inf, xl), np.where(bad, np.inf, xh)
+
+    v_lo, v_hi = batch(value)
+    g = [batch(grads[k]) for k in names]
+    g_lo = np.stack([a for a, _ in g], -1) if names else np.zeros((m, 0))
+    g_hi = np.stack([b for _, b in g], -1) if names else np.zeros((m, 0))
+    return v_lo, v_hi, g_lo, g_hi
+
+
+def prove_sides(
+    func: Any,
+    const: Mapping[str, Interval],
+    names: Sequence[str],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    goal_lo: np.ndarray,
+    goal_hi: np.ndarray,
+    todo: np.ndarray,
+    rounds: int = CELL_ROUNDS,
+    max_pieces: int = CELL_PIECES,
+) -> tuple[np.ndarray, int]:
+    """Which sides of which rows are proved: ``todo[r, 0]`` asks ``func >= goal_lo[r]`` and
+    ``todo[r, 1]`` asks ``func <= goal_hi[r]`` on the box ``[lo[r], hi[r]]`` of ``names``
+    (the rest from ``const``). Returns ``(proved (n, 2), evaluations)``.
+
+    Every side of every row is a task; all pending pieces of all tasks are evaluated in
+    one vectorised call per round: value and gradient enclosures ``V``, ``G`` over the
+    piece ``X`` (automatic differentiation in interval arithmetic), and ``f`` at a centre
+    ``c`` of the piece. A lower bound of ``s f`` (``s = +1`` for the lower side, ``-1``
+    for the upper) on ``X`` is the larger of ``s V`` and the mean-value form
+    ``s f(c) + sum_j s G_j (X_j - c_j)`` (valid for any ``c`` in the convex ``X``: ``f(x) =
+    f(c) + grad f(xi) . (x - c)`` with ``xi`` in ``X``; every operation rounded outward by the
+    kernel). The centre is the corner where ``s f`` is least in each coordinate in which it
+    is monotone, Baumann's optimal point elsewhere. A piece is done when its bound
+    reaches the goal; the others are halved along the coordinate of largest
+    ``mag(G_j) wid(X_j)``. A task is proved when none of its pieces is left: the pieces
+    always cover the row's box, so that is a proof on the whole box."""
+    n, k = lo.shape
+    task_row, task_side = np.nonzero(todo)
+    sign = np.where(task_side == 0, 1.0, -1.0)
+    goal = np.where(task_side == 0, goal_lo[task_row], -goal_hi[task_row])
+    plo, phi = lo[task_row].copy(), hi[task_row].copy()
+    owner = np.arange(task_row.size)
+    failed = np.zeros(task_row.size, dtype=bool)
+    evals = 0
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        for _ in range(rounds):
+            if not owner.size or owner.size > max_pieces:
+                break
+            s = sign[owner][:, None]
+            try:
+                v_lo, v_hi, g_lo, g_hi = _ad(func, const, names, plo, phi)
+                sg_lo, sg_hi = np.where(s > 0, g_lo, -g_hi), np.where(s > 0, g_hi, -g_lo)
+                with np.errstate(all="ignore"):
+                    c = (sg_hi * plo - sg_lo * phi) / (sg_hi - sg_lo)  # Baumann's centre
+                c = np.where(np.isfinite(c), c, 0.5 * plo + 0.5 * phi)
+                c = np.clip(np.where(sg_lo >= 0, plo, np.where(sg_hi <= 0, phi, c)), plo, phi)
+                pc = dict(const)
+                pc.update({name: Interval._make(c[:, j], c[:, j]) for j, name in enumerate(names)})
+                fc = func(pc)
+                fc_lo = np.broadcast_to(fc.lo, (owner.size,))
+                fc_hi = np.broadcast_to(fc.hi, (owner.size,))
+            except _UNDEFINED:
+                break  # no enclosure for some piece: what is left stays unproved
+            evals += 2 * owner.size
+            s1 = s[:, 0]
+            nat = np.where(s1 > 0, v_lo, -v_hi)
+            sfc = Interval._make(np.where(s1 > 0, fc_lo, -fc_hi), np.where(s1 > 0, fc_hi, -fc_lo))
+            if k:
+                terms = Interval._make(sg_lo, sg_hi) * (Interval._make(plo, phi) - c)
+                mv = (sfc + np.sum(terms, axis=1)).lo
+                bound = np.fmax(nat, np.where(np.isnan(mv), -np.inf, mv))
+            else:
+                bound = np.fmax(nat, sfc.lo)
+            left = ~(bound >= goal[owner])
+            plo, phi, owner = plo[left], phi[left], owner[left]
+            sg_lo, sg_hi = sg_lo[left], sg_hi[left]
+            if not owner.size or not k:
+                break
+            # monotonicity: where s f is non-decreasing in x_j over the piece (its gradient
+            # enclosure, valid on every segment inside the box, is >= 0) the least value of
+            # s f on the piece lies on the face x_j = lo_j (and on x_j = hi_j where it is
+            # non-increasing): the piece is replaced by that face, evaluated next round
+            up = (sg_lo >= 0) & (phi > plo)
+            down = (sg_hi <= 0) & (phi > plo) & ~up
+            face = (up | down).any(axis=1)
+            phi = np.where(up, plo, phi)
+            plo = np.where(down, phi, plo)
+            mag = np.maximum(np.abs(sg_lo), np.abs(sg_hi))
+            smear = np.where(phi > plo, np.where(np.isfinite(mag), mag, 1e300) * (phi - plo), -1.0)
+            j = np.argmax(smear, axis=1)
+            idx = np.arange(owner.size)
+            can = (smear[idx, j] > 0) & ~face  # a face is evaluated before it is cut
+            stuck = ~can & ~face
+            failed[owner[stuck]] = True  # a point piece not proved: its task stays unproved
+            keep_lo, keep_hi, keep_owner = plo[face], phi[face], owner[face]
+            plo, phi, owner, j = plo[can], phi[can], owner[can], j[can]
+            idx = np.arange(owner.size)
+            cut = np.clip(0.5 * plo[idx, j] + 0.5 * phi[idx, j], plo[idx, j], phi[idx, j])
+            lo2, hi2 = plo.copy(), phi.copy()
+            phi[idx, j] = cut
+            lo2[idx, j] = cut
+            plo = np.concatenate([keep_lo, plo, lo2])
+            phi = np.concatenate([keep_hi, phi, hi2])
+            owner = np.concatenate([keep_owner, owner, owner])
+    proved = np.zeros((n, 2), dtype=bool)
+    open_tasks = np.zeros(task_row.size, dtype=bool)
+    open_tasks[owner] = True
+    open_tasks |= failed
+    proved[task_row[~open_tasks], task_side[~open_tasks]] = True
+    return proved, evals
+
+
+def _wide(box: Mapping[str, Interval]) -> list[str]:
+    """The entries of ``box`` wider than an exact decimal's enclosure (variables)."""
+    return [
+        k for k, v in box.items() if float(v.hi) - float(v.lo) > 4 * np.spacing(max(abs(float(v.lo)), abs(float(v.hi))))
+    ]
+
+
+def _reduced_forms(claim: Claim) -> list[tuple[str, Any, str]]:
+    """``(label, function of (g, wr, parameters), name of g's enclosure)`` for each reduction
+    the claim's ``given`` enclosures allow: ``K`` itself, ``K = g/wr`` with ``g = K wr``,
+    ``K = g/wr^2`` with ``g = K wr^2`` (the tubes' reduced boxes, robustpiezo.dynamics)."""
+    from . import model, numeric
+
+    if claim.quantity not in model.MODAL_FORMS or "omega_r" not in claim.given:
+        return []
+    form = model.MODAL_FORMS[claim.quantity].func
+    out = []
+    for power, name in ((0, "K"), (1, "K_omega_r"), (2, "K_omega_r2")):
+        if name not in claim.given:
+            continue
+
+        def f(q: Mapping[str, Any], power: int = power) -> Any:
+            v = form(q["g"] / q["wr"] ** power if power else q["g"], q["wr"], q)
+            return numeric.abs(v) if claim.abs else v
+
+        out.append((f"({name}, omega_r)", f, name))
+    return out
+
+
+def _verify_cells(func: Any, claim: Claim, base: Mapping[str, Interval], env: Envelope) -> ClaimVerdict:
+    """A claim with one target per row (``rows.within``: a tube's cells, each with its own
+    outer bound): each side of each row proved by :func:`prove_sides`, first on the
+    reduced boxes the ``given`` enclosures allow (the first mode through ``(K, wr)``; sound
+    because every point's ``(K(p), wr(p))`` lies in them, which the ``given`` claims
+    prove), then on the full box; rows left are searched for a counterexample."""
+    from . import model
+
+    key, columns = claim.rows
+    where = f"{env.where}.claims[{claim.index}]"
+    cells = payload_pairs(env.payload, key, f"{where}: payload.{key}")
+    targets = payload_pairs(env.payload, claim.row_targets, f"{where}: payload.{claim.row_targets}")
+
+    def verdict(status: str, detail: str, evals: int = 0) -> ClaimVerdict:
+        return ClaimVerdict(claim.index, claim.label, claim.quantity, status, detail, evals)
+
+    if len(columns) != 1 or cells.shape != targets.shape or claim.mode != "within":
+        return verdict("invalid", f"rows of {len(columns)} columns, {cells.shape[0]} cells, {targets.shape[0]} targets")
+    wlo, whi = float(claim.target.lo), float(claim.target.hi)
+    if (targets[:, 0] < wlo).any() or (targets[:, 1] > whi).any():
+        return verdict(
+            "invalid", f"a row's target in payload.{claim.row_targets} leaves the claim's [{wlo!r}, {whi!r}]"
+        )
+    n = cells.shape[0]
+    todo = np.ones((n, 2), dtype=bool)
+    evals = 0
+    stages = []
+    for label, f, g in _reduced_forms(claim):
+        reads = model.MODAL_FORMS[claim.quantity].reads
+        const = {k: v for k, v in base.items() if k in reads and k not in columns}
+        const.update({"g": claim.given[g], "wr": claim.given["omega_r"]})
+        stages.append((label, f, const))
+    stages.append(("the full box", func, {k: v for k, v in base.items() if k not in columns}))
+    for _label, f, const in stages:
+        if not todo.any():
+            break
+        names = [k for k in _wide(const) if k not in columns] + list(columns)
+        rows = np.flatnonzero(todo.any(axis=1))
+        lo = np.empty((rows.size, len(names)))
+        hi = np.empty((rows.size, len(names)))
+        for j, k in enumerate(names):
+            if k in columns:
+                lo[:, j], hi[:, j] = cells[rows, 0], cells[rows, 1]
+            else:
+                lo[:, j], hi[:, j] = float(const[k].lo), float(const[k].hi)
+        fixed = {k: v for k, v in const.items() if k not in names}
+        proved, e = prove_sides(f, fixed, names, lo, hi, targets[rows, 0], targets[rows, 1], todo[rows])
+        evals += e
+        todo[rows] &= ~proved
+    open_rows = np.flatnonzero(todo.any(axis=1))
+    if not open_rows.size:
+        return verdict("holds", f"all {n} cells of payload.{key} proved ({evals} evaluations)", evals)
+    for r in open_rows[:CELL_REFUTE]:
+        box = dict(base)
+        box[columns[0]] = Interval._make(np.float64(cells[r, 0]), np.float64(cells[r, 1]))
+        detail = _refute_row(func, box, targets[r], claim.tie)
+        if detail:
+            return verdict("refuted", f"cell {r} of payload.{key}: {detail}", evals)
+    r = int(open_rows[0])
+    return verdict(
+        "unproved",
+        f"{open_rows.size} of {n} cells of payload.{key} unproved within {CELL_ROUNDS} rounds"
+        f" (first: cell {r}, target [{float(targets[r, 0])!r}, {float(targets[r, 1])!r}])",
+        evals,
+    )
+
+
+def _refute_row(func: Any, box: Mapping[str, Interval], target: np.ndarray, tie: Mapping[str, str]) -> str:
+    """A counterexample to ``func in target`` on ``box`` found by a short engine run (its
+    extreme points, probed by :func:`probe_point`), or ``""``."""
+    from .bounds import bound_many
+
+    within = Interval._make(np.float64(target[0]), np.float64(target[1]))
+    try:
+        enc = bound_many(
+            func, [box], ratio_goal=1.0, max_iter=30, decide=(float(target[0]), float(target[1])), samples=16
+        )[0]
+    except _UNDEFINED:
+        return ""
+    for point in (enc.argmin, enc.argmax):
+        if point:
+            probe = probe_point(func, box, point, "within", within, tie)
+            if probe.status == "refuted":
+                return probe.detail
+    return ""
+
+
+def _check_given(claims: Sequence[Claim], verdicts: list[ClaimVerdict]) -> None:
+    """A claim that uses ``given`` enclosures holds only if each is a holding claim of the
+    result over the declared box (same quantity and bounds, no box, tie, abs, args or rows)."""
+    held = {
+        (c.quantity, float(c.target.lo), float(c.target.hi))
+        for c, v in zip(claims, verdicts, strict=True)
+        if v.status == "holds"
+        and c.mode == "within"
+        and not (c.box or c.tie or c.abs or c.args or c.rows or c.given or c.parts)
+    }
+    for i, (c, v) in enumerate(zip(claims, verdicts, strict=True)):
+        if v.status != "holds" or not c.given:
+            continue
+        missing = [k for k, iv in c.given.items() if (k, float(iv.lo), float(iv.hi)) not in held]
+        if missing:
+            verdicts[i] = ClaimVerdict(
+                c.index,
+                c.label,
+                c.quantity,
+                "unproved",
+                f"{v.detail}, but the given enclosure(s) of {missing} are not proved claims of this result",
+                v.evaluations,
+            )
+
+
 def verify(
     result: Mapping[str, Any],
     *,
@@ -1317,7 +1661,7 @@ def verify(
             lo, hi = env.tolerances[k]
             if not (Fraction(float(iv.lo)) <= lo and hi <= Fraction(float(iv.hi))):
                 coverage.problems.append(f"box.{k} is narrower than the declared tolerance of {k}")
-    if KINDS[data["kind"]].function != "enclosure_coverage" and data.get("box"):  # derived kinds build every box
+    if not KINDS[data["kind"]].shared_box and data.get("box"):  # derived kinds build every box
         coverage.problems.append(f"box = {_short(data['box'])}: a {data['kind']} result has no shared box")
     stored = {_dumps(c.raw) for c in env.claims}
     for c in coverage.required:
@@ -1335,6 +1679,9 @@ def verify(
             report.verdicts.append(prep)
             continue
         func, box = prep
+        if claim.row_targets is not None:
+            report.verdicts.append(_verify_cells(func, claim, box, env))
+            continue
         if claim.rows is not None:
             report.verdicts.append(_verify_rows(func, claim, box, _rows_array(env, claim), max_evaluations))
             continue
@@ -1342,6 +1689,7 @@ def verify(
             func, box, claim.target, max_evaluations, mode=claim.mode, tie=claim.tie, engine=engines.get(claim.index)
         )
         report.verdicts.append(ClaimVerdict(claim.index, claim.label, claim.quantity, status, detail, n))
+    _check_given(env.claims, report.verdicts)
     return report
 
 
@@ -1402,6 +1750,8 @@ class _Kind:
     module: str
     function: str
     arrays: tuple[str, ...] = ()
+    #: whether the envelope's shared ``box`` may hold values (else the claims build every box)
+    shared_box: bool = False
 
     def derive(self, env: Envelope) -> Coverage:
         return getattr(importlib.import_module(self.module), self.function)(env)
@@ -1429,11 +1779,9 @@ def enclosure_coverage(env: Envelope) -> Coverage:
 
 
 KINDS: dict[str, _Kind] = {
-    "enclosure": _Kind("robustpiezo.results", "enclosure_coverage"),
-    # robustpiezo.dynamics and robustpiezo.calibration have no derivation of their own yet:
-    # their claims are checked as written and their payload is reported as informative
-    "dynamics": _Kind("robustpiezo.results", "enclosure_coverage"),
-    "observer_error_calibrated": _Kind("robustpiezo.results", "enclosure_coverage"),  # the same, for now
+    "enclosure": _Kind("robustpiezo.results", "enclosure_coverage", shared_box=True),
+    "dynamics": _Kind("robustpiezo.dynamics", "dynamics_coverage", ("cells", "outer", "inner"), shared_box=True),
+    "observer_error_calibrated": _Kind("robustpiezo.results", "enclosure_coverage", shared_box=True),
     "paving": _Kind(
         "robustpiezo.design",
         "paving_coverage",
