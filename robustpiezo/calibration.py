@@ -35,6 +35,7 @@ your bench; each is a bound on an error, not its standard deviation):
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import sys
@@ -44,9 +45,11 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .bounds import Enclosure, bound
 from .errors import InputError
-from .formatting import format_enclosure, format_interval, format_lower, format_number, format_upper
+from .formatting import format_enclosure, format_lower, format_number, format_upper
 from .inputs import read_toml_file
 from .intervals import Interval, interval
 from .observer_error import Horizon, ObserverAnalysis, ObserverSettings
@@ -59,6 +62,8 @@ __all__ = [
     "Calibration",
     "ErrorBudget",
     "ResetPeriod",
+    "calibrated_claims",
+    "calibrated_coverage",
     "error_budget",
     "reset_schedule",
     "run_calibrated",
@@ -223,14 +228,12 @@ class CalibratedAnalysis(ObserverAnalysis):
     def calibrated_values(self, max_time: float | None = None) -> dict[str, Enclosure]:
         """Enclosures over the box of what the calibration measures: the drift slope
         ``s0`` (V/s) and the charge gain ``g0 = dp0/C0`` (V/m) (Eq. 15 divided by ``C0``)."""
-        from .physics import calibration as cal
-
         self.check_sensitive()
         box = self.box()
         box["y"], box["t"] = interval(0), interval(0)
         return {
-            "s0": bound(lambda p: cal.rest_slope(p), box, max_time=max_time),
-            "g0": bound(lambda p: cal.calibrate(p).g0, box, max_time=max_time),
+            "s0": bound(self._model.QUANTITIES["cal_s0"].func, box, max_time=max_time),
+            "g0": bound(self._model.QUANTITIES["cal_g0"].func, box, max_time=max_time),
         }
 
 
@@ -383,39 +386,182 @@ def schedule_table(periods: Sequence[ResetPeriod], ymax: Fraction) -> str:
 def calibrated_result(
     analysis: CalibratedAnalysis, budget: ErrorBudget, period: ResetPeriod, values: Mapping[str, Enclosure]
 ) -> dict[str, Any]:
-    """A re-checkable result (:mod:`robustpiezo.results`): the error enclosure over the
-    box and ``|e| <= spec`` on every t-slab proving the reset period, each a claim on the
-    model quantity ``yhat_error_calibrated`` (a function of the box's parameters only)."""
+    """A re-checkable result (:mod:`robustpiezo.results`): the analysis box as the shared
+    box, and the claims :func:`calibrated_claims` derives from the payload (the error
+    enclosure, ``|e| <= spec`` on every t-slab proving the reset period, the proved
+    violation at its witness, the calibrated ``s0`` and ``g0``), each on a model quantity
+    (``yhat_error_calibrated``, ``cal_s0``, ``cal_g0``: functions of the box's parameters)."""
     from . import results
 
     box = analysis.box()
-    claims: list[dict[str, Any]] = [
-        {"label": "yhat_error_calibrated enclosure", "quantity": analysis.quantity, "within": budget.error.outer}
-    ]
-    spec = float(interval(analysis.settings.spec).lo)
-    for a, b in period.horizon.proof:
-        claims.append(
-            {
-                "label": f"|e| <= spec on t in {format_interval(a, b, kind='inner')} s (reset period proof)",
-                "quantity": analysis.quantity,
-                "box": {"t": Interval(a, b)},
-                "within": Interval(-spec, spec),
-            }
-        )
     uncertain = set(analysis.tolerances.uncertain_names())
+    period_record = period.as_dict()
+    period_record["proof_slabs_s"] = [[a, b] for a, b in period.horizon.proof]
+    payload = results.jsonable(
+        {
+            **budget.as_dict(),
+            "reset_period": period_record,
+            "calibrated": {k: e.as_dict() for k, e in values.items()},
+        },
+        "payload",
+    )
+    from .observer_error import _settings_record
+
+    # the settings as exact decimals (the spec of the slab claims is the exact one)
+    from .results import encode_exact
+
+    calibration = {f.name: encode_exact(getattr(analysis.calibration, f.name)) for f in fields(analysis.calibration)}
+    resolution = {**_settings_record(analysis.settings), "calibration": calibration}
     return results.make_result(
         "observer_error_calibrated",
         parameters=analysis.nominal,
         tolerances={k: v for k, v in box.items() if k in uncertain},
-        resolution={**analysis.settings.as_dict(), "calibration": analysis.calibration.as_dict()},
+        resolution=resolution,
         box=box,
-        claims=claims,
-        payload={
-            **budget.as_dict(),
-            "reset_period": period.as_dict(),
-            "calibrated": {k: e.as_dict() for k, e in values.items()},
-        },
+        claims=calibrated_claims(resolution, payload),
+        payload=payload,
     )
+
+
+def calibrated_claims(resolution: Mapping[str, Any], payload: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The claims (stored form) a calibrated-observer payload needs, over the shared box
+    (the analysis box): used by the writer and by :func:`calibrated_coverage`.
+
+    Raises ``KeyError``/``TypeError``/``ValueError`` for a malformed payload."""
+    from .numeric import exact_bounds
+    from .results import encode_claim, exact_value
+
+    quantity = "yhat_error_calibrated"
+    # inside: |e| <= spec_lo <= spec; violated: |e| > spec_hi >= spec (the tightest floats)
+    spec_lo, spec_hi = exact_bounds(exact_value(resolution["spec"], "resolution.spec"))
+    zero = {"y": (0.0, 0.0), "t": (0.0, 0.0)}  # what the calibration measures: at rest, at the reset
+    claims: list[dict[str, Any]] = [
+        {"label": "yhat_error_calibrated enclosure", "quantity": quantity, "within": payload["yhat_error_m"]["outer"]},
+        {
+            "label": "s0 enclosure (drift slope, V/s)",
+            "quantity": "cal_s0",
+            "box": zero,
+            "within": payload["calibrated"]["s0"]["outer"],
+        },
+        {
+            "label": "g0 enclosure (charge gain, V/m)",
+            "quantity": "cal_g0",
+            "box": zero,
+            "within": payload["calibrated"]["g0"]["outer"],
+        },
+    ]
+    period = payload["reset_period"]
+    for a, b in period["proof_slabs_s"]:
+        claims.append(
+            {
+                "label": f"|e| <= spec on t in [{a!r}, {b!r}] s (reset period proof)",
+                "quantity": quantity,
+                "box": {"t": (a, b)},
+                "within": (-spec_lo, spec_lo),
+            }
+        )
+    if period["T_star_upper_s"] is not None:
+        point = {k: (v, v) for k, v in period["witness"].items()}
+        claims.append(
+            {
+                "label": "|e| > spec at the witness point (reset period upper bound)",
+                "quantity": quantity,
+                "box": point,
+                "outside": (-spec_hi, spec_hi),
+            }
+        )
+    return [encode_claim(c, f"claims[{i}]") for i, c in enumerate(claims)]
+
+
+def calibrated_coverage(env: Any) -> Any:
+    """What a calibrated-observer payload asserts, for ``verify`` (:class:`robustpiezo.results.Coverage`).
+
+    Required: :func:`calibrated_claims`. Checked: the shared box holds ``y in [-ymax,
+    ymax]``, ``t in [0, T]``, ``F = 0`` and, for every parameter that is not a declared
+    tolerance, its stored value; the calibration's error bounds are the declared
+    tolerances of ``cal_*`` and its procedure values their stored values; the budget's
+    input boxes are the shared box's; the proof slabs run from 0 to ``T*`` without a gap;
+    the witness lies in the box at ``t <= T*`` upper bound. Informative: the attained
+    (inner) ranges and the budget shares (first-order estimates, no claim), searched_up_to_s.
+    """
+    from .results import Coverage, ResultError, decode_interval, exact_value
+
+    cov = Coverage()
+    p, where, res = env.payload, f"{env.where}.payload", env.data["resolution"]
+    try:
+        cov.required = calibrated_claims(res, p)
+        ymax, t_end, spec = (exact_value(res[k], f"resolution.{k}") for k in ("ymax", "T", "spec"))
+        cal = {k: exact_value(v, f"resolution.calibration.{k}") for k, v in res["calibration"].items()}
+        period = p["reset_period"]
+        slabs = [(float(a), float(b)) for a, b in period["proof_slabs_s"]]
+        t_lo, t_hi, witness = period["T_star_guaranteed_s"], period["T_star_upper_s"], period["witness"]
+        budget = {r["input"]: r["box"] for r in p["budget"]}
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        if isinstance(exc, ResultError):
+            raise
+        raise ResultError(f"{where}: not a calibrated-observer payload: {exc!r}") from None
+    box = {k: decode_interval(v, f"{env.where}.box.{k}") for k, v in env.data.get("box", {}).items()}
+    tols = env.tolerances
+    cov.statement.append(
+        f"calibrated observer error over |y| <= {res['ymax']} m, t in [0, {res['T']}] s; "
+        f"reset period for |e| <= {res['spec']} m"
+    )
+
+    def holds(k: str, lo: Fraction, hi: Fraction) -> bool:
+        return k in box and Fraction(float(box[k].lo)) <= lo and hi <= Fraction(float(box[k].hi))
+
+    for k, (lo, hi) in (("y", (-ymax, ymax)), ("t", (Fraction(0), t_end)), ("F", (Fraction(0), Fraction(0)))):
+        if not holds(k, lo, hi) or (k == "F" and box[k].hi != box[k].lo):
+            cov.problems.append(f"box.{k} does not hold {k} in [{lo}, {hi}] (the settings)")
+    for k, v in box.items():
+        if k in tols or k in ("y", "t", "F"):
+            continue
+        x = env.parameters.get(k)
+        wide = float(v.hi) - float(v.lo) > 4 * float(np.spacing(max(abs(float(v.lo)), abs(float(v.hi)))))
+        if x is None or wide or not holds(k, x, x):
+            cov.problems.append(
+                f"box.{k} is not the stored value of {k} (a parameter that is not a declared tolerance)"
+            )
+    for key, (name, _, role) in FIELDS.items():
+        v = cal.get(key)
+        if v is None:
+            cov.problems.append(f"resolution.calibration has no {key}")
+        elif role == "bound" and (name not in tols or not tols[name][0] <= -v <= v <= tols[name][1]):
+            cov.problems.append(f"the tolerance of {name} does not hold the calibration's +-{key} = +-{v}")
+        elif role == "value" and (name in tols or not holds(name, v, v)):
+            cov.problems.append(f"parameter {name} is not the calibration's {key} = {v}")
+    for k, pair in budget.items():
+        if k not in box or [float(box[k].lo), float(box[k].hi)] != [float(x) for x in pair]:
+            cov.problems.append(f"payload.budget: the box of {k} is not the shared box's")
+    uncertain = sorted(k for k, v in box.items() if float(v.hi) > float(v.lo))
+    if sorted(budget) != uncertain:
+        cov.problems.append(f"payload.budget lists {sorted(budget)}, the box's uncertain inputs are {uncertain}")
+    if period.get("spec_m") != float(spec):
+        cov.problems.append(f"payload.reset_period.spec_m = {period.get('spec_m')!r}, the settings say {float(spec)!r}")
+    if not slabs:
+        if t_lo != 0.0:
+            cov.problems.append(f"payload.reset_period.T_star_guaranteed_s = {t_lo!r} with no proof slab")
+    elif slabs[0][0] != 0.0 or any(a != b for (_, a), (b, _) in itertools.pairwise(slabs)) or slabs[-1][1] != t_lo:
+        cov.problems.append(f"payload.reset_period: the proof slabs do not cover [0, T* = {t_lo!r}] s without a gap")
+    if t_hi is not None:
+        if not (isinstance(witness, dict) and "t" in witness and witness["t"] <= t_hi and t_lo <= t_hi):
+            cov.problems.append("payload.reset_period: a witness with t <= T*_upper (and T* <= T*_upper) is needed")
+        else:
+            horizon_max = exact_value(res["horizon_max"], "resolution.horizon_max")
+            for k, v in witness.items():
+                x = exact_value(v, f"{where}.reset_period.witness.{k}")
+                ok = (
+                    (0 <= x <= horizon_max)
+                    if k == "t"
+                    else holds(k, x, x) or (k in tols and tols[k][0] <= x <= tols[k][1])
+                )
+                inside = k in box and Fraction(float(box[k].lo)) <= x <= Fraction(float(box[k].hi))
+                if not (ok and (k == "t" or inside)):
+                    cov.problems.append(f"payload.reset_period.witness.{k} = {v!r} lies outside the declared box")
+    elif witness is not None:
+        cov.problems.append("payload.reset_period.witness given without T*_upper")
+    cov.informative.append("attained (inner) ranges; the budget's shares (first-order estimates); searched_up_to_s")
+    return cov
 
 
 def calibrated_text(

@@ -242,6 +242,18 @@ QUANTITIES: dict[str, Quantity] = {
             "reference stroke; Eqs. 12-15), with calibration errors cal_* and material shifts shift_*",
             calibration.calibrated_error,
         ),
+        _Q(
+            "cal_s0",
+            "V/s",
+            "drift slope s0 the calibration measures at rest (Eq. 14 with Q = 0, plus the reading error)",
+            calibration.rest_slope,
+        ),
+        _Q(
+            "cal_g0",
+            "V/m",
+            "charge gain g0 = dp0/C0 the calibration stroke gives (Eq. 15 solved for the gain)",
+            lambda p: calibration.calibrate(p).g0,
+        ),
     ]
 }
 

@@ -1781,7 +1781,7 @@ def enclosure_coverage(env: Envelope) -> Coverage:
 KINDS: dict[str, _Kind] = {
     "enclosure": _Kind("robustpiezo.results", "enclosure_coverage", shared_box=True),
     "dynamics": _Kind("robustpiezo.dynamics", "dynamics_coverage", ("cells", "outer", "inner"), shared_box=True),
-    "observer_error_calibrated": _Kind("robustpiezo.results", "enclosure_coverage", shared_box=True),
+    "observer_error_calibrated": _Kind("robustpiezo.calibration", "calibrated_coverage", shared_box=True),
     "paving": _Kind(
         "robustpiezo.design",
         "paving_coverage",

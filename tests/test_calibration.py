@@ -190,7 +190,7 @@ def test_cli_calibrated_default_and_verify(tmp_path):
     assert "share of width" in r.stdout and "reset schedule" in r.stdout
     data = json.loads(out.read_text())
     assert data["kind"] == "observer_error_calibrated"
-    assert {c["quantity"] for c in data["claims"]} == {"yhat_error_calibrated"}
+    assert {c["quantity"] for c in data["claims"]} == {"yhat_error_calibrated", "cal_s0", "cal_g0"}
     v = _cli("verify", str(out))
     assert v.returncode == 0 and "VERIFIED" in v.stdout, v.stdout + v.stderr
 

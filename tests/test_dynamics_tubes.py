@@ -153,16 +153,11 @@ def test_cli_runs_on_a_small_config_and_writes_plot_and_json(tmp_path):
         outer = line.split("[")[2].split("]")[0].split(",")
         lo, hi = (Fraction(x.strip()) / scale[unit] for x in outer)
         assert lo <= Fraction(c["within"][0]) and Fraction(c["within"][1]) <= hi, (line, c["within"])
-    # verify re-checks the claims on the full model: one modal, one step, one Bode claim
+    # verify re-proves every claim: the modal enclosures and every cell of every tube
     from robustpiezo import results
 
-    picks = [res["claims"][0]] + [next(c for c in res["claims"] if c["quantity"] == q) for q in ("y_step", "G_db")]
-    for c in picks:
-        box = results._claim_box(res, c, "claim")
-        status, detail, _ = results.verify_claim(
-            model.QUANTITIES[c["quantity"]].func, box, results.decode_interval(c["within"], "within")
-        )
-        assert status == "holds", (c["label"], detail)
+    report = results.verify(res)
+    assert report.ok, (report.problems, [v for v in report.verdicts if v.status != "holds"])
 
 
 def test_cli_refuses_a_grid_too_large_before_the_work(tmp_path):
