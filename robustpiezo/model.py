@@ -41,6 +41,8 @@ __all__ = [
     "Quantity",
     "default_observer",
     "evaluate",
+    "make_force_bias",
+    "make_leakage_gap",
     "make_yhat_error",
 ]
 
@@ -126,6 +128,28 @@ def make_yhat_error(obs: observer.Observer, leakage: str = "first_order") -> Qua
         f"observer error yhat - y at y = p['y'], t = p['t'], F = p['F'] (Eq. 15; observer "
         f"dp0 = {obs.dp!r} C/m, real leakage {leakage})",
         lambda p: observer.observer_error(p, obs, leakage),
+    )
+
+
+def make_force_bias(obs: observer.Observer) -> Quantity:
+    """The quantity ``e(F) - e(0)`` (m): the misreading of the tip force ``p['F']`` by the
+    observer ``obs`` at ``t = p['t']`` (:func:`robustpiezo.physics.observer.force_bias`)."""
+    return Quantity(
+        "force_bias",
+        "m",
+        f"observer error due to the tip force F = p['F'] at t = p['t'] (Eqs. 12-15; observer dp0 = {obs.dp!r} C/m)",
+        lambda p: observer.force_bias(p, obs),
+    )
+
+
+def make_leakage_gap(obs: observer.Observer) -> Quantity:
+    """The quantity ``e_exact - e_first_order`` (m) of the observer ``obs`` at ``y = p['y']``,
+    ``t = p['t']`` (:func:`robustpiezo.physics.observer.leakage_gap`)."""
+    return Quantity(
+        "leakage_gap",
+        "m",
+        f"observer error of the first-order leakage model (Eq. 12 vs the exact pole; observer dp0 = {obs.dp!r} C/m)",
+        lambda p: observer.leakage_gap(p, obs),
     )
 
 
@@ -229,6 +253,8 @@ QUANTITIES: dict[str, Quantity] = {
             lambda p: circuit.cable_time_constant(p["Rc"], p["Cp"], p["Cc"]),
         ),
         make_yhat_error(_DEFAULT_OBSERVER),
+        make_force_bias(_DEFAULT_OBSERVER),
+        make_leakage_gap(_DEFAULT_OBSERVER),
         _Q(
             "yhat_error_exact",
             "m",

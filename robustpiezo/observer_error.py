@@ -43,14 +43,13 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from . import inputs
 from .bounds import Enclosure, bound, bound_many
 from .errors import InputError, SensorInsensitive
 from .files import save_figure
 from .formatting import format_enclosure, format_interval, format_lower, format_number, format_upper, to_unit_float
 from .intervals import Interval, interval
+from .physics.observer import leak_excess
 from .uncertainty import ToleranceSet, exact_number, load_toml
 
 __all__ = [
@@ -62,6 +61,7 @@ __all__ = [
     "ObserverSettings",
     "add_arguments",
     "check_window",
+    "leak_excess",
     "load_config",
     "observer_claims",
     "observer_coverage",
@@ -354,66 +354,23 @@ class ObserverAnalysis:
             b = min(nxt[1], Fraction(t_bad)) if math.isfinite(t_bad) else nxt[1]
         return Horizon(float(t_ok), t_bad, float(s.horizon_max), float(s.spec), witness, tuple(proof))
 
-    def _observer_response(self, p: Mapping[str, Any], dq: Any) -> Any:
-        """Change of ``yhat`` (m) for a change ``dq`` (C) of the charge reaching the amplifier.
-
-        Eqs. 13-15: ``uo`` changes by ``-dq/C`` (real ``C``), and ``yhat`` by
-        ``-k0 C0 duo = k0 (C0/C) dq`` with ``k0 = tau_p0/(dp0 (tau_p0 - t))`` (observer's values).
-        """
-        o = self.observer
-        t = p["t"]
-        return o.tau / (o.dp * (o.tau - t)) * o.C * dq / p["C"]
-
     def force_bias(self, F: Any = None, max_time: float | None = None) -> Enclosure:  # noqa: N803
-        """Enclosure of ``e(F) - e(0)`` (m): the misreading of a tip force ``F`` (N)
-        by the observer calibrated on free motion, over the box and ``t in [0, T]``.
-
-        ``e`` is affine in the sensed charge, so ``e(F) - e(0)`` is the observer's
-        response to the charge ``(dp_F - dp_u) y_F (1 - t/tau_p)`` (Eq. 12),
-        ``y_F = F L^3/(3D)``; it does not depend on ``y``. Written this way (rather than
-        as the difference of two error evaluations) it is enclosed tightly.
-        """
+        """Enclosure of ``e(F) - e(0)`` (m): the misreading of a tip force ``F`` (N, default
+        the settings') by the observer calibrated on free motion, over the box, ``t in [0, T]``
+        and ``y = 0`` (it does not depend on ``y``): the model quantity ``force_bias``
+        (:func:`robustpiezo.physics.observer.force_bias`) for this observer."""
         self.check_sensitive()
-        from .physics import actuation, sensing
-        from .physics.stack import cantilever_from_parameters
-
         F = self.settings.F if F is None else F  # noqa: N806
-        self.check_sensitive()
-
-        # dp_F - dp_u = (c_F - c_u) * charge_per_curvature_integral / L with the loading
-        # coefficients of the physics (sensing.LOADINGS): one term, no cancellation.
-        dc = sensing.LOADINGS["tip_force"] - sensing.LOADINGS["voltage"]
-
-        def bias(p: Mapping[str, Any]) -> Any:
-            beam = cantilever_from_parameters(p)
-            y_f = actuation.tip_force_deflection(beam, p["F"])
-            ddp = dc.numerator * sensing.charge_per_curvature_integral(beam) / (dc.denominator * beam.length)
-            return self._observer_response(p, ddp * y_f * (1 - p["t"] / (p["Rp"] * p["Cp"])))
-
         box = self.box(F=F)
         box["y"] = interval(0)  # no effect (see above); fixing it keeps the search small
-        return bound(bias, box, max_time=max_time)
+        return bound(self._model.make_force_bias(self.observer).func, box, max_time=max_time)
 
     def leakage_gap(self, max_time: float | None = None) -> Enclosure:
-        """Enclosure of ``e_exact - e_first_order`` (m): the first-order leakage model's error.
-
-        For a charge ``Qp = dp_u y`` held since the reset the exact single pole leaves
-        ``Qp exp(-x)``, Eq. 12 ``Qp (1 - x)``, ``x = t/(Rp Cp)``; the observer turns the
-        difference ``Qp (exp(-x) - 1 + x)`` (``0 <= . <= Qp x^2/2``) into the gap.
-        """
+        """Enclosure of ``e_exact - e_first_order`` (m) over the box: the first-order leakage
+        model's error, the model quantity ``leakage_gap``
+        (:func:`robustpiezo.physics.observer.leakage_gap`) for this observer."""
         self.check_sensitive()
-        from .physics import sensing
-        from .physics.stack import cantilever_from_parameters
-
-        self.check_sensitive()
-
-        def gap(p: Mapping[str, Any]) -> Any:
-            beam = cantilever_from_parameters(p)
-            x = p["t"] / (p["Rp"] * p["Cp"])
-            qp = sensing.dp_voltage(beam) * p["y"]
-            return self._observer_response(p, qp * leak_excess(x))
-
-        return bound(gap, self.box(), max_time=max_time)
+        return bound(self._model.make_leakage_gap(self.observer).func, self.box(), max_time=max_time)
 
     def result(self, report: ObserverReport) -> dict[str, Any]:
         """``report`` as a re-checkable result envelope (:mod:`robustpiezo.results`).
@@ -470,44 +427,6 @@ class ObserverAnalysis:
         )
 
 
-def leak_excess(x: Any) -> Any:
-    """``phi(x) = exp(-x) - (1 - x)`` (dimensionless), for ``x = t/tau_p >= 0``.
-
-    The naive interval evaluation of ``exp(-x) - 1 + x`` loses everything to the
-    dependency on ``x`` (``[0, 4e-3]`` gives ``[-4e-3, 4e-3]`` around a true
-    ``[0, 8e-6]``). On ``x >= 0``, ``phi`` and ``phi' = 1 - exp(-x)`` are both
-    non-decreasing, so the exact ranges are their values at the end points; each end
-    point is evaluated in interval arithmetic on a degenerate interval (only rounding
-    widens it; ``exp(0) = 1`` is exact so ``phi(0) = 0``), and ``phi >= 0`` holds for
-    every real ``x`` (convexity of ``exp``). Interval duals get the gradient rule
-    ``phi'(x) x'`` with ``phi'`` enclosed the same way. Floats use ``expm1`` (accurate).
-    Outside ``x >= 0`` the interval kinds fall back to the naive (sound, wide) formula.
-    """
-    from . import numeric
-    from .autodiff import Dual
-
-    if isinstance(x, Dual):
-        return x.chain(leak_excess(x.value), _leak_slope(x.value))
-    if isinstance(x, Interval):
-        if not bool(np.all(x.lo >= 0)):
-            return numeric.exp(-x) - 1 + x
-        ends = [Interval._make(x.lo, x.lo), Interval._make(x.hi, x.hi)]
-        lo, hi = (np.exp(-e) - 1 + e for e in ends)
-        return Interval._make(np.maximum(lo.lo, 0.0), np.maximum(hi.hi, 0.0))
-    return np.asarray(x) + np.expm1(-np.asarray(x)) if np.ndim(x) else float(x + np.expm1(-x))
-
-
-def _leak_slope(x: Any) -> Any:
-    """``phi'(x) = 1 - exp(-x)`` enclosed (non-decreasing: end points), or as floats."""
-    if isinstance(x, Interval):
-        if not bool(np.all(x.lo >= 0)):
-            return 1 - np.exp(-x)
-        lo = 1 - np.exp(-Interval._make(x.lo, x.lo))
-        hi = 1 - np.exp(-Interval._make(x.hi, x.hi))
-        return Interval._make(np.maximum(lo.lo, 0.0), hi.hi)
-    return -np.expm1(-np.asarray(x, dtype=float))
-
-
 def _only(box: Mapping[str, Interval], name: str, analysis: ObserverAnalysis) -> dict[str, Interval]:
     # y and t are observer inputs; the static quantities are evaluated at the drive u.
     b = dict(box)
@@ -554,7 +473,7 @@ def observer_claims(
 
     def add(label: str, quantity: str, box: Mapping[str, Any], mode: str, target: Any) -> None:
         c = {"label": label, "quantity": quantity, "box": dict(box), mode: target}
-        if quantity == "yhat_error":
+        if quantity in ("yhat_error", "force_bias", "leakage_gap"):
             c["args"] = args
         claims.append(encode_claim(c, f"claim {label!r}"))
 
@@ -573,6 +492,21 @@ def observer_claims(
             "within",
             (-spec_lo, spec_lo),
         )
+    force = exact_value(settings["F"], "resolution.F")
+    add(
+        "force_bias enclosure (tip force misread)",
+        "force_bias",
+        {**base, "y": (0.0, 0.0), "F": exact_bounds(force)},
+        "within",
+        tuple(payload["force_bias_m"]["outer"]),
+    )
+    add(
+        "leakage_gap enclosure (first-order leakage model)",
+        "leakage_gap",
+        base,
+        "within",
+        tuple(payload["leakage_gap_m"]["outer"]),
+    )
     witness = payload["horizon"]["witness"]
     if payload["horizon"]["T_star_upper_s"] is not None:
         point = {k: (v, v) for k, v in witness.items()}
@@ -597,8 +531,7 @@ def observer_coverage(env: Any) -> Any:
     its relative form is recomputed; the proof slabs run from 0 to ``T*`` without a gap;
     the witness lies in the declared box, at ``t <= T*`` upper bound; the envelope's
     slabs tile ``[0, T]``. Informative: inner (attained) ranges, ratios, drivers, the
-    force bias and leakage gap enclosures (computed by functions that are not model
-    quantities), the envelope's inner lines.
+    envelope's inner lines.
     """
     from .physics.observer import Observer
     from .results import Coverage, ResultError, exact_value
@@ -685,7 +618,6 @@ def observer_coverage(env: Any) -> Any:
     ):
         cov.problems.append("payload.envelope: the slabs do not tile [0, T] s")
     cov.informative.append("inner (attained) ranges, ratios, drivers, argmin/argmax, natural, run statistics")
-    cov.informative.append("force_bias_m and leakage_gap_m (enclosures of functions that are not model quantities)")
     cov.informative.append("envelope inner lines; tolerances (text); horizon.searched_up_to_s")
     return cov
 

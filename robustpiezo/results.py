@@ -73,7 +73,8 @@ A claim that overrides a declared tolerance with a narrower interval must say
 
 Quantities: a name of :data:`robustpiezo.model.QUANTITIES`; ``"yhat_error"`` (and
 ``"yhat_error_exact"``) with ``args = {"observer_design": {name: value}}``, the observer
-designed on that parameter set (default: ``model.default_observer()``); and
+designed on that parameter set (default: ``model.default_observer()``);
+``"force_bias"`` and ``"leakage_gap"`` with the same ``args``; and
 ``"observer_error"`` with ``args = {"designed": [names], "nominal": {name: value}}``, the
 error of the observer designed on each design (:func:`robustpiezo.design.observer_error_quantity`).
 
@@ -783,13 +784,17 @@ def _build_quantity(name: str, args: Mapping[str, Any], where: str) -> Callable[
     for an unknown quantity, ``ValueError`` for bad ``args``."""
     from . import model
 
-    if name in ("yhat_error", "yhat_error_exact") and args:
+    if name in ("yhat_error", "yhat_error_exact", "force_bias", "leakage_gap") and args:
         if set(args) != {"observer_design"}:
             raise ValueError(f"{where}.args: {name} takes only 'observer_design'")
         from .physics.observer import Observer
 
         design = {**model.parameters.nominal(), **_number_map(args["observer_design"], f"{where}.args.observer_design")}
         obs = Observer.from_parameters(design)
+        if name == "force_bias":
+            return model.make_force_bias(obs).func
+        if name == "leakage_gap":
+            return model.make_leakage_gap(obs).func
         return model.make_yhat_error(obs, "first_order" if name == "yhat_error" else "exact").func
     if name == "observer_error":
         from .design import observer_error_quantity

@@ -200,7 +200,16 @@ def test_cli_observer_json(tmp_path, capsys):
     assert set(payload["headline"]) == {"y", "f_r", "F_b", "dp", "uo", "yhat_error"}
     lo, hi = payload["yhat_error_m"]["outer"]
     assert lo < 0 < hi
-    assert {c["quantity"] for c in out["claims"]} == {"y", "f_r", "F_b", "dp", "uo", "yhat_error"}
+    assert {c["quantity"] for c in out["claims"]} == {
+        "y",
+        "f_r",
+        "F_b",
+        "dp",
+        "uo",
+        "yhat_error",
+        "force_bias",
+        "leakage_gap",
+    }
     assert not list(tmp_path.glob("*.png.*")) and len(list(tmp_path.glob("*.png"))) == 1
 
 

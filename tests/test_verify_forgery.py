@@ -428,3 +428,22 @@ def test_inside_and_outside_claims_round_the_exact_threshold_on_their_own_safe_s
     outside = next(c for c in paving_result["claims"] if c["quantity"] == "y" and "outside" in c)
     assert Fraction(inside["within"][0]) > t > Fraction(outside["outside"][0])
     assert math.nextafter(outside["outside"][0], 1.0) == inside["within"][0]  # the two tightest floats
+
+
+def test_observer_force_bias_and_leakage_gap_are_reproved_claims(observer_result, tmp_path, capsys):
+    from robustpiezo.observer_error import observer_claims
+
+    quantities = [c["quantity"] for c in observer_result["claims"]]
+    assert "force_bias" in quantities and "leakage_gap" in quantities
+    # narrowed to a point inside the attained range, claims derived again: refuted
+    r = copy.deepcopy(observer_result)
+    lo, hi = r["payload"]["force_bias_m"]["inner"]
+    r["payload"]["force_bias_m"]["outer"] = [0.5 * lo + 0.5 * hi] * 2
+    r["claims"] = observer_claims(r["parameters"], r["resolution"], r["payload"])
+    status, out, _ = _verify(r, tmp_path, capsys)
+    assert status == 1 and re.search(r"\[force_bias\].*REFUTED", out), out
+    # the leakage gap's claim dropped: the payload states it, nothing covers it
+    r = copy.deepcopy(observer_result)
+    r["claims"] = [c for c in r["claims"] if c["quantity"] != "leakage_gap"]
+    status, out, _ = _verify(r, tmp_path, capsys)
+    assert status == 1 and "no claim covers: leakage_gap enclosure" in out, out

@@ -23,7 +23,7 @@ from robustpiezo.physics import actuation, circuit, sensing
 from robustpiezo.physics._checks import require_below, require_nonnegative, require_positive
 from robustpiezo.physics.stack import Cantilever, cantilever_from_parameters
 
-__all__ = ["Observer", "observer_error", "true_output"]
+__all__ = ["Observer", "force_bias", "leak_excess", "leakage_gap", "observer_error", "observer_response", "true_output"]
 
 
 @dataclass(frozen=True)
@@ -91,3 +91,87 @@ def observer_error(p: Mapping[str, Any], observer: Observer, leakage: str = "fir
     """
     uo = true_output(p, p["y"], p["t"], p.get("F", 0), leakage)
     return observer.estimate(uo, p["t"]) - p["y"]
+
+
+def observer_response(p: Mapping[str, Any], observer: Observer, dq: Any) -> Any:
+    """Change of ``yhat`` (m) at ``t = p["t"]`` for a change ``dq`` (C) of the charge reaching the amplifier.
+
+    Eqs. 13-15: ``uo`` changes by ``-dq/C`` (real ``C``), and ``yhat`` by
+    ``-k0 C0 duo = k0 (C0/C) dq`` with ``k0 = tau_p0/(dp0 (tau_p0 - t))`` (observer's values).
+    """
+    t = p["t"]
+    return observer.tau / (observer.dp * (observer.tau - t)) * observer.C * dq / p["C"]
+
+
+def force_bias(p: Mapping[str, Any], observer: Observer) -> Any:
+    """``e(F) - e(0)`` (m): the misreading of the tip force ``F = p["F"]`` (N) at ``t = p["t"]``.
+
+    ``e`` is affine in the sensed charge, so ``e(F) - e(0)`` is the observer's response to
+    the charge ``(dp_F - dp_u) y_F (1 - t/tau_p)`` (Eq. 12), ``y_F = F L^3/(3D)``; it does
+    not depend on ``y``. ``dp_F - dp_u = (c_F - c_u) (charge per curvature integral)/L``
+    with the loading coefficients of :data:`sensing.LOADINGS`: one term, no cancellation.
+    """
+    beam = cantilever_from_parameters(p)
+    dc = sensing.LOADINGS["tip_force"] - sensing.LOADINGS["voltage"]
+    y_f = actuation.tip_force_deflection(beam, p["F"])
+    ddp = dc.numerator * sensing.charge_per_curvature_integral(beam) / (dc.denominator * beam.length)
+    return observer_response(p, observer, ddp * y_f * (1 - p["t"] / (p["Rp"] * p["Cp"])))
+
+
+def leakage_gap(p: Mapping[str, Any], observer: Observer) -> Any:
+    """``e_exact - e_first_order`` (m) at ``y = p["y"]``, ``t = p["t"]``: the first-order leakage model's error.
+
+    For a charge ``Qp = dp_u y`` held since the reset the exact single pole leaves
+    ``Qp exp(-x)``, Eq. 12 ``Qp (1 - x)``, ``x = t/(Rp Cp)``; the observer turns the
+    difference ``Qp (exp(-x) - 1 + x)`` (``0 <= . <= Qp x^2/2``) into the gap.
+    """
+    beam = cantilever_from_parameters(p)
+    x = p["t"] / (p["Rp"] * p["Cp"])
+    qp = sensing.dp_voltage(beam) * p["y"]
+    return observer_response(p, observer, qp * leak_excess(x))
+
+
+def leak_excess(x: Any) -> Any:
+    """``phi(x) = exp(-x) - (1 - x)`` (dimensionless), for ``x = t/tau_p >= 0``: a primitive
+    enclosed per number kind (like ``numeric.exp``), not a formula.
+
+    The naive interval evaluation of ``exp(-x) - 1 + x`` loses everything to the
+    dependency on ``x`` (``[0, 4e-3]`` gives ``[-4e-3, 4e-3]`` around a true
+    ``[0, 8e-6]``). On ``x >= 0``, ``phi`` and ``phi' = 1 - exp(-x)`` are both
+    non-decreasing, so the exact ranges are their values at the end points; each end
+    point is evaluated in interval arithmetic on a degenerate interval (only rounding
+    widens it; ``exp(0) = 1`` is exact so ``phi(0) = 0``), and ``phi >= 0`` holds for
+    every real ``x`` (convexity of ``exp``). Interval duals get the gradient rule
+    ``phi'(x) x'`` with ``phi'`` enclosed the same way. Floats use ``expm1`` (accurate).
+    Outside ``x >= 0`` the interval kinds fall back to the naive (sound, wide) formula.
+    """
+    import numpy as np
+
+    from robustpiezo import numeric
+    from robustpiezo.autodiff import Dual
+    from robustpiezo.intervals import Interval
+
+    if isinstance(x, Dual):
+        return x.chain(leak_excess(x.value), _leak_slope(x.value))
+    if isinstance(x, Interval):
+        if not bool(np.all(x.lo >= 0)):
+            return numeric.exp(-x) - 1 + x
+        ends = [Interval._make(x.lo, x.lo), Interval._make(x.hi, x.hi)]
+        lo, hi = (np.exp(-e) - 1 + e for e in ends)
+        return Interval._make(np.maximum(lo.lo, 0.0), np.maximum(hi.hi, 0.0))
+    return np.asarray(x) + np.expm1(-np.asarray(x)) if np.ndim(x) else float(x + np.expm1(-x))
+
+
+def _leak_slope(x: Any) -> Any:
+    """``phi'(x) = 1 - exp(-x)`` enclosed (non-decreasing: end points), or as floats."""
+    import numpy as np
+
+    from robustpiezo.intervals import Interval
+
+    if isinstance(x, Interval):
+        if not bool(np.all(x.lo >= 0)):
+            return 1 - np.exp(-x)
+        lo = 1 - np.exp(-Interval._make(x.lo, x.lo))
+        hi = 1 - np.exp(-Interval._make(x.hi, x.hi))
+        return Interval._make(np.maximum(lo.lo, 0.0), hi.hi)
+    return -np.expm1(-np.asarray(x, dtype=float))
