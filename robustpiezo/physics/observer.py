@@ -143,7 +143,8 @@ def leak_excess(x: Any) -> Any:
     widens it; ``exp(0) = 1`` is exact so ``phi(0) = 0``), and ``phi >= 0`` holds for
     every real ``x`` (convexity of ``exp``). Interval duals get the gradient rule
     ``phi'(x) x'`` with ``phi'`` enclosed the same way. Floats use ``expm1`` (accurate).
-    Outside ``x >= 0`` the interval kinds fall back to the naive (sound, wide) formula.
+    Outside ``x >= 0``, and for the other kinds (pyinterval, the 50-digit reference of
+    the test kit), the naive formula (sound, wide on wide intervals) is used.
     """
     import numpy as np
 
@@ -159,7 +160,9 @@ def leak_excess(x: Any) -> Any:
         ends = [Interval._make(x.lo, x.lo), Interval._make(x.hi, x.hi)]
         lo, hi = (np.exp(-e) - 1 + e for e in ends)
         return Interval._make(np.maximum(lo.lo, 0.0), np.maximum(hi.hi, 0.0))
-    return np.asarray(x) + np.expm1(-np.asarray(x)) if np.ndim(x) else float(x + np.expm1(-x))
+    if isinstance(x, (int, float, np.ndarray, np.floating)):
+        return np.asarray(x) + np.expm1(-np.asarray(x)) if np.ndim(x) else float(x + np.expm1(-x))
+    return numeric.exp(-x) - 1 + x  # other kinds (pyinterval, the 50-digit reference): sound, naive
 
 
 def _leak_slope(x: Any) -> Any:
