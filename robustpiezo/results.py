@@ -105,9 +105,15 @@ What ``verify`` checks
    hypothesis) decides when installed; otherwise the verdict says so. A claim neither
    proved nor refuted within the budget is *unproved*.
 
+Format 1 (the first format, before the coverage derivation) is still read: its claims
+are re-proved as written (:func:`verify_format1`), but such a result does not record
+what its payload needs, so it is never VERIFIED.
+
 ``robustpiezo verify RESULT.json`` prints the verdicts; exit status 0 when the hash
-matches, the claims cover the payload and every claim holds; 1 otherwise; 2 on
-unreadable or malformed input.
+matches, the claims cover the payload and every claim holds; 3 (NOT VERIFIABLE) for a
+well-formed format-1 result whose hash matches and none of whose claims is refuted or
+invalid; 1 otherwise (a refuted, unproved or invalid claim, a payload statement not
+covered, a wrong hash); 2 on unreadable or malformed input.
 """
 
 from __future__ import annotations
@@ -135,8 +141,10 @@ from .files import write_text
 from .intervals import Interval
 
 __all__ = [
+    "EXIT_NOT_VERIFIABLE",
     "FORMAT",
     "FORMAT_VERSION",
+    "LEGACY_VERSIONS",
     "MAX_BYTES",
     "Claim",
     "ClaimVerdict",
@@ -164,11 +172,17 @@ __all__ = [
     "prove_sides",
     "verify",
     "verify_claim",
+    "verify_format1",
     "write_result",
 ]
 
 FORMAT = "robustpiezo-result"
 FORMAT_VERSION = 2
+#: Older versions ``verify`` still reads: their claims are re-proved, but a result of
+#: these versions does not record what its payload needs, so it is NOT VERIFIABLE (exit 3)
+LEGACY_VERSIONS = (1,)
+#: ``robustpiezo verify`` exit status of a well-formed result that cannot be verified as a whole
+EXIT_NOT_VERIFIABLE = 3
 #: The largest result file ``load_result`` reads (bytes); ``--max-bytes`` raises it.
 MAX_BYTES = 2**31
 _REQUIRED = ("format", "format_version", "kind", "robustpiezo_version", "parameters", "tolerances", "resolution")
@@ -569,13 +583,22 @@ def check_envelope(data: Any, where: str = "result") -> None:
     if extra:
         raise ResultError(f"{where}: result format: unknown field(s) {extra}")
     fv = data["format_version"]
-    if isinstance(fv, bool) or not isinstance(fv, int) or fv != FORMAT_VERSION:
+    if isinstance(fv, bool) or not isinstance(fv, int) or fv not in (FORMAT_VERSION, *LEGACY_VERSIONS):
         raise ResultError(
-            f"{where}: format_version = {_short(fv)}; this robustpiezo reads {FORMAT_VERSION} (write the result again)"
+            f"{where}: format_version = {_short(fv)}; this robustpiezo reads {FORMAT_VERSION}"
+            f" (and {', '.join(map(str, LEGACY_VERSIONS))}: claims only, NOT VERIFIABLE)"
         )
     for key in ("kind", "robustpiezo_version", "sha256"):
         if not isinstance(data[key], str) or not data[key]:
             raise ResultError(f"{where}: {key} = {_short(data[key])}: must be a non-empty string")
+    if fv in LEGACY_VERSIONS:
+        for key in ("parameters", "tolerances", "box", "payload"):
+            if not isinstance(data.get(key, {}), dict):
+                raise ResultError(f"{where}: {key} = {_short(data[key])}: must be an object")
+        if not isinstance(data.get("claims", []), list):
+            raise ResultError(f"{where}: claims = {_short(data['claims'])}: must be a list")
+        _check_depth({k: v for k, v in data.items() if k != "payload"}, where)
+        return  # the payload of a format-1 result is not read (see verify_format1)
     if data["kind"] not in KINDS:
         raise ResultError(f"{where}: kind = {_short(data['kind'])}: known kinds {sorted(KINDS)}")
     if "created" in data and not isinstance(data["created"], str):
@@ -1103,10 +1126,14 @@ class VerifyReport:
     problems: list[str] = field(default_factory=list)
     informative: list[str] = field(default_factory=list)
     statement: list[str] = field(default_factory=list)
+    #: False for a format-1 result: its claims are checked, but not what its payload states
+    verifiable: bool = True
 
     @property
     def ok(self) -> bool:
-        return self.hash_ok and not self.problems and all(v.status == "holds" for v in self.verdicts)
+        return (
+            self.verifiable and self.hash_ok and not self.problems and all(v.status == "holds" for v in self.verdicts)
+        )
 
     def counts(self) -> dict[str, int]:
         out = {"holds": 0, "refuted": 0, "unproved": 0, "invalid": 0}
@@ -1644,11 +1671,14 @@ def verify(
     where: str = "result",
     arrays: Mapping[str, np.ndarray] | None = None,
 ) -> VerifyReport:
-    """Check the content hash, the coverage of the payload and every claim (module docstring).
+    """Check the content hash, the coverage of the payload and every claim (module docstring);
+    a format-1 result: :func:`verify_format1`.
 
     ``arrays``: the payload's box arrays kept in a side file (compact paving results,
     :func:`robustpiezo.paving.storage.read_side_file`), by payload field."""
     data = dict(result)
+    if isinstance(data.get("format_version"), int) and data.get("format_version") in LEGACY_VERSIONS:
+        return verify_format1(data, max_evaluations=max_evaluations, where=where)
     env = parse_envelope(data, where)
     env.arrays.update(arrays or {})  # side-file arrays: read and checked by the caller
     report = VerifyReport(hash_ok=data["sha256"] == content_hash(data))
@@ -1695,6 +1725,79 @@ def verify(
         )
         report.verdicts.append(ClaimVerdict(claim.index, claim.label, claim.quantity, status, detail, n))
     _check_given(env.claims, report.verdicts)
+    return report
+
+
+_FORMAT1_CLAIM_KEYS = {"label", "quantity", "box", "within", "abs", "tie"}
+
+
+def verify_format1(result: Mapping[str, Any], *, max_evaluations: int = 4096, where: str = "result") -> VerifyReport:
+    """A format-1 result: its claims re-proved as format 1 stated them, the result NOT VERIFIABLE.
+
+    Format 1 claims are ``{"quantity", "box", "within"}`` (optionally ``label``, ``abs``,
+    ``tie``) over the registry's nominal values, updated by ``parameters``, the shared
+    ``box`` and the claim's ``box``; the declared ``tolerances`` were not applied to a
+    claim, only required to be covered by its box (a narrower box is invalid). That is
+    re-proved exactly as in format 2 (a ``refuted`` claim is a counterexample, exit 1).
+    What format 1 does not record is what its payload needs (no spec record, sampled
+    tube cells, no per-kind coverage): so the result as a whole is never VERIFIED, and a
+    file whose claims all hold is NOT VERIFIABLE (``robustpiezo verify`` exit 3)."""
+    data = dict(result)
+    check_envelope(data, where)
+    report = VerifyReport(hash_ok=data["sha256"] == content_hash(data), verifiable=False)
+    _check_names(data["parameters"], f"{where}.parameters")
+    _check_names(data["tolerances"], f"{where}.tolerances")
+    _check_names(data.get("box", {}), f"{where}.box")
+    params = {k: exact_value(v, f"{where}.parameters.{k}") for k, v in data["parameters"].items()}
+    tols = {k: _exact_pair(v, f"{where}.tolerances.{k}") for k, v in data["tolerances"].items()}
+    base = base_box(params, {})
+    for k, v in data.get("box", {}).items():
+        base[k] = decode_interval(v, f"{where}.box.{k}")
+    claims = []
+    for i, c in enumerate(data.get("claims", [])):
+        w = f"{where}.claims[{i}]"
+        if isinstance(c, dict) and "within" not in c:
+            raise ResultError(f"{w}: a format_version 1 claim needs 'quantity' and 'within'")
+        bad = sorted(set(c) - _FORMAT1_CLAIM_KEYS) if isinstance(c, dict) else []
+        if bad:
+            raise ResultError(f"{w}: unknown key(s) {bad} in a format_version 1 claim")
+        claims.append(_parse_claim(c, i, w, {}))
+    funcs: dict[str, Any] = {}
+    for claim in claims:
+        box = {**base, **claim.box}
+        narrow = sorted(
+            k
+            for k, (lo, hi) in tols.items()
+            if k in claim.tie or not (Fraction(float(box[k].lo)) <= lo and hi <= Fraction(float(box[k].hi)))
+        )
+        if narrow:
+            report.verdicts.append(
+                ClaimVerdict(
+                    claim.index,
+                    claim.label,
+                    claim.quantity,
+                    "invalid",
+                    f"box narrower than the declared tolerances for {narrow}",
+                )
+            )
+            continue
+        env = Envelope(where, data, params, {}, base, claims)
+        prep = _prepare(claim, env, funcs)
+        if isinstance(prep, ClaimVerdict):
+            report.verdicts.append(prep)
+            continue
+        func, cbox = prep
+        status, detail, n = verify_claim(func, cbox, claim.target, max_evaluations, mode="within", tie=claim.tie)
+        report.verdicts.append(ClaimVerdict(claim.index, claim.label, claim.quantity, status, detail, n))
+    tolerances = ", ".join(f"{k} in [{encode_exact(lo)}, {encode_exact(hi)}]" for k, (lo, hi) in tols.items())
+    report.statement = [
+        f"format_version 1 ({data['kind']}): each claim as written, over the nominal values updated by"
+        " parameters, the shared box and its own box",
+        f"declared tolerances (SI, each required inside every claim's box): {tolerances or 'none'}",
+    ]
+    report.informative = [
+        "the payload: format 1 does not record what it needs (write the result again with this version to verify it)"
+    ]
     return report
 
 
@@ -1870,5 +1973,12 @@ def run(args: argparse.Namespace) -> int:
     )
     for note in report.informative:
         print(f"  informative, not re-proved: {note}")
+    c_bad = c["refuted"] + c["invalid"]
+    if not report.verifiable and report.hash_ok and not c_bad:
+        print(
+            f"  NOT VERIFIABLE (format_version {data['format_version']}: its claims were re-checked, but this format"
+            " does not record what its payload needs; write the result again to verify it)"
+        )
+        return EXIT_NOT_VERIFIABLE
     print("  VERIFIED" if report.ok else "  NOT VERIFIED")
     return 0 if report.ok else 1
