@@ -5,7 +5,8 @@ Every JSON result robustpiezo writes is one *envelope* (a JSON object)::
     {
       "format": "robustpiezo-result",     # fixed marker
       "format_version": 2,
-      "kind": "paving",                   # "paving" | "observer_error" | "enclosure"
+      "kind": "paving",                   # "paving" | "observer_error" | "observer_error_calibrated"
+                                          # | "dynamics" | "enclosure"
       "robustpiezo_version": "0.1.0",
       "created": "2025-01-01T12:00:00Z",  # UTC, informative
       "parameters": {"L": "20e-3", ...},  # fixed values (SI; exact decimal strings or numbers)
@@ -55,6 +56,7 @@ A claim is an object with these keys (every other key is refused)::
      "tie": {"hal": "hah"},                # target parameter := source parameter (optional)
      "box": {"L": [lo, hi], ...},          # overrides the shared values
      "rows": {"payload": "inside", "columns": ["L", "hah"]},   # optional, see below
+     "given": {"K": [lo, hi], ...},        # optional: enclosures the proof may use, see below
      "parts": "nominal",                   # optional: tolerances deliberately overridden
      "within": [lo, hi]}                   # or "outside": [lo, hi]
 
@@ -66,9 +68,16 @@ lies outside ``[lo, hi]`` (written with a thin box, this is the existential stat
 this point the quantity violates [lo, hi]": a proved violation). ``rows`` makes one claim
 stand for one claim per row of the ``(n, d, 2)`` box array ``payload[rows.payload]``, whose
 column ``j`` is the interval of parameter ``rows.columns[j]`` (the inside boxes of a
-paving: no per-box claim objects). A tie target takes its source's value at every point;
-ties may not chain or form cycles, and a tie target may not be a declared tolerance.
-A claim that overrides a declared tolerance with a narrower interval must say
+paving: no per-box claim objects). With ``rows.within`` (a payload path, dotted keys, of
+an ``(n, 2)`` array) each row has its own target (the cells of a dynamics tube: rows
+``tubes.y_step.cells`` of the column ``t``, targets ``tubes.y_step.outer``); ``within``
+is then their hull. ``given`` names enclosures over the declared box of ``K``,
+``omega_r``, ``K_omega_r`` or ``K_omega_r2`` that the proof of a first-mode quantity
+(``model.MODAL_FORMS``: its value is a function of ``K``, ``omega_r`` and the inputs it
+reads) may use; each must be a holding claim of the same result (same quantity and
+bounds, no box), and the claim may set only the inputs the form reads. A tie target
+takes its source's value at every point; ties may not chain or form cycles, and a tie
+target may not be a declared tolerance. A claim that overrides a declared tolerance with a narrower interval must say
 ``"parts": "nominal"`` (it is about nominal parts, e.g. the nominal paving).
 
 Quantities: a name of :data:`robustpiezo.model.QUANTITIES`; ``"yhat_error"`` (and
@@ -96,8 +105,10 @@ What ``verify`` checks
    the same function and target in shared batches), and what that leaves by plain
    bisection (a few thousand evaluations, vectorised); a ``rows`` claim is bisected in
    batches over all its rows at once (:func:`prove_rows`), then the engine and the
-   one-box check take the rows left. A claim holds when every piece's enclosure lies
-   within (or outside) the claimed interval. A claim is *refuted* when the
+   one-box check take the rows left; a claim with per-row targets is proved side by
+   side, row by row, by batched centred-form bisection (:func:`prove_sides`), first over
+   the reduced boxes its ``given`` enclosures allow, then over the full box. A claim
+   holds when every piece's enclosure lies within (or outside) the claimed interval. A claim is *refuted* when the
    kernel's enclosure at a point of the box (a thin box: the varied parameters at floats,
    the others at their stored values) lies entirely on the wrong side: that is a proof,
    no extra package is needed. Where the thin enclosure straddles the bound, the 50-digit
