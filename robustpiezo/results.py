@@ -1692,6 +1692,10 @@ def verify(
         return verify_format1(data, max_evaluations=max_evaluations, where=where)
     env = parse_envelope(data, where)
     env.arrays.update(arrays or {})  # side-file arrays: read and checked by the caller
+    for claim in env.claims:  # the payload arrays a claim names, checked before any work
+        if claim.row_targets is not None:
+            for path in (claim.rows[0], claim.row_targets):
+                payload_pairs(env.payload, path, f"{where}.claims[{claim.index}]: payload.{path}")
     report = VerifyReport(hash_ok=data["sha256"] == content_hash(data))
     try:
         coverage = KINDS[data["kind"]].derive(env)

@@ -205,3 +205,44 @@ def test_cli_writes_a_dynamics_result_that_verify_accepts_cell_by_cell(tmp_path,
     assert "VERIFIED" in out and "the outer bound of every cell" in out
     assert "informative, not re-proved: attained (inner) ranges" in out
     assert isinstance(results.decode_interval(dyn_result["payload"]["given"]["K"]), Interval)
+
+
+def _tube_claim(r, name="y_step"):
+    return next(c for c in r["claims"] if c.get("rows", {}).get("payload") == f"tubes.{name}.cells")
+
+
+MALFORMED = {
+    "given-unknown": (lambda r: _tube_claim(r).__setitem__("given", {"X": [0, 1]}), "given: unknown enclosure"),
+    "given-list": (lambda r: _tube_claim(r).__setitem__("given", [1, 2]), ".given = [1, 2]"),
+    "given-string-bound": (lambda r: _tube_claim(r)["given"].__setitem__("K", ["a", "b"]), "given.K[0]"),
+    "rows-within-int": (lambda r: _tube_claim(r)["rows"].__setitem__("within", 5), ".rows = "),
+    "rows-within-missing": (
+        lambda r: _tube_claim(r)["rows"].__setitem__("within", "tubes.nope.outer"),
+        "no payload field",
+    ),
+    "cells-not-pairs": (
+        lambda r: r["payload"]["tubes"]["y_step"].__setitem__("outer", [[1, 2, 3]]),
+        "payload.tubes.y_step.outer",
+    ),
+    "tubes-missing": (lambda r: r["payload"].pop("tubes"), "no payload field 'tubes.y_step.cells'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MALFORMED))
+def test_malformed_dynamics_results_exit_2_naming_the_field(case, dyn_result, tmp_path, capsys):
+    import time
+
+    from robustpiezo import cli
+
+    edit, fragment = MALFORMED[case]
+    r = copy.deepcopy(dyn_result)
+    edit(r)
+    path = tmp_path / "bad.json"
+    results.write_result(path, r)
+    capsys.readouterr()
+    start = time.perf_counter()
+    status = cli.main(["verify", str(path)])
+    elapsed = time.perf_counter() - start
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1 and fragment in err and str(path) in err, err
+    assert elapsed < 5  # refused before any claim is proved
