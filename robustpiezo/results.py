@@ -1381,6 +1381,7 @@ def _verify_rows(
 
 CELL_ROUNDS = 24  # rounds of batched bisection per stage of a cells claim
 CELL_PIECES = 1 << 16  # pieces evaluated at most per round (then the tasks left stay unproved)
+CELL_TASK_PIECES = 512  # pieces of one side of one row in a reduced stage (then left to the next)
 CELL_REFUTE = 4  # unproved rows searched for a counterexample (each a short engine run)
 
 
@@ -1440,6 +1441,7 @@ def prove_sides(
     todo: np.ndarray,
     rounds: int = CELL_ROUNDS,
     max_pieces: int = CELL_PIECES,
+    task_pieces: int = CELL_TASK_PIECES,
 ) -> tuple[np.ndarray, int]:
     """Which sides of which rows are proved: ``todo[r, 0]`` asks ``func >= goal_lo[r]`` and
     ``todo[r, 1]`` asks ``func <= goal_hi[r]`` on the box ``[lo[r], hi[r]]`` of ``names``
@@ -1456,7 +1458,8 @@ def prove_sides(
     is monotone, Baumann's optimal point elsewhere. A piece is done when its bound
     reaches the goal; the others are halved along the coordinate of largest
     ``mag(G_j) wid(X_j)``. A task is proved when none of its pieces is left: the pieces
-    always cover the row's box, so that is a proof on the whole box."""
+    always cover the row's box, so that is a proof on the whole box. A task that needs
+    more than ``task_pieces`` pieces is given up (not proved)."""
     n, k = lo.shape
     task_row, task_side = np.nonzero(todo)
     sign = np.where(task_side == 0, 1.0, -1.0)
@@ -1526,6 +1529,12 @@ def prove_sides(
             plo = np.concatenate([keep_lo, plo, lo2])
             phi = np.concatenate([keep_hi, phi, hi2])
             owner = np.concatenate([keep_owner, owner, owner])
+            # a task that needs more than task_pieces pieces is left to the next stage
+            crowded = np.bincount(owner, minlength=task_row.size) > task_pieces
+            if crowded.any():
+                failed |= crowded
+                alive = ~crowded[owner]
+                plo, phi, owner = plo[alive], phi[alive], owner[alive]
     proved = np.zeros((n, 2), dtype=bool)
     open_tasks = np.zeros(task_row.size, dtype=bool)
     open_tasks[owner] = True
@@ -1594,9 +1603,10 @@ def _verify_cells(func: Any, claim: Claim, base: Mapping[str, Interval], env: En
         reads = model.MODAL_FORMS[claim.quantity].reads
         const = {k: v for k, v in base.items() if k in reads and k not in columns}
         const.update({"g": claim.given[g], "wr": claim.given["omega_r"]})
-        stages.append((label, f, const))
-    stages.append(("the full box", func, {k: v for k, v in base.items() if k not in columns}))
-    for _label, f, const in stages:
+        stages.append((label, f, const, CELL_TASK_PIECES))
+    # the full box last, without a per-task limit (what it leaves is unproved)
+    stages.append(("the full box", func, {k: v for k, v in base.items() if k not in columns}, CELL_PIECES))
+    for _label, f, const, task_pieces in stages:
         if not todo.any():
             break
         names = [k for k in _wide(const) if k not in columns] + list(columns)
@@ -1609,7 +1619,9 @@ def _verify_cells(func: Any, claim: Claim, base: Mapping[str, Interval], env: En
             else:
                 lo[:, j], hi[:, j] = float(const[k].lo), float(const[k].hi)
         fixed = {k: v for k, v in const.items() if k not in names}
-        proved, e = prove_sides(f, fixed, names, lo, hi, targets[rows, 0], targets[rows, 1], todo[rows])
+        proved, e = prove_sides(
+            f, fixed, names, lo, hi, targets[rows, 0], targets[rows, 1], todo[rows], task_pieces=task_pieces
+        )
         evals += e
         todo[rows] &= ~proved
     open_rows = np.flatnonzero(todo.any(axis=1))
