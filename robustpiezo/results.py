@@ -1604,7 +1604,10 @@ def _verify_cells(func: Any, claim: Claim, base: Mapping[str, Interval], env: En
         const = {k: v for k, v in base.items() if k in reads and k not in columns}
         const.update({"g": claim.given[g], "wr": claim.given["omega_r"]})
         stages.append((label, f, const, CELL_TASK_PIECES))
-    # the full box last, without a per-task limit (what it leaves is unproved)
+    # each reduction is tight on other cells (K late in a step response, K wr^2 at its
+    # start): a cheap pass through all of them first (few pieces a side), then the full
+    # limit, then the full box without a per-task limit (what it leaves is unproved)
+    stages = [(*stage[:3], CELL_TASK_PIECES // 16) for stage in stages] + stages
     stages.append(("the full box", func, {k: v for k, v in base.items() if k not in columns}, CELL_PIECES))
     for _label, f, const, task_pieces in stages:
         if not todo.any():
