@@ -1,10 +1,12 @@
 """Digest of a paving's boxes, to check that a refactor of the engine changes no box.
 
-Run:  .venv/bin/python benchmarks/paving_digest.py QUERY [--workers N] [--set NAME=JSON ...]
+Run:  .venv/bin/python benchmarks/paving_digest.py QUERY [--workers N] [--model closed|library]
+      [--set NAME=JSON ...]
 
 QUERY: ``default`` (the embedded design query of ``robustpiezo design``) or a query of
 ``benchmarks/bench_sivia.py`` (``2d-plain``, ``2d-robust``, ``4d-robust``, ``5d-robust``;
-closed form, with the nominal set). ``--set`` passes extra keywords to ``pave`` (e.g.
+closed form by default, ``--model library`` for the library's model quantities as
+``robustpiezo design`` builds them, with the nominal set). ``--set`` passes extra keywords to ``pave`` (e.g.
 ``--set tasks=4``). Prints one JSON line: per box array (inside, boundary, outside,
 nominal_inside, nominal_boundary) its count and the first 16 hex digits of the sha256 of
 its rows in lexicographic order, and the digest of the sorted inside margins. Two runs
@@ -49,6 +51,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("query")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--model", choices=("closed", "library"), default="closed")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=JSON", help="extra keyword of pave")
     args = ap.parse_args()
     extra = {k: json.loads(v) for k, _, v in (s.partition("=") for s in args.set)}
@@ -72,9 +75,9 @@ def main() -> int:
             "eps": eps,
             "fixed": {"u": "100", "rho_a": "7800", "rho_s": "1780"},
             **bench_sivia.EXTRA.get(args.query, {}),
-            "model": "closed",
+            "model": args.model,
             "nominal": True,
-            "splits": bench_sivia.CLOSED_FORM_SPLITS.get(args.query, {}),
+            "splits": bench_sivia.CLOSED_FORM_SPLITS.get(args.query, {}) if args.model == "closed" else {},
             "workers": args.workers,
         }
         saved = {}
@@ -89,7 +92,8 @@ def main() -> int:
         with contextlib.redirect_stdout(io.StringIO()):
             exec(bench_sivia.RP, {"__name__": "bench"})
         pv = saved["pv"]
-    print(json.dumps({"query": args.query, "workers": args.workers, **extra, **digest(pv)}, sort_keys=True))
+    model = {} if args.query == "default" else {"model": args.model}
+    print(json.dumps({"query": args.query, "workers": args.workers, **model, **extra, **digest(pv)}, sort_keys=True))
     print(f"{args.query}: {time.perf_counter() - t:.1f} s", file=sys.stderr)
     return 0
 

@@ -62,15 +62,19 @@ class Quantity:
     def __call__(self, p: Mapping[str, Any]) -> Any:
         return self.func(p)
 
+    @property
+    def unchecked(self) -> Callable[[Mapping[str, Any]], Any]:
+        """``func`` without :func:`~robustpiezo.physics._checks.check_parameter_values`
+        (a missing parameter is still named): for a caller that has checked a mapping
+        whose values enclose every mapping it will pass (the checks hold on subsets: see
+        :func:`robustpiezo.paving.problem.ModelQuantity.prechecked`)."""
+        return self.func.unchecked  # type: ignore[attr-defined]
 
-def _checked(func: Callable[[Mapping[str, Any]], Any]) -> Callable[[Mapping[str, Any]], Any]:
-    """``func`` preceded by the checks every quantity needs (types, finiteness, shapes,
-    missing parameters named with their unit)."""
-    if getattr(func, "_checked", False):
-        return func
 
-    def checked(p: Mapping[str, Any]) -> Any:
-        check_parameter_values(p)
+def _naming_missing(func: Callable[[Mapping[str, Any]], Any]) -> Callable[[Mapping[str, Any]], Any]:
+    """``func`` with a ``KeyError`` for a missing parameter naming its unit and meaning."""
+
+    def call(p: Mapping[str, Any]) -> Any:
         try:
             return func(p)
         except KeyError as exc:
@@ -80,7 +84,24 @@ def _checked(func: Callable[[Mapping[str, Any]], Any]) -> Callable[[Mapping[str,
                 raise KeyError(f"missing parameter {name!r} ({spec.unit}: {spec.description})") from None
             raise
 
+    call.__doc__ = func.__doc__
+    return call
+
+
+def _checked(func: Callable[[Mapping[str, Any]], Any]) -> Callable[[Mapping[str, Any]], Any]:
+    """``func`` preceded by the checks every quantity needs (types, finiteness, shapes,
+    missing parameters named with their unit); ``.unchecked``: the same without the
+    value checks."""
+    if getattr(func, "_checked", False):
+        return func
+    unchecked = _naming_missing(func)
+
+    def checked(p: Mapping[str, Any]) -> Any:
+        check_parameter_values(p)
+        return unchecked(p)
+
     checked._checked = True  # type: ignore[attr-defined]
+    checked.unchecked = unchecked  # type: ignore[attr-defined]
     checked.__doc__ = func.__doc__
     return checked
 

@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 
 import numpy as np
 import pytest
 from paving_checks import assert_same_paving, in_boxes, xy
 
+from robustpiezo.intervals import Interval, interval
+from robustpiezo.parameters import PARAMETERS
 from robustpiezo.paving import (
     Constraint,
+    ModelQuantity,
     Paving,
     Problem,
     Uncertain,
@@ -544,3 +548,61 @@ def test_stop_by_caller_inside_an_in_process_task():
     pv = pave(prob, should_stop=lambda: seen.append(1) is None and len(seen) >= len(calls) - 1, **split)
     _check_partial(pv, "stopped by caller")
     assert len(seen) == len(calls) - 1  # stopped at that call, inside the task's levels
+
+
+# ------------------------------------------------ model quantities: checks once per query
+_TIED = {"hah": "h", "hal": "h"}
+_FIXED = {k: interval(s.nominal) for k, s in PARAMETERS.items() if k not in ("L", "hah", "hal")}
+
+
+def _library_query() -> Problem:
+    """The bench's 2-D plain query with the library model, at a coarse eps: L in [5, 30]
+    mm, h = hah = hal in [50, 300] um, y(100 V) >= 100 um, f_r >= 400 Hz."""
+    vs = (Variable("L", 5e-3, 30e-3, 1e-3), Variable("h", 50e-6, 300e-6, 10e-6))
+    cs = (
+        Constraint("y", ModelQuantity("y", sets=_TIED), lo=100e-6),
+        Constraint("f_r", ModelQuantity("f_r", sets=_TIED), lo=400.0),
+    )
+    return Problem(vs, cs, (), _FIXED)
+
+
+def test_model_quantity_checked_once_per_query_gives_the_same_paving(monkeypatch):
+    from robustpiezo.physics import _checks
+
+    calls = []
+    original = _checks.check_parameter_values
+
+    def counting(p, names=None):
+        calls.append(1)
+        return original(p, names)
+
+    monkeypatch.setattr(_checks, "check_parameter_values", counting)
+    monkeypatch.setattr("robustpiezo.model.check_parameter_values", counting)
+    prob = _library_query()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # depolarisation at the thinnest layers
+        once = pave(prob, nominal=False, workers=1)
+        checks_once = len(calls)
+        monkeypatch.setattr(ModelQuantity, "prechecked", lambda self, hull: None)  # checks on every call
+        calls.clear()
+        every = pave(prob, nominal=False, workers=1)
+    assert len(once.inside) and len(once.outside)  # the query decides boxes of both kinds
+    for key in ("inside", "boundary", "outside", "inside_margin"):
+        assert np.array_equal(getattr(once, key), getattr(every, key)), key
+    assert checks_once == len(prob.constraints)  # once per constraint, on the whole query
+    assert len(calls) > 10 * checks_once  # against once per batch and per AD call
+
+
+def test_query_refused_as_a_whole_keeps_the_checks_per_call():
+    # L up to 18 m, beyond the plausible 10 m: the whole query fails the checks, so every
+    # batch is checked, and a batch holding a box beyond 10 m is refused (left
+    # undecided), never claimed; without the checks y >= 0.1 m holds on every box
+    vs = (Variable("L", 2.0, 18.0, 0.5), Variable("h", 50e-6, 300e-6, 10e-6))
+    y = ModelQuantity("y", sets=_TIED)
+    prob = Problem(vs, (Constraint("y", y, lo=0.1),), (), _FIXED)
+    assert y.prechecked({**_FIXED, "L": Interval(2.0, 18.0), "h": Interval(50e-6, 300e-6)}) is None
+    assert y.prechecked({**_FIXED, "L": Interval(2.0, 9.0), "h": Interval(50e-6, 300e-6)}) is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pv = pave(prob, nominal=False, workers=1)
+    assert not len(pv.inside) or pv.inside[:, 0, 1].max() <= 10.0

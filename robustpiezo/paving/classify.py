@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from ..intervals import Interval
-from .problem import BOUNDARY, INSIDE, OUTSIDE, Constraint, GradientFn, Problem, Uncertain
+from .problem import BOUNDARY, INSIDE, OUTSIDE, Constraint, GradientFn, ModelQuantity, Problem, Uncertain, Variable
 
 __all__: list[str] = []  # internal steps of the engine (the classification of a level)
 
@@ -55,6 +56,7 @@ class _Prepared:
     inner: tuple[np.ndarray, np.ndarray]
     fixed: dict[str, Any]
     grad: GradientFn | None
+    func: Callable[[Mapping[str, Any]], Any]  # c.func, or it without per-call checks (_evaluator)
     face_grad: bool = True  # derivative enclosures recomputed on the wide faces
 
 
@@ -89,8 +91,29 @@ def _prepare(problem: Problem, use_gradient: bool) -> list[_Prepared]:
         if use_gradient and c.use_gradient:
             g = c.gradient if c.gradient is not None else provider
         cont = [i for i, v in enumerate(problem.variables) if not v.discrete]
-        out.append(_Prepared(c, [v.name for v in problem.variables], cont, unc, pieces, inner, fixed, g))
+        func = _evaluator(c, problem.variables, unc, fixed)
+        out.append(_Prepared(c, [v.name for v in problem.variables], cont, unc, pieces, inner, fixed, g, func))
     return out
+
+
+def _evaluator(
+    c: Constraint, variables: Sequence[Variable], unc: Sequence[Uncertain], fixed: Mapping[str, Any]
+) -> Callable[[Mapping[str, Any]], Any]:
+    """The function the paving calls for ``c``: a model quantity's parameter checks run
+    once, on the whole query (the design box times the uncertain box, with the fixed
+    values), instead of on every batch. Every mapping the paving evaluates lies inside
+    that one (sub-boxes, faces, centres and corners of it), so the checks, predicates
+    inherited by subsets, would pass on each and change nothing
+    (:meth:`ModelQuantity.prechecked`). A query the checks refuse as a whole keeps the
+    checks per call (its parts inside the model's range are still paved)."""
+    if not isinstance(c.func, ModelQuantity):
+        return c.func
+    hull = dict(fixed)
+    for v in variables:
+        hull[v.name] = Interval(v.lo, v.hi)
+    for u in unc:
+        hull[u.name] = Interval(u.lo, u.hi)
+    return c.func.prechecked(hull) or c.func
 
 
 def _centre(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -213,7 +236,7 @@ def _refresh_derivatives(pc: _Prepared, rw: _Rows) -> tuple[np.ndarray, np.ndarr
     ucols = [rw.cols[t] for t in todo]
     wrt = [names[t] for t in todo]
     try:
-        val, grads = pc.grad(pc.c.func, box, wrt)
+        val, grads = pc.grad(pc.func, box, wrt)
     except (ArithmeticError, ValueError):
         val, grads = None, {}
     if val is not None:
@@ -592,7 +615,7 @@ def _natural_enclosures(pc: _Prepared, rows: list[_FaceRow]) -> tuple[np.ndarray
     for j, u in enumerate(pc.unc):
         args[u.name] = Interval._make(pl[:, j], ph[:, j])
     try:
-        r_lo, r_hi = _as_bounds(pc.c.func(args), m)
+        r_lo, r_hi = _as_bounds(pc.func(args), m)
         r_lo, r_hi = r_lo.copy(), r_hi.copy()
     except (ArithmeticError, ValueError):
         r_lo, r_hi = np.full(m, -np.inf), np.full(m, np.inf)
@@ -632,7 +655,7 @@ def _face_derivatives(
     for col, name in enumerate(names):
         fbox[name] = Interval._make(zl[:, col], zh[:, col])
     try:
-        _v, fgr = pc.grad(pc.c.func, fbox, [names[col] for col in wcols])
+        _v, fgr = pc.grad(pc.func, fbox, [names[col] for col in wcols])
     except (ArithmeticError, ValueError):
         fgr = {}
     off = 0

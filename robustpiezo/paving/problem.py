@@ -256,14 +256,48 @@ class ModelQuantity:
         object.__setattr__(self, "sets", dict(self.sets))
         object.__setattr__(self, "given", dict(self.given))
 
-    def __call__(self, p: Mapping[str, Any]) -> Any:
-        from .. import numeric
-        from ..model import QUANTITIES
+    def _model_mapping(self, p: Mapping[str, Any]) -> dict[str, Any]:
+        """The model's parameter mapping from the paving's mapping ``p``."""
         from ..parameters import PARAMETERS
 
         # the paving's variable names (e.g. h, which sets hah and hal) are no parameters
         full = {**{k: v for k, v in p.items() if k in PARAMETERS}, **self.given}
         for target, var in self.sets.items():
             full[target] = p[var]
-        out = QUANTITIES[self.quantity].func(full)
+        return full
+
+    def _evaluate(self, func: Callable[[Mapping[str, Any]], Any], p: Mapping[str, Any]) -> Any:
+        from .. import numeric
+
+        out = func(self._model_mapping(p))
         return numeric.abs(out) if self.absolute else out
+
+    def __call__(self, p: Mapping[str, Any]) -> Any:
+        from ..model import QUANTITIES
+
+        return self._evaluate(QUANTITIES[self.quantity].func, p)
+
+    def prechecked(self, hull: Mapping[str, Any]) -> Callable[[Mapping[str, Any]], Any] | None:
+        """This quantity without the per-call parameter checks, once the mapping ``hull``
+        has passed them; ``None`` when it does not (then every call checks, as before).
+
+        Sound for a caller whose every mapping holds, per name, values that ``hull``'s
+        value encloses, of the same kinds, in arrays of one shape: the checks
+        (:func:`~robustpiezo.physics._checks.check_parameter_values`: known names, a
+        number kind, every value finite, of its sign and inside its plausible range,
+        shapes that broadcast) are predicates on the set of values a parameter may take,
+        so a value set inside a set that passes passes too; and they compute nothing,
+        so the results are the same, bit for bit. The paving is such a caller: every
+        mapping it evaluates holds sub-boxes, faces, centres and corners of the design
+        box times the uncertain box (``hull``), the same fixed values, and kernel
+        intervals or AD numbers over them, all of the batch's shape ``(n,)``.
+        """
+        from ..model import QUANTITIES
+        from ..physics._checks import check_parameter_values
+
+        try:
+            check_parameter_values(self._model_mapping(hull))
+        except (KeyError, TypeError, ValueError):  # refused or incomplete: check per call
+            return None
+        unchecked = QUANTITIES[self.quantity].unchecked
+        return lambda p: self._evaluate(unchecked, p)
