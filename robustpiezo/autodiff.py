@@ -69,7 +69,7 @@ import numpy as np
 from . import numeric
 from .intervals import Interval
 
-__all__ = ["Dual", "FloatDual", "IntervalDual", "is_dual", "seed", "value_and_gradient"]
+__all__ = ["Dual", "FloatDual", "IntervalDual", "is_dual", "mean_value_form", "seed", "value_and_gradient"]
 
 
 def _expand(v: Any) -> Any:
@@ -505,3 +505,38 @@ def value_and_gradient(
     else:
         zero = np.zeros(shape) if shape else 0.0
     return out, {name: zero for name in wrt}
+
+
+def mean_value_form(
+    fc: Interval, g_lo: np.ndarray, g_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray
+) -> Interval:
+    """The mean-value (centred) form ``f(c) + sum_j G_j ([lo_j, hi_j] - c_j)``: an
+    enclosure of ``f`` over each box ``[lo, hi]`` (rows of the ``(m, k)`` float arrays).
+
+    ``fc`` (``(m,)``): an enclosure of ``f(c)`` at a point ``c`` of each box (any point:
+    the centre only affects tightness; ``c`` must lie in ``[lo, hi]``). ``[g_lo, g_hi]``
+    (``(m, k)``): enclosures of ``df/dx_j`` on a convex set holding the box (e.g. from
+    :func:`value_and_gradient` on the box or on a box containing it; NaN is not allowed,
+    an unknown partial is ``[-inf, inf]``). Units: ``f``'s.
+
+    Sound: for ``x`` in the box, ``f(x) - f(c) = sum_j df/dx_j(xi) (x_j - c_j)`` with
+    ``xi`` on the segment ``[c, x]``, inside the convex set, so each term lies in
+    ``G_j ([lo_j, hi_j] - c_j)``; the kernel rounds every subtraction, product and sum
+    outward. A column thin on every row (``lo_j = hi_j``, hence ``c_j = lo_j``) adds the
+    exact 0 and is skipped (its enclosure may then be unbounded). The terms are added
+    column by column, left to right, onto ``fc`` (one order, so that a caller's results
+    do not depend on the batch). The one implementation of the form: the paving's
+    centred faces (:mod:`robustpiezo.paving.classify`) use it, and the bound engine's
+    mean-value lower bounds (:mod:`robustpiezo.bounds`) are its ``.lo``.
+    """
+    cols = np.flatnonzero((lo < hi).any(axis=0))
+    if not cols.size:
+        return fc
+    # the differences and products of every wide column in one kernel call each
+    # (elementwise: the floats of a column-by-column loop), then the sums in order
+    dz = Interval._make(lo[:, cols], hi[:, cols]) - c[:, cols]
+    terms = Interval._make(g_lo[:, cols], g_hi[:, cols]) * dz
+    acc = fc
+    for t in range(cols.size):
+        acc = acc + terms[:, t]
+    return acc

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robustpiezo import model, numeric, parameters
-from robustpiezo.autodiff import Dual, FloatDual, IntervalDual, value_and_gradient
+from robustpiezo.autodiff import Dual, FloatDual, IntervalDual, mean_value_form, value_and_gradient
 from robustpiezo.intervals import Interval
 
 
@@ -193,3 +194,61 @@ def test_atan2_chain_rule_floats_and_intervals():
         assert grad["x"].lo <= -y / den <= grad["x"].hi
         assert grad["y"].lo <= (x - 1.0) / den <= grad["y"].hi
         assert v.lo <= math.atan2(y, x - 1.0) <= v.hi
+
+
+def _cubic(p):
+    """x^3 - 3 x y + y^2 (polynomial: exact rational values at float points)."""
+    x, y = p["x"], p["y"]
+    return x * x * x - 3 * x * y + y * y
+
+
+def _cubic_exact(x: float, y: float) -> Fraction:
+    fx, fy = Fraction(x), Fraction(y)
+    return fx**3 - 3 * fx * fy + fy**2
+
+
+def test_mean_value_form_encloses_the_function_over_the_box():
+    # boxes straddling the saddle at (0, 0) and (1, 1), gradients from AD on the box;
+    # the form must hold the exact value at every sampled point and at the corners
+    rng = np.random.default_rng(7)
+    m = 200
+    lo = rng.uniform(-2.0, 1.5, (m, 2))
+    hi = lo + rng.uniform(0.0, 1.0, (m, 2))
+    c = np.clip(0.5 * lo + 0.5 * hi, lo, hi)
+    _v, grads = value_and_gradient(
+        _cubic, {"x": Interval._make(lo[:, 0], hi[:, 0]), "y": Interval._make(lo[:, 1], hi[:, 1])}, ["x", "y"]
+    )
+    fc = _cubic({"x": Interval(c[:, 0]), "y": Interval(c[:, 1])})
+    g_lo = np.stack([grads["x"].lo, grads["y"].lo], axis=1)
+    g_hi = np.stack([grads["x"].hi, grads["y"].hi], axis=1)
+    enc = mean_value_form(fc, g_lo, g_hi, lo, hi, c)
+    for i in range(m):
+        pts = [(lo[i, 0], lo[i, 1]), (lo[i, 0], hi[i, 1]), (hi[i, 0], lo[i, 1]), (hi[i, 0], hi[i, 1])]
+        pts += [tuple(lo[i] + (hi[i] - lo[i]) * rng.random(2)) for _ in range(8)]
+        for x, y in pts:
+            exact = _cubic_exact(float(x), float(y))
+            assert Fraction(enc.lo[i]) <= exact <= Fraction(enc.hi[i]), (i, x, y)
+    # and it is a centred form: on narrow boxes its width is O(width), far below the
+    # natural evaluation's on the same boxes would be on wide ones (here: at most the
+    # gradient's magnitude times the box width, plus rounding)
+    wid = enc.hi - enc.lo
+    bound = np.sum(np.maximum(np.abs(g_lo), np.abs(g_hi)) * (hi - lo), axis=1) + (fc.hi - fc.lo)
+    assert np.all(wid <= bound * (1 + 1e-12) + 1e-300)
+
+
+def test_mean_value_form_skips_a_thin_column_with_an_unknown_derivative():
+    # x thin on every row: its term is exactly 0 even with the enclosure [-inf, inf]
+    lo = np.array([[1.0, 0.0], [2.0, -1.0]])
+    hi = np.array([[1.0, 0.5], [2.0, 1.0]])
+    c = np.array([[1.0, 0.25], [2.0, 0.0]])
+    fc = Interval(np.array([3.0, 4.0]))
+    g_lo = np.array([[-np.inf, 2.0], [-np.inf, -1.0]])
+    g_hi = np.array([[np.inf, 2.0], [np.inf, 1.0]])
+    enc = mean_value_form(fc, g_lo, g_hi, lo, hi, c)
+    # f(c) + G_y (Y - c_y): [3 + 2 * -0.25, 3 + 2 * 0.25] and [4 - 1, 4 + 1], rounded
+    # outward by a few ulps at most (never the whole line)
+    exact_lo, exact_hi = np.array([2.5, 3.0]), np.array([3.5, 5.0])
+    assert np.all(enc.lo <= exact_lo) and np.all(enc.hi >= exact_hi)
+    assert np.all(exact_lo - enc.lo <= 8 * np.spacing(exact_lo)) and np.all(
+        enc.hi - exact_hi <= 8 * np.spacing(exact_hi)
+    )

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..autodiff import mean_value_form
 from ..intervals import Interval
 from .problem import BOUNDARY, INSIDE, OUTSIDE, Constraint, GradientFn, ModelQuantity, Problem, Uncertain, Variable
 
@@ -119,24 +120,6 @@ def _evaluator(
 def _centre(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """A float inside each ``[lo, hi]`` (the rounded midpoint, clipped into the interval)."""
     return np.clip(0.5 * lo + 0.5 * hi, lo, hi)
-
-
-def _centred(gc: Interval, flo: np.ndarray, fhi: np.ndarray, c: np.ndarray, grads: list[Any]) -> Interval:
-    """Mean-value form ``g(c) + sum_i G_i ([flo_i, fhi_i] - c_i)`` (kernel arithmetic, outward).
-
-    Sound when ``G_i`` encloses ``dg/dz_i`` on a convex set containing the face and
-    ``c``: then ``g(z) - g(c) = sum_i dg/dz_i(xi) (z_i - c_i)`` with ``xi`` on the segment.
-    """
-    acc = gc
-    for i, g in enumerate(grads):
-        if g is None:
-            continue
-        nz = flo[:, i] < fhi[:, i]
-        if not nz.any():
-            continue
-        dz = Interval._make(flo[:, i], fhi[:, i]) - c[:, i]
-        acc = acc + g * dz
-    return acc
 
 
 #: rows (box x P-piece) per model call at most; larger batches are classified in halves
@@ -685,7 +668,7 @@ def _face_enclosures(
     The rows (:func:`_face_rows`), one natural evaluation for all faces and their centres
     (:func:`_natural_enclosures`), one AD call for the derivative enclosures on the wide
     faces (:func:`_face_derivatives`), then the natural enclosure of each face meets its
-    mean-value form (:func:`_centred`). Returns ``(enc, evaluations)`` with
+    mean-value form (:func:`robustpiezo.autodiff.mean_value_form`). Returns ``(enc, evaluations)`` with
     ``enc[k] = [lower, upper]`` bounds of face ``k``.
     """
     mu = len(pc.unc)
@@ -710,7 +693,11 @@ def _face_enclosures(
         zhi = np.concatenate([xf[1][ridx], np.broadcast_to(pf[1], (n, mu))[ridx]], axis=1)
         zc = np.concatenate([cxl, cpl], axis=1)
         grads_k = face_g.get(k) or [g[ridx] for g in gall]
-        cf = _centred(Interval._make(blo, bhi), zlo, zhi, zc, grads_k)
+        g_lo = np.stack([g.lo for g in grads_k], axis=1)
+        g_hi = np.stack([g.hi for g in grads_k], axis=1)
+        # the derivative enclosures hold on the face (face_g) or on box x piece (gall):
+        # convex sets holding the face and its centre
+        cf = mean_value_form(Interval._make(blo, bhi), g_lo, g_hi, zlo, zhi, zc)
         with np.errstate(invalid="ignore"):
             enc[k][0][ridx] = np.fmax(enc[k][0][ridx], cf.lo)
             enc[k][1][ridx] = np.fmin(enc[k][1][ridx], cf.hi)
