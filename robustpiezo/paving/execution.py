@@ -306,7 +306,8 @@ class Task:
 @dataclass
 class SubPaving:
     """The compact result of a task: boxes by status (``(n, d, 2)``), the inside margins,
-    counts, and whether it ran to the end (else ``reason`` says why not)."""
+    counts, and whether it ran to the end (else ``reason`` says why not); ``seconds`` and
+    ``cpu_seconds``: the task's wall and CPU time (s) where it ran (its thread's CPU)."""
 
     inside: np.ndarray
     boundary: np.ndarray
@@ -317,6 +318,8 @@ class SubPaving:
     levels: int
     complete: bool
     reason: str
+    seconds: float = 0.0
+    cpu_seconds: float = 0.0
 
 
 def _level_loop(
@@ -381,6 +384,7 @@ def subpave(problem: Problem, task: Task, should_stop: Callable[[], bool] | None
 
 
 def _subpave(problem: Problem, task: Task, should_stop: Callable[[], bool] | None) -> SubPaving:
+    t0, cpu0 = time.perf_counter(), time.thread_time()
     o = task.options
     prepared = _prepare(problem, o.use_gradient)
     eps = np.array([v.eps for v in problem.variables])
@@ -398,7 +402,17 @@ def _subpave(problem: Problem, task: Task, should_stop: Callable[[], bool] | Non
         reason = "resolution eps reached (final refinement cut short at the time limit)"
     out, evals = part.collect()
     return SubPaving(
-        out["inside"], out["boundary"], out["outside"], out["margin"], evals, processed, levels, complete, reason
+        out["inside"],
+        out["boundary"],
+        out["outside"],
+        out["margin"],
+        evals,
+        processed,
+        levels,
+        complete,
+        reason,
+        time.perf_counter() - t0,
+        time.thread_time() - cpu0,
     )
 
 
@@ -643,6 +657,7 @@ def _run(
     reason = reason.replace("at the time limit", f"at {max_seconds} s")
     out, evals = part.collect()
     pieces: dict[str, list[np.ndarray]] = {k: [out[k]] for k in ("inside", "boundary", "outside", "margin")}
+    times = []
     for task, r in zip(shares, results or [None] * len(shares), strict=True):
         if r is None:  # unfinished: its boxes (they cover all its output) as boundary
             pieces["boundary"].append(np.stack([task.lo, task.hi], -1))
@@ -650,7 +665,15 @@ def _run(
         for k in pieces:
             pieces[k].append(getattr(r, k))
         evals += r.evals
-    return {**_joined(pieces, d), "complete": complete, "reason": reason, "levels": levels, "evals": evals}
+        times.append((r.seconds, r.cpu_seconds))
+    return {
+        **_joined(pieces, d),
+        "complete": complete,
+        "reason": reason,
+        "levels": levels,
+        "evals": evals,
+        "task_times": tuple(times),
+    }
 
 
 def _make_runner(
@@ -804,4 +827,5 @@ def pave(
         elapsed=time.perf_counter() - t0,
         uncertain=tuple(u.name for u in problem.uncertain),
         name=problem.name,
+        task_times=r["task_times"] + (() if nom is None or nom is r else nom["task_times"]),
     )

@@ -48,6 +48,9 @@ class Paving:
     elapsed: float = 0.0
     uncertain: tuple[str, ...] = ()
     name: str = "design query"
+    #: ``(wall s, CPU s)`` of each sub-paving task where it ran (robust paving first,
+    #: then nominal); empty when no frontier was split. Not part of the JSON.
+    task_times: tuple[tuple[float, float], ...] = ()
 
     # -- volumes --------------------------------------------------------------
     def _cont(self) -> list[int]:
