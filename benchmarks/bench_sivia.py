@@ -182,7 +182,7 @@ CODAC = (
 RP = (
     textwrap.dedent(
         """
-    import json, resource, sys, time, warnings
+    import json, os, resource, sys, time, warnings
     import numpy as np
     from robustpiezo import numeric
     from robustpiezo.intervals import Interval, interval
@@ -241,12 +241,31 @@ RP = (
         # short-lived arrays then cost page faults (measured on one 4-D task: 0.27 s system
         # time against 0.0 s in a plain process, 0.05-0.13 s with this threshold)
         dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": str(2**30)})
+        # setting the trim threshold also freezes glibc's mmap threshold at 128 kB, so every
+        # larger temporary array is mapped and unmapped again (page faults; in a plain
+        # process the threshold adapts): fixed at its 32 MB ceiling (measured on the 4-D
+        # query, 2 workers: 0.33-0.38e5 minor faults and 0.15-0.23 s system time per
+        # worker against 3.1-3.3e5 and 0.62-0.64 s without; task CPU 8.16 s against 8.45 s)
+        dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": str(2**25)})
+        # dask's statistical profiler samples every worker's threads every 10 ms (measured
+        # on the 4-D query, 2 workers, load 8-10: 13.5 s of worker CPU with it, 10.6 s
+        # without, for 9-10 s of task CPU): off, as in examples/dask/robustpiezo.yaml
+        dask.config.set({"distributed.worker.profile.enabled": False})
         cluster = LocalCluster(n_workers=q["dask"], threads_per_worker=1, processes=True, dashboard_address=None,
                                protocol="tcp")
         kw["executor"] = Client(cluster)
+    def workers_cpu():  # CPU seconds of the dask workers so far
+        def own():
+            u = resource.getrusage(resource.RUSAGE_SELF)
+            return u.ru_utime + u.ru_stime
+        return sum(kw["executor"].run(own).values()) if q.get("dask") else 0.0
+    w0, c0, ch0 = workers_cpu(), time.process_time(), resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     pv = pave(prob, nominal=q["nominal"], workers=q.get("workers"), refine_slices=q.get("refine", 8), **kw)
     t = time.perf_counter() - t
+    cpu, ch1 = time.process_time() - c0, resource.getrusage(resource.RUSAGE_CHILDREN)
+    # local workers are reaped when pave closes its pool, so they count as children here
+    wcpu = workers_cpu() - w0 + (ch1.ru_utime + ch1.ru_stime) - (ch0.ru_utime + ch0.ru_stime)
     worker_rss = 0
     if q.get("dask"):  # the largest worker's peak memory, like RUSAGE_CHILDREN for local processes
         peaks = kw["executor"].run(lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
@@ -256,6 +275,7 @@ RP = (
     scale = np.prod([s for (_, _, _, s) in q["vars"]])
     print(json.dumps({"time": t, "inside": pv.inside_volume / scale, "boundary": pv.boundary_volume / scale,
                       "n_inside": len(pv.inside), "n_boundary": len(pv.boundary), "complete": pv.complete,
+                      "cpu": cpu, "workers_cpu": wcpu, "tasks": pv.task_times, "load": os.getloadavg()[0],
                       "rss_mb": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
                                  + max(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, worker_rss)) / 1024}))
     """
@@ -325,6 +345,59 @@ def _median_run(python: str, script: str, q: dict, timeout: float, repeats: int)
         runs.append(r)
     times = sorted(r["time"] for r in runs)
     return {**runs[-1], "time": times[len(times) // 2], "spread": (times[0], times[-1])}
+
+
+def _makespan(costs: list[float], workers: int) -> float:
+    """Longest-processing-time-first schedule of ``costs`` on ``workers``: the finish time."""
+    load = [0.0] * max(1, workers)
+    for c in sorted(costs, reverse=True):
+        load[load.index(min(load))] += c
+    return max(load)
+
+
+def _print_accounting(rows: list[tuple[str, str, dict | None]]) -> None:
+    """CPU accounting of the rows that ran sub-paving tasks, and the projection to N machines.
+
+    Per row: the driver's CPU, the workers' CPU (local processes or dask workers) and the
+    tasks' own CPU (each task's thread, where it ran): the difference is the executor's
+    overhead (transfers, the dask scheduler, client and worker threads). The projection
+    takes the 1-process row of the query: its serial part (the driver's CPU beyond its
+    tasks': the first levels, the split, the merge) plus the tasks' CPU scheduled on
+    N machines of ``CORES`` workers each, longest first; a projection, not a measurement
+    (no transfer costs, the tasks as measured; with ``tasks`` raised to 8 per worker the
+    same work in smaller tasks, the second column, as the split of the frontier keeps the
+    total work nearly constant: 7.0-7.5 s CPU for 1 to 16 tasks on the 4-D query).
+    """
+    cores = 2
+    shown = False
+    for name, label, r in rows:
+        if not r or "error" in r or not r.get("tasks"):
+            continue
+        if not shown:
+            print("CPU accounting (s): driver, workers, the tasks' own; load = 1-min load average at the end")
+            shown = True
+        task_cpu = sum(c for _w, c in r["tasks"])
+        print(
+            f"  {name:10s} {label:34s} driver {r['cpu']:7.2f}  workers {r['workers_cpu']:7.2f}  "
+            f"tasks {task_cpu:7.2f} ({len(r['tasks'])})  load {r.get('load', float('nan')):.1f}"
+        )
+    for name, label, r in rows:
+        if not r or "error" in r or not r.get("tasks") or not label.endswith("1 process"):
+            continue
+        costs = [c for _w, c in r["tasks"]]
+        serial = max(0.0, r["cpu"] - sum(costs))
+        print(
+            f"PROJECTION (not measured) {name}, from the {label!r} row: serial {serial:.2f} s + "
+            f"{len(costs)} tasks of {min(costs):.2f}-{max(costs):.2f} s CPU on N machines x {cores} workers"
+        )
+        for n in (1, 2, 4, 8, 16, 64):
+            p = n * cores
+            as_run = serial + _makespan(costs, p)
+            finer = serial + sum(costs) / p
+            print(
+                f"  N = {n:3d}: {as_run:7.2f} s with these {len(costs)} tasks ({r['cpu'] / as_run:5.1f}x), "
+                f"{finer:7.2f} s with {8 * p} tasks ({r['cpu'] / finer:5.1f}x)"
+            )
 
 
 def main() -> int:
@@ -400,6 +473,7 @@ def main() -> int:
             f"{r['n_boundary']:8d} {r['rss_mb']:7.0f} {ratio:8.1f}  [{r['spread'][0]:.3f}, {r['spread'][1]:.3f}]"
         )
     print()
+    _print_accounting(rows)
     get = {(n, lbl): r for n, lbl, r in rows if r and "error" not in r}
     rp = get.get(("2d-robust", "robustpiezo (closed form)"))
     pl = get.get(("2d-plain", "robustpiezo (closed form)"))
