@@ -516,8 +516,9 @@ def mean_value_form(
     ``fc`` (``(m,)``): an enclosure of ``f(c)`` at a point ``c`` of each box (any point:
     the centre only affects tightness; ``c`` must lie in ``[lo, hi]``). ``[g_lo, g_hi]``
     (``(m, k)``): enclosures of ``df/dx_j`` on a convex set holding the box (e.g. from
-    :func:`value_and_gradient` on the box or on a box containing it; NaN is not allowed,
-    an unknown partial is ``[-inf, inf]``). Units: ``f``'s.
+    :func:`value_and_gradient` on the box or on a box containing it; an unknown partial
+    is ``[-inf, inf]``; a NaN bound makes that row's result NaN, which the caller must
+    read as "no enclosure"). Units: ``f``'s.
 
     Sound: for ``x`` in the box, ``f(x) - f(c) = sum_j df/dx_j(xi) (x_j - c_j)`` with
     ``xi`` on the segment ``[c, x]``, inside the convex set, so each term lies in
@@ -525,9 +526,9 @@ def mean_value_form(
     outward. A column thin on every row (``lo_j = hi_j``, hence ``c_j = lo_j``) adds the
     exact 0 and is skipped (its enclosure may then be unbounded). The terms are added
     column by column, left to right, onto ``fc`` (one order, so that a caller's results
-    do not depend on the batch). The one implementation of the form: the paving's
-    centred faces (:mod:`robustpiezo.paving.classify`) use it, and the bound engine's
-    mean-value lower bounds (:mod:`robustpiezo.bounds`) are its ``.lo``.
+    do not depend on the batch). The one implementation of the form, for the paving's
+    centred faces (:mod:`robustpiezo.paving.classify`) and the bound engine's
+    mean-value lower bounds (its ``.lo``).
     """
     cols = np.flatnonzero((lo < hi).any(axis=0))
     if not cols.size:
