@@ -606,3 +606,45 @@ def test_query_refused_as_a_whole_keeps_the_checks_per_call():
         warnings.simplefilter("ignore")
         pv = pave(prob, nominal=False, workers=1)
     assert not len(pv.inside) or pv.inside[:, 0, 1].max() <= 10.0
+
+
+# ------------------------------------------- faces shared with the parent: not re-evaluated
+def _no_known_faces(monkeypatch) -> None:
+    from robustpiezo.paving import classify
+
+    original = classify._known_faces
+
+    def nothing_known(pc, rw, sx, known):
+        return None, None, original(pc, rw, sx, known)[2]
+
+    monkeypatch.setattr(classify, "_known_faces", nothing_known)
+
+
+def _disc(p):
+    """x^2 + y^2 (a disc for hi, its outside for lo)."""
+    return p["x"] ** 2 + p["y"] ** 2
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        _library_query,  # two lower bounds, the library model
+        lambda: Problem(xy(eps=0.01), (Constraint("r2", _disc, hi=1.0),)),  # an upper bound
+        lambda: Problem(  # a lower bound with an uncertain parameter (one piece)
+            xy(eps=0.01), (Constraint("g", lambda p: p["x"] + p["q"] * p["y"], lo=0.3),), (Uncertain("q", 0.5, 1.5),)
+        ),
+    ],
+)
+def test_faces_known_from_the_parent_give_the_same_paving_with_fewer_evaluations(monkeypatch, make):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reused = pave(make(), workers=1)
+        _no_known_faces(monkeypatch)
+        full = pave(make(), workers=1)
+    for key in ("inside", "boundary", "outside", "inside_margin", "nominal_inside", "nominal_boundary"):
+        a, b = getattr(reused, key), getattr(full, key)
+        assert (a is None) == (b is None), key
+        if a is not None:
+            assert np.array_equal(a, b), key
+    assert len(reused.inside) and len(reused.outside)
+    assert reused.evaluations < full.evaluations  # and it did skip some

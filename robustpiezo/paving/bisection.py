@@ -44,7 +44,18 @@ def _bisect(lo: np.ndarray, hi: np.ndarray, state: _State, j: np.ndarray) -> tup
     hi1[rows, j] = mid
     lo2 = lo.copy()
     lo2[rows, j] = mid
-    return np.concatenate([lo, lo2]), np.concatenate([hi1, hi]), _State.concat([state, state])
+    both = _State.concat([state, state])
+    # the faces known on the parent (classify._known_faces) that each half shares: the
+    # lower half keeps the faces at lo_j (bound face where the record's sign is > 0, the
+    # p* face where it is < 0), the upper half those at hi_j; a face spanning the cut
+    # variable (sign 0) is no half's
+    d = lo.shape[1]
+    for k, f in enumerate(state.faces):
+        fj, bits = f[rows, j], f[:, d]
+        low = (bits & np.where(fj > 0, 1, 0)) | (bits & np.where(fj < 0, 2, 0))
+        up = (bits & np.where(fj < 0, 1, 0)) | (bits & np.where(fj > 0, 2, 0))
+        both.faces[k][:, d] = np.concatenate([low, up]).astype(np.int8)
+    return np.concatenate([lo, lo2]), np.concatenate([hi1, hi]), both
 
 
 def _bisection_plan(
@@ -119,6 +130,7 @@ def _refine(
     j = np.argmax(score, axis=1)
     parts: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
     evals = 0
+    state = state.forget_faces()  # the levels classified without face derivatives
     for _round in range(max(1, math.ceil(math.log2(k)))):
         m = lo.shape[0]
         plo, phi = lo, hi

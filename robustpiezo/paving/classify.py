@@ -59,6 +59,9 @@ class _Prepared:
     grad: GradientFn | None
     func: Callable[[Mapping[str, Any]], Any]  # c.func, or it without per-call checks (_evaluator)
     face_grad: bool = True  # derivative enclosures recomputed on the wide faces
+    #: +1 (only ``lo`` finite) or -1 (only ``hi``) when the faces a box shares with its
+    #: parent need no evaluation (one side, P in one piece: :func:`_known_faces`); else 0
+    reuse_dir: int = 0
 
 
 def _prepare(problem: Problem, use_gradient: bool) -> list[_Prepared]:
@@ -93,7 +96,11 @@ def _prepare(problem: Problem, use_gradient: bool) -> list[_Prepared]:
             g = c.gradient if c.gradient is not None else provider
         cont = [i for i, v in enumerate(problem.variables) if not v.discrete]
         func = _evaluator(c, problem.variables, unc, fixed)
-        out.append(_Prepared(c, [v.name for v in problem.variables], cont, unc, pieces, inner, fixed, g, func))
+        one_side = math.isfinite(c.lo) != math.isfinite(c.hi)
+        reuse = (1 if math.isfinite(c.lo) else -1) if one_side and len(pieces) == 1 else 0
+        out.append(
+            _Prepared(c, [v.name for v in problem.variables], cont, unc, pieces, inner, fixed, g, func, reuse_dir=reuse)
+        )
     return out
 
 
@@ -329,9 +336,41 @@ def _inside_rows(pc: _Prepared, rw: _Rows, sp: np.ndarray) -> tuple[np.ndarray, 
     return need_lo, need_hi, mono_box
 
 
+def _known_faces(
+    pc: _Prepared, rw: _Rows, sx: np.ndarray, known: np.ndarray | None
+) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    """The rows whose bound face and whose ``p*`` face need no evaluation, and the record
+    of this classification for the children (:class:`_State` ``faces``).
+
+    For a one-sided constraint with P in one piece, a box left undecided failed its
+    inside test on its bound face and its outside test on its ``p*`` face (an undecided
+    row of one piece is a candidate of the outside test, or meets no inner point, which
+    its children do not either). Its child that shares a face (the same end of the cut
+    variable: :func:`robustpiezo.paving.bisection._bisect` keeps the record) has the same
+    face where its derivative cache was not refreshed and its signs are the parent's:
+    then the face, its centre, its derivative enclosures and so its enclosure are the
+    parent's, computed anew to the same floats, and its test fails again. Skipping the
+    evaluation and taking the whole line for it gives the same decisions: the inside
+    test takes the max with the natural enclosure of the box, which the face's failing
+    bound cannot raise, and the outside test cannot fire. ``known``: the inherited
+    record (``(n, d + 1)`` int8: the parent's ``sign(dg/dx) * dir`` per variable, then
+    bits 1 = bound face failed, 2 = ``p*`` face did not fire).
+    """
+    if not pc.reuse_dir or rw.nq != 1:
+        return None, None, None
+    d = sx.shape[1]
+    f = (sx * np.int8(pc.reuse_dir)).astype(np.int8)
+    record = np.concatenate([f, np.full((rw.n, 1), 3, dtype=np.int8)], axis=1)
+    if known is None:
+        return None, None, record
+    same = (rw.age != 0) & np.all(known[:, :d] == f, axis=1)  # not refreshed, the same signs
+    bits = known[:, d]
+    return same & (bits & 1 != 0), same & (bits & 2 != 0), record
+
+
 def _classify_constraint(
-    pc: _Prepared, lo: np.ndarray, hi: np.ndarray, cache: _Cache
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, _Cache]:
+    pc: _Prepared, lo: np.ndarray, hi: np.ndarray, cache: _Cache, known: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, _Cache, np.ndarray | None]:
     """Per box: (inside, outside, margin, evaluations, derivative cache) for one constraint.
 
     ``cache[q] = (glo, ghi, age)``: enclosures of the partial derivatives (columns: the
@@ -352,21 +391,26 @@ def _classify_constraint(
     nq = len(pc.pieces)
     if n0 > 1 and n0 * nq > _MAX_ROWS:  # bound the transient memory: two halves
         h = n0 // 2
-        r1 = _classify_constraint(pc, lo[:h], hi[:h], [tuple(a[:h] for a in ck) for ck in cache])
-        r2 = _classify_constraint(pc, lo[h:], hi[h:], [tuple(a[h:] for a in ck) for ck in cache])
+        k1, k2 = (None, None) if known is None else (known[:h], known[h:])
+        r1 = _classify_constraint(pc, lo[:h], hi[:h], [tuple(a[:h] for a in ck) for ck in cache], k1)
+        r2 = _classify_constraint(pc, lo[h:], hi[h:], [tuple(a[h:] for a in ck) for ck in cache], k2)
         merged = [
             tuple(np.concatenate([x, y]) for x, y in zip(c1, c2, strict=True))
             for c1, c2 in zip(r1[4], r2[4], strict=True)
         ]
-        return (*(np.concatenate([r1[t], r2[t]]) for t in range(3)), r1[3] + r2[3], merged)  # type: ignore[return-value]
+        record = None if r1[5] is None or r2[5] is None else np.concatenate([r1[5], r2[5]])
+        return (*(np.concatenate([r1[t], r2[t]]) for t in range(3)), r1[3] + r2[3], merged, record)  # type: ignore[return-value]
     rw = _rows(pc, lo, hi, cache)
     nat_lo, nat_hi, evals = _refresh_derivatives(pc, rw)
     new_cache = [tuple(a[q * n0 : (q + 1) * n0] for a in (rw.glo, rw.ghi, rw.age)) for q in range(nq)]
     sx, sp, hint, gall = _derivative_signs(pc, rw, d)
     faces, meets = _test_faces(pc, rw, sx, sp, hint)
     need_lo, need_hi, _mono = _inside_rows(pc, rw, sp)
-    inside, outside, margin, ev = _decide(pc, rw, faces, meets, gall, need_lo, need_hi, nat_lo, nat_hi)
-    return inside, outside, margin, evals + ev, new_cache
+    skip_bound, skip_star, record = _known_faces(pc, rw, sx, known)
+    inside, outside, margin, ev = _decide(
+        pc, rw, faces, meets, gall, need_lo, need_hi, nat_lo, nat_hi, skip_bound, skip_star
+    )
+    return inside, outside, margin, evals + ev, new_cache, record
 
 
 def _decide(
@@ -379,8 +423,13 @@ def _decide(
     need_hi: np.ndarray,
     nat_lo: np.ndarray,
     nat_hi: np.ndarray,
+    skip_bound: np.ndarray | None = None,
+    skip_star: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Step 6: the inside test, the outside tests and the margins, per box.
+
+    ``skip_bound``/``skip_star``: rows whose bound face / ``p*`` face is known to fail
+    its test (:func:`_known_faces`): not evaluated, their enclosure the whole line.
 
     Large batches evaluate the inside faces first, then the p* faces of the outside tests
     only for the rows of boxes not inside whose own inside test failed (a row that passes
@@ -400,6 +449,7 @@ def _decide(
         sides.append((0, 1, need_lo))
     if math.isfinite(c.hi):
         sides.append((len(sides) * 2, len(sides) * 2 + 1, need_hi))
+    skipping = skip_bound is not None and (skip_bound.any() or skip_star.any())  # type: ignore[union-attr]
     two_phase = n >= _TWO_PHASE_ROWS
     enc = [[np.full(n, -np.inf), np.full(n, np.inf)] for _ in faces]
     # rows whose inside faces enter the decision (the same in both paths)
@@ -407,13 +457,19 @@ def _decide(
     for _b, _s, need in sides:
         evaluated |= need
     if two_phase:
-        sel = np.flatnonzero(evaluated)
+        sel = np.flatnonzero(evaluated & ~skip_bound) if skipping else np.flatnonzero(evaluated)  # type: ignore[operator]
         enc1, ev = _face_enclosures(
             pc, _restrict([faces[b] for b, _s, _n in sides], sel, n, mu), [g[sel] for g in gall], sel.size
         )
         evals += ev
         for t, (b, _s, _n) in enumerate(sides):
             enc[b][0][sel], enc[b][1][sel] = enc1[t]
+    elif skipping:  # every face on its rows still needed, in one call
+        keep = {}
+        for b, st, _n in sides:
+            keep[b], keep[st] = ~skip_bound, ~skip_star  # type: ignore[operator]
+        enc, ev = _faces_on_rows(pc, faces, [np.flatnonzero(keep[t]) for t in range(len(faces))], gall, n)
+        evals += ev
     else:
         enc, ev = _face_enclosures(pc, faces, gall, n)
         evals += ev
@@ -440,7 +496,7 @@ def _decide(
         pick[np.argmin(slack, axis=0), np.arange(n0)] = True
         cand &= pick.ravel()
     if two_phase:
-        sel = np.flatnonzero(cand)
+        sel = np.flatnonzero(cand & ~skip_star) if skipping else np.flatnonzero(cand)  # type: ignore[operator]
         if sel.size:
             enc2, ev = _face_enclosures(
                 pc, _restrict([faces[st] for _b, st, _n in sides], sel, n, mu), [g[sel] for g in gall], sel.size
@@ -524,14 +580,19 @@ def _corner_pieces(pc: _Prepared, cache: list[tuple[np.ndarray, np.ndarray, np.n
 
 
 def _classify_pieces(
-    pc: _Prepared, lo: np.ndarray, hi: np.ndarray, cache: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    pc: _Prepared,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    cache: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    known: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, list[tuple[np.ndarray, np.ndarray, np.ndarray]], Any]:
     """:func:`_classify_constraint` on the P-pieces each box needs (:func:`_corner_pieces`):
     the boxes are grouped by the pieces they need and each group is classified with
-    those pieces only (the derivative cache of the other pieces is left as it was)."""
+    those pieces only (the derivative cache of the other pieces is left as it was).
+    ``known``: the faces' record (:func:`_known_faces`; P in one piece only)."""
     nq = len(pc.pieces)
     if nq == 1:
-        return _classify_constraint(pc, lo, hi, cache)
+        return _classify_constraint(pc, lo, hi, cache, known)
     need = _corner_pieces(pc, cache, lo.shape[1])
     if need.all():
         return _classify_constraint(pc, lo, hi, cache)
@@ -550,7 +611,30 @@ def _classify_pieces(
         for q, ck in zip(qs, r[4], strict=True):  # in place, like _classify (disjoint rows)
             for old, part in zip(cache[q], ck, strict=True):
                 old[rows] = part
-    return ins, out, margin, evals, cache
+    return ins, out, margin, evals, cache, None
+
+
+def _faces_on_rows(
+    pc: _Prepared, faces: list[Any], sels: list[np.ndarray], gall: list[Interval], n: int
+) -> tuple[list[list[np.ndarray]], int]:
+    """Enclosures of each face of ``faces`` on its rows ``sels[k]`` only (the whole line
+    on the others), in one :func:`_face_enclosures` call: the rows of all faces as the
+    rows of one face (the evaluation is row by row, so the floats are the same)."""
+    mu = len(pc.unc)
+    parts = [_restrict([f], sel, n, mu)[0] for f, sel in zip(faces, sels, strict=True)]
+    joined = (
+        (np.concatenate([xf[0] for xf, _pf in parts]), np.concatenate([xf[1] for xf, _pf in parts])),
+        (np.concatenate([pf[0] for _xf, pf in parts]), np.concatenate([pf[1] for _xf, pf in parts])),
+    )
+    rows = np.concatenate(sels)
+    g_rows = [Interval._make(g.lo[rows], g.hi[rows]) for g in gall]
+    got, ev = _face_enclosures(pc, [joined], g_rows, rows.size)
+    enc = [[np.full(n, -np.inf), np.full(n, np.inf)] for _ in faces]
+    off = 0
+    for k, sel in enumerate(sels):
+        enc[k][0][sel], enc[k][1][sel] = got[0][0][off : off + sel.size], got[0][1][off : off + sel.size]
+        off += sel.size
+    return enc, ev
 
 
 def _restrict(faces: list[Any], sel: np.ndarray, n: int, mu: int) -> list[Any]:
@@ -716,6 +800,10 @@ class _State:
     done: np.ndarray
     margin: np.ndarray
     cache: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]]
+    #: ``faces[k]``: the record of constraint ``k``'s last classification of a box
+    #: containing this one, for the faces this box shares with it (:func:`_known_faces`;
+    #: ``(n, d + 1)`` int8, all 0: nothing known)
+    faces: list[np.ndarray]
 
     @staticmethod
     def fresh(prepared: list[_Prepared], n: int, d: int) -> _State:
@@ -723,12 +811,21 @@ class _State:
         for pc in prepared:
             w = d + len(pc.unc)
             cache.append([(np.full((n, w), np.nan), np.full((n, w), np.nan), np.full(n, 10**6)) for _ in pc.pieces])
-        return _State(np.zeros((n, len(prepared)), dtype=bool), np.full(n, np.inf), cache)
+        faces = [np.zeros((n, d + 1), dtype=np.int8) for _ in prepared]
+        return _State(np.zeros((n, len(prepared)), dtype=bool), np.full(n, np.inf), cache, faces)
 
     def take(self, idx: np.ndarray) -> _State:
         return _State(
-            self.done[idx], self.margin[idx], [[(a[idx], b[idx], c[idx]) for (a, b, c) in ck] for ck in self.cache]
+            self.done[idx],
+            self.margin[idx],
+            [[(a[idx], b[idx], c[idx]) for (a, b, c) in ck] for ck in self.cache],
+            [f[idx] for f in self.faces],
         )
+
+    def forget_faces(self) -> _State:
+        """The same state with nothing known of the faces (for classifications with other
+        settings than the parents': the final refinement's face derivatives)."""
+        return _State(self.done, self.margin, self.cache, [np.zeros_like(f) for f in self.faces])
 
     @staticmethod
     def concat(parts: list[_State]) -> _State:
@@ -742,6 +839,7 @@ class _State:
                 ]
                 for k in range(len(parts[0].cache))
             ],
+            [np.concatenate([p.faces[k] for p in parts]) for k in range(len(parts[0].faces))],
         )
 
 
@@ -760,6 +858,7 @@ def _classify(
     done = state.done.copy()
     margin = state.margin.copy()
     cache = [list(ck) for ck in state.cache]
+    faces = [f.copy() for f in state.faces]
     evals = 0
     for k, pc in enumerate(prepared):
         idx = np.flatnonzero(~outside & ~done[:, k])
@@ -767,7 +866,9 @@ def _classify(
             continue
         every = idx.size == n  # no gather / scatter of the cache
         sub = cache[k] if every else [(a[idx], b[idx], c[idx]) for (a, b, c) in cache[k]]
-        ins, out, mg, ev, sub = _classify_pieces(pc, lo[idx], hi[idx], sub)
+        ins, out, mg, ev, sub, record = _classify_pieces(pc, lo[idx], hi[idx], sub, faces[k][idx])
+        if record is not None:
+            faces[k][idx] = record
         evals += ev
         for q, new in enumerate(sub):
             if every:
@@ -780,4 +881,4 @@ def _classify(
         margin[idx[ins]] = np.minimum(margin[idx[ins]], mg[ins])
     inside = done.all(axis=1) & ~outside
     status = np.where(outside, OUTSIDE, np.where(inside, INSIDE, BOUNDARY)).astype(np.int8)
-    return status, margin, evals, _State(done, margin, cache)
+    return status, margin, evals, _State(done, margin, cache, faces)
