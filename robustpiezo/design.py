@@ -41,7 +41,7 @@ from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,6 +51,9 @@ from .formatting import Rounding, display_unit, format_interval, format_number, 
 from .intervals import Interval, interval
 from .parameters import PARAMETERS, PVDF_THICKNESSES
 from .parameters import nominal as parameters_nominal
+
+if TYPE_CHECKING:
+    from .tolerances import ToleranceSpec
 
 __all__ = [
     "DEFAULT_SPEC",
@@ -442,7 +445,7 @@ def _wrap(func: Any, designed: Mapping[str, str], absolute: bool, given: Mapping
 
 
 # -------------------------------------------------------------------- TOML
-_TOP_KEYS = ("name", "variables", "constraints", "parameters", "paving")
+_TOP_KEYS = ("name", "variables", "constraints", "parameters", "paving", "calibration", "synthesis")
 _VARIABLE_KEYS = ("range", "eps", "choices", "display", "sets")
 _CONSTRAINT_KEYS = ("quantity", "at_least", "at_most", "within", "abs", "inputs", "over")
 _PAVING_KEYS = ("param_splits",)
@@ -556,12 +559,14 @@ def _requirement_from(i: int, c: Any, source: str) -> Requirement:
     return Requirement(quantity, lo, hi, absolute, given, over)
 
 
-def from_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> DesignSpec:
+def from_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> DesignSpec | ToleranceSpec:
     """A :class:`DesignSpec` from the TOML structure (see the module docstring).
 
     Every field is checked (type, unit plausibility, sign, unknown keys) before any
     work; an error is a :class:`SpecError` naming ``source``, the key, the value and what
-    is allowed.
+    is allowed. A spec with a ``[synthesis]`` table (the design variables are tolerances)
+    is a :class:`robustpiezo.tolerances.ToleranceSpec`
+    (:func:`robustpiezo.tolerances.spec_from_mapping`).
     """
     try:
         return _from_mapping(data, source)
@@ -569,13 +574,17 @@ def from_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> DesignSp
         raise SpecError(str(exc)) from None
 
 
-def _from_mapping(data: Mapping[str, Any], source: str) -> DesignSpec:
+def _from_mapping(data: Mapping[str, Any], source: str) -> DesignSpec | ToleranceSpec:
     from .uncertainty import ToleranceSet
 
     data = inputs.table(data, source)
     unknown = sorted(set(data) - set(_TOP_KEYS), key=str)
     if unknown:
         raise SpecError(f"{source}: unknown top-level key(s) {inputs.shown(unknown)}; allowed: {list(_TOP_KEYS)}")
+    if "synthesis" in data:  # tolerance variables: robustpiezo.tolerances reads the spec
+        from .tolerances import spec_from_mapping
+
+        return spec_from_mapping(data, source)
     name = inputs.text(data.get("name", Path(source).stem), f"{source}: name")
     variables = [
         _variable_from(k, v, source) for k, v in _items(data.get("variables", {}), f"{source}: variables").items()
@@ -591,6 +600,14 @@ def _from_mapping(data: Mapping[str, Any], source: str) -> DesignSpec:
         tol = ToleranceSet.from_mapping(params, base) if params else base
     except InputError as exc:
         raise InputError(f"{source}: parameters.{exc.name}", exc.value, exc.unit, exc.reason) from None
+    if "calibration" in data:  # the observer calibrated on each part: yhat_error_calibrated
+        from .calibration import Calibration
+
+        cal = data["calibration"]
+        try:
+            tol = (Calibration() if cal == "default" else Calibration.from_mapping(cal)).tolerances(tol)
+        except InputError as exc:
+            raise InputError(f"{source}: {exc.name}", exc.value, exc.unit, exc.reason) from None
     pv = inputs.table(data.get("paving", {}), f"{source}: paving")
     inputs.no_unknown_keys(pv, _PAVING_KEYS, f"{source}: paving")
     splits = {}
@@ -602,8 +619,9 @@ def _from_mapping(data: Mapping[str, Any], source: str) -> DesignSpec:
     return spec
 
 
-def load(path: str | os.PathLike[str] | None = None) -> DesignSpec:
-    """Read a TOML design spec (the embedded default when ``path`` is None).
+def load(path: str | os.PathLike[str] | None = None) -> DesignSpec | ToleranceSpec:
+    """Read a TOML design spec (the embedded default when ``path`` is None); with a
+    ``[synthesis]`` table, a tolerance-synthesis spec (:func:`from_mapping`).
 
     The file must be a regular UTF-8 file of bounded size (:mod:`robustpiezo.inputs`);
     TOML floats are kept as their text, so every number is read exactly.
@@ -1409,6 +1427,10 @@ def run(args: argparse.Namespace) -> int:
     from .files import transaction
 
     spec = load(args.spec)
+    if not isinstance(spec, DesignSpec):  # a [synthesis] spec: the tolerance front
+        from .tolerances import run_spec
+
+        return run_spec(args, spec)
     if args.eps:
         overrides = {}
         for item in args.eps:

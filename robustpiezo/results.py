@@ -6,7 +6,7 @@ Every JSON result robustpiezo writes is one *envelope* (a JSON object)::
       "format": "robustpiezo-result",     # fixed marker
       "format_version": 2,
       "kind": "paving",                   # "paving" | "observer_error" | "observer_error_calibrated"
-                                          # | "dynamics" | "enclosure"
+                                          # | "dynamics" | "enclosure" | "tolerance_front"
       "robustpiezo_version": "0.1.0",
       "created": "2025-01-01T12:00:00Z",  # UTC, informative
       "parameters": {"L": "20e-3", ...},  # fixed values (SI; exact decimal strings or numbers)
@@ -1926,6 +1926,7 @@ KINDS: dict[str, _Kind] = {
         ("inside", "boundary", "outside", "nominal_inside", "nominal_boundary", "inside_margin", "outside_proof_"),
     ),
     "observer_error": _Kind("robustpiezo.observer_error", "observer_coverage"),
+    "tolerance_front": _Kind("robustpiezo.tolerances", "front_coverage"),
 }
 
 

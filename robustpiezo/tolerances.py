@@ -37,9 +37,10 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
+from pathlib import Path
 from typing import Any
 
-from . import numeric
+from . import inputs, numeric
 from .bounds import Enclosure, bound_many
 from .errors import InputError
 from .formatting import display_unit, format_enclosure, format_lower, format_upper, to_unit_float, unit_exponent
@@ -98,6 +99,13 @@ class ToleranceVariable:
         eps = exact_number(self.eps, f"{field_}.eps", unit=unit)
         if eps <= 0:
             raise InputError(f"{field_}.eps", float(eps), unit, "resolution must be > 0")
+        if self.kind == "rel" and p0 == 0:
+            raise InputError(
+                f"{field_}.kind",
+                "rel",
+                "",
+                f"a relative tolerance of a zero nominal ({self.name} = 0) is no tolerance; use abs",
+            )
         # the widest part: p0 -+ d, d the largest half-width (exact rationals)
         d = abs(p0) * hi if self.kind == "rel" else hi
         if spec.sign != 0 and (p0 - d) * (p0 + d) <= 0:
@@ -137,7 +145,9 @@ class Requirement:
     """``at_least <= f <= at_most`` (``|f| <= at_most`` with ``abs``), ``f`` in ``unit`` (SI).
 
     ``func`` is a function of one parameter mapping written with the math layer (e.g.
-    ``QUANTITIES[name].func``); :meth:`of` builds one from a model quantity."""
+    ``QUANTITIES[name].func``); :meth:`of` builds one from a model quantity. ``box``
+    (``name -> Interval``, SI) overrides the base box for this requirement only: its
+    fixed inputs and the inputs it must hold for (a spec's ``inputs`` and ``over``)."""
 
     name: str
     func: Function
@@ -145,6 +155,7 @@ class Requirement:
     at_most: Fraction | None = None
     at_least: Fraction | None = None
     abs: bool = False
+    box: Mapping[str, Interval] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for key in ("at_most", "at_least"):
@@ -306,6 +317,8 @@ class Front:
         import matplotlib.pyplot as plt
         from matplotlib.patches import Rectangle
 
+        from .files import save_figure
+
         names = [v.name for v in self.variables]
         for n in (x, y):
             if n not in names:
@@ -360,8 +373,10 @@ class Front:
         ax.set_title(title, fontsize=9)
         ax.legend(loc="lower left", fontsize=8)
         fig.tight_layout()
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
+        try:
+            save_figure(fig, path, dpi=120)  # atomic; inside a files.transaction, written with the others
+        finally:
+            plt.close(fig)
 
 
 def _reparametrised(f: Function, variables: Sequence[ToleranceVariable]) -> Function:
@@ -396,12 +411,10 @@ def _check(
 ) -> list[Corner]:
     """Robust checks of several corners at once (one ``bound_many`` per requirement)."""
     common = {k: v for k, v in base.items() if k not in {v_.name for v_ in variables}}
-    boxes = []
-    for c in corners:
-        box = dict(common)
-        for v, r in zip(variables, c, strict=True):
-            box["dev_" + v.name] = interval(-r).hull(interval(r))  # encloses r * [-1, 1]
-        boxes.append(box)
+    devs = [
+        {"dev_" + v.name: interval(-r).hull(interval(r)) for v, r in zip(variables, c, strict=True)}  # r * [-1, 1]
+        for c in corners
+    ]
     verdict: list[Corner | None] = [None] * len(corners)
     pending = list(range(len(corners)))
     for req in requirements:
@@ -409,7 +422,12 @@ def _check(
             break
         g = _reparametrised(req.func, variables)
         encs = bound_many(
-            g, [boxes[k] for k in pending], max_iter=max_iter, local=False, samples=32, decide=req.decide()
+            g,
+            [{**common, **req.box, **devs[k]} for k in pending],
+            max_iter=max_iter,
+            local=False,
+            samples=32,
+            decide=req.decide(),
         )
         still = []
         for k, enc in zip(pending, encs, strict=True):
@@ -519,3 +537,581 @@ def synthesize(
         frontier = nxt
     front = [c for c in set(feasible) if not any(d != c and _leq(c, d) for d in feasible)]
     return Front(variables, boxes, sorted(front), checks, time.perf_counter() - start, complete, corners)
+
+
+# ---------------------------------------------------------------------------------
+# tolerance variables in a design spec: the [synthesis] table of `robustpiezo design`
+# ---------------------------------------------------------------------------------
+
+#: Top-level keys of a tolerance-synthesis spec (a design spec with a ``[synthesis]`` table).
+SYNTHESIS_TOP_KEYS = ("name", "synthesis", "constraints", "parameters", "calibration")
+#: Keys of one ``[synthesis]`` entry: exactly one of ``rel``/``abs`` (the searched range of
+#: the half-width), ``eps`` (its resolution), optional ``nominal`` (SI) and ``display``.
+SYNTHESIS_ENTRY_KEYS = ("rel", "abs", "eps", "nominal", "display")
+
+
+def _limits(is_abs: bool, at_least: Fraction | None, at_most: Fraction | None) -> tuple[bool, Any, Any]:
+    """``(signed, lo, hi)`` of a spec requirement, exact: ``|q| <= b`` (with no lower bound
+    above 0) is the signed ``-b <= q <= b`` (``signed``), so each side of ``q`` gets its own
+    counterexample; any other ``abs`` requirement bounds ``|q|`` itself. The one rule for
+    the synthesis (:meth:`ToleranceSpec.requirements`) and its claims (:func:`front_claims`)."""
+    signed = is_abs and at_most is not None and at_most >= 0 and (at_least is None or at_least <= 0)
+    if signed:
+        return True, -at_most, at_most  # type: ignore[operator]
+    return False, at_least, at_most
+
+
+def _absolute(func: Function) -> Function:
+    def g(p: Mapping[str, Any]) -> Any:
+        return numeric.abs(func(p))
+
+    return g
+
+
+@dataclass(frozen=True)
+class ToleranceSpec:
+    """A tolerance-synthesis query (``robustpiezo design`` with a ``[synthesis]`` table).
+
+    ``variables``: the tolerances to choose; ``constraints``: the requirements
+    (:class:`robustpiezo.design.Requirement`: quantity, thresholds in its SI unit, fixed
+    ``inputs``, ``over`` ranges); ``tolerances``: the box of every other uncertain input
+    (:class:`~robustpiezo.uncertainty.ToleranceSet`, each toleranced parameter exact at its
+    nominal ``p0``). TOML layout::
+
+        [synthesis]                  # the tolerances to choose (half-widths), SI units
+        Rp = { rel = ["0", "0.95"], eps = "0.05" }                   # Rp0 (1 +- r), r in [0, 0.95]
+        hs = { abs = ["0", "40e-6"], eps = "5e-6", display = "um" }  # hs0 +- r (m)
+        [[constraints]]              # as in a design spec
+        quantity = "yhat_error_calibrated"
+        abs = true
+        at_most = "5e-6"
+        over = { t = ["0", "1"], y = ["-100e-6", "100e-6"] }
+        [parameters]                 # the other uncertain inputs (defaults = true: the default box)
+        hal = { nominal = "150e-6" }
+        [calibration]                # optional: the calibration of each part (robustpiezo.calibration)
+    """
+
+    name: str
+    variables: tuple[ToleranceVariable, ...]
+    constraints: tuple[Any, ...]
+    tolerances: Any
+    source: str = "<python>"
+
+    def requirements(self) -> list[Requirement]:
+        """The constraints as :class:`Requirement` objects (each threshold exact)."""
+        from .design import observer_error_quantity, quantities
+
+        known = quantities()
+        out = []
+        for r in self.constraints:
+            unit, func = known[r.quantity]
+            if r.quantity == "observer_error":  # the observer designed on the nominal parts
+                func = observer_error_quantity((), self.tolerances.nominal())
+            box = {k: interval(Fraction(x)) for k, x in r.inputs.items()}
+            box.update({k: interval(Fraction(a)).hull(interval(Fraction(b))) for k, (a, b) in r.over.items()})
+            lo = None if r.at_least is None else Fraction(r.at_least)
+            hi = None if r.at_most is None else Fraction(r.at_most)
+            signed, lo, hi = _limits(r.abs, lo, hi)
+            name = f"|{r.quantity}|" if r.abs else r.quantity
+            if signed:
+                out.append(Requirement(name, func, unit, at_most=hi, abs=True, box=box))
+            else:
+                out.append(Requirement(name, _absolute(func) if r.abs else func, unit, hi, lo, box=box))
+        return out
+
+    def base(self) -> dict[str, Interval]:
+        """The box of the other inputs (``name -> Interval``, SI, outward)."""
+        return self.tolerances.to_box()
+
+    def solve(self, max_seconds: float | None = None) -> Front | InfeasibleAtZero:
+        """:func:`synthesize` of this query."""
+        return synthesize(self.requirements(), self.variables, self.base(), max_seconds=max_seconds)
+
+    def record(self) -> dict[str, Any]:
+        """The query as JSON data (exact decimal strings): what :func:`front_claims` derives the claims from."""
+        from .results import encode_exact
+
+        def ex(x: Any) -> str | None:
+            return None if x is None else encode_exact(Fraction(x))
+
+        return {
+            "name": self.name,
+            "variables": [
+                {
+                    "name": v.name,
+                    "kind": v.kind,
+                    "nominal": ex(v.nominal),
+                    "range": [ex(v.range[0]), ex(v.range[1])],
+                    "eps": ex(v.eps),
+                    "display": v.display,
+                }
+                for v in self.variables
+            ],
+            "requirements": [
+                {
+                    "quantity": r.quantity,
+                    "abs": bool(r.abs),
+                    "at_least": ex(r.at_least),
+                    "at_most": ex(r.at_most),
+                    "inputs": {k: ex(x) for k, x in r.inputs.items()},
+                    "over": {k: [ex(a), ex(b)] for k, (a, b) in r.over.items()},
+                }
+                for r in self.constraints
+            ],
+            "observer_nominal": self.tolerances.nominal()
+            if any(r.quantity == "observer_error" for r in self.constraints)
+            else None,
+        }
+
+
+def _entry(name: Any, entry: Any, source: str) -> tuple[str, Mapping[str, Any]]:
+    """One ``[synthesis]`` entry, its keys checked (no values read yet)."""
+    from .parameters import PARAMETERS
+
+    where = f"{source}: synthesis.{inputs.shown(str(name), 40)}"
+    if not isinstance(name, str) or name not in PARAMETERS:
+        raise InputError(where, inputs.shown(name), "", f"unknown parameter; known: {sorted(PARAMETERS)}")
+    tbl = inputs.table(entry, where)
+    inputs.no_unknown_keys(tbl, SYNTHESIS_ENTRY_KEYS, where)
+    if ("rel" in tbl) == ("abs" in tbl):
+        raise InputError(
+            where, dict(tbl), "", "give exactly one of rel = [lo, hi] (relative half-width) or abs = [lo, hi] (SI)"
+        )
+    if "eps" not in tbl:
+        raise InputError(f"{where}.eps", "(missing)", "", "the resolution of the tolerance is required")
+    return name, tbl
+
+
+def _variable_from(name: str, tbl: Mapping[str, Any], nominal: Fraction, source: str) -> ToleranceVariable:
+    from .parameters import PARAMETERS
+
+    where = f"{source}: synthesis.{name}"
+    kind = "rel" if "rel" in tbl else "abs"
+    unit = "(dimensionless)" if kind == "rel" else PARAMETERS[name].unit
+    lo, hi = exact_range(tbl[kind], f"{where}.{kind}", unit, what="tolerance range")
+    if lo < 0:
+        raise InputError(f"{where}.{kind}", [float(lo), float(hi)], unit, "a tolerance (half-width) must be >= 0")
+    eps = exact_number(tbl["eps"], f"{where}.eps", "resolution", unit)
+    display = tbl.get("display")
+    if display is not None:
+        inputs.text(display, f"{where}.display", 10)
+    try:
+        return ToleranceVariable(name, nominal, (lo, hi), eps, kind, display)
+    except InputError as exc:  # named by the TOML key the value came from
+        key = exc.name.rsplit(".", 1)[-1]
+        key = kind + key[len("range") :] if key.startswith("range") else key
+        raise InputError(f"{where}.{key}", exc.value, exc.unit, exc.reason) from None
+
+
+def spec_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> ToleranceSpec:
+    """A :class:`ToleranceSpec` from a design spec's TOML structure with a ``[synthesis]``
+    table; every field is checked before any work (``InputError`` naming source and key).
+
+    The nominal ``p0`` of a toleranced parameter is ``synthesis.NAME.nominal`` if given,
+    else its value in the box (``[parameters]``, then ``[calibration]``); outside the
+    synthesis it is exact at ``p0`` (its default tolerance is what is chosen)."""
+    from .calibration import FIELDS, Calibration
+    from .design import MAX_ITEMS, _requirement_from, quantities
+    from .parameters import PARAMETERS
+    from .uncertainty import ToleranceSet, Uncertain
+
+    data = inputs.table(data, source)
+    for key in ("variables", "paving"):
+        if key in data:
+            raise InputError(
+                f"{source}: {key}",
+                inputs.shown(data[key]),
+                "",
+                "a spec is either a design paving ([variables]) or a tolerance synthesis ([synthesis]), not both",
+            )
+    unknown = sorted(set(data) - set(SYNTHESIS_TOP_KEYS), key=str)
+    if unknown:
+        raise InputError(
+            f"{source}: {inputs.shown(str(unknown[0]), 40)}",
+            inputs.shown(data[unknown[0]]),
+            "",
+            f"unknown top-level key; allowed: {list(SYNTHESIS_TOP_KEYS)}",
+        )
+    name = inputs.text(data.get("name", Path(source).stem), f"{source}: name")
+    table = inputs.table(data["synthesis"], f"{source}: synthesis")
+    if not table or len(table) > MAX_ITEMS:
+        raise InputError(
+            f"{source}: synthesis", f"{len(table)} entries", "", f"name 1 to {MAX_ITEMS} tolerances to choose"
+        )
+    entries = dict(_entry(k, v, source) for k, v in table.items())
+    params = dict(inputs.table(data.get("parameters", {}), f"{source}: parameters"))
+    use_defaults = inputs.boolean(params.pop("defaults", True), f"{source}: parameters.defaults")
+    for k in entries:
+        if k in params:
+            raise InputError(
+                f"{source}: parameters.{k}",
+                inputs.shown(params[k]),
+                "",
+                f"{k} is a tolerance variable of [synthesis] (its tolerance is what is chosen); "
+                f"give its nominal as synthesis.{k}.nominal",
+            )
+    base = ToleranceSet.defaults(observer=False) if use_defaults else ToleranceSet.exact_nominal()
+    try:
+        tol = ToleranceSet.from_mapping(params, base) if params else base
+    except InputError as exc:
+        raise InputError(f"{source}: parameters.{exc.name}", exc.value, exc.unit, exc.reason) from None
+    for k, tbl in entries.items():
+        if "nominal" in tbl:
+            p0 = exact_number(tbl["nominal"], f"{source}: synthesis.{k}.nominal", "nominal", PARAMETERS[k].unit)
+            plausible(k, p0, p0, f"{source}: synthesis.{k}.nominal", tbl["nominal"])
+            tol = tol.with_(Uncertain.exact(k, p0))
+    if "calibration" in data:
+        cal_data = data["calibration"]
+        try:
+            cal = Calibration() if cal_data == "default" else Calibration.from_mapping(cal_data)
+        except InputError as exc:
+            raise InputError(f"{source}: {exc.name}", exc.value, exc.unit, exc.reason) from None
+        given = set(cal_data) if isinstance(cal_data, Mapping) else set()
+        for key, (param, _, _) in FIELDS.items():
+            if param in entries and key in given:
+                raise InputError(
+                    f"{source}: synthesis.{param}",
+                    inputs.shown(cal_data[key]),
+                    "",
+                    f"is also set by calibration.{key}: leave it out of [calibration] to choose its tolerance",
+                )
+        if "obs_tau" in entries:
+            raise InputError(f"{source}: synthesis.obs_tau", "", "s", "is set by [calibration] (the nominal Rp0 Cp0)")
+        tol = cal.tolerances(tol)  # obs_tau = Rp0 Cp0 of the nominals above
+    variables = tuple(_variable_from(k, tbl, tol[k].nominal, source) for k, tbl in entries.items())
+    for v in variables:  # exact at its nominal outside the synthesis
+        tol = tol.with_(Uncertain.exact(v.name, v.nominal))
+    cons = data.get("constraints", [])
+    if not isinstance(cons, list) or not cons or len(cons) > MAX_ITEMS:
+        raise InputError(
+            f"{source}: constraints", inputs.shown(cons), "", f"give 1 to {MAX_ITEMS} [[constraints]] tables"
+        )
+    constraints = tuple(_requirement_from(i, c, source) for i, c in enumerate(cons))
+    known = quantities()
+    for i, r in enumerate(constraints):
+        key = f"{source}: constraints[{i}]"
+        if r.quantity not in known:
+            raise InputError(f"{key}.quantity", r.quantity, "", f"unknown quantity; known: {sorted(known)}")
+        unit = known[r.quantity][0]
+        if r.at_least is None and r.at_most is None:
+            raise InputError(key, "(no threshold)", unit, "give at_least, at_most or within")
+        if r.at_least is not None and r.at_most is not None and r.at_least > r.at_most:
+            raise InputError(f"{key}.at_least", float(r.at_least), unit, "must be <= at_most")
+        for k in (*r.inputs, *r.over):
+            if k in entries:
+                raise InputError(
+                    f"{key}.{'inputs' if k in r.inputs else 'over'}.{k}",
+                    "",
+                    PARAMETERS[k].unit,
+                    "is a tolerance variable of [synthesis]: its values come from the tolerance",
+                )
+    return ToleranceSpec(name, variables, constraints, tol, source)
+
+
+# ---------------------------------------------------------------------------------
+# the re-checkable result (kind "tolerance_front") and what verify derives from it
+# ---------------------------------------------------------------------------------
+
+
+def _corner_box(record: Mapping[str, Any], corner: Sequence[Any], where: str) -> dict[str, tuple[Fraction, Fraction]]:
+    """The parts within the tolerances of ``corner``: ``name -> (p0 - d, p0 + d)`` exactly,
+    ``d = |p0| r`` (relative) or ``r`` (absolute). This interval is exactly the set of
+    ``toleranced(p0, r, delta)``, ``|delta| <= 1``, of one parameter."""
+    from .results import ResultError, exact_value
+
+    variables = record["variables"]
+    if not isinstance(corner, list) or len(corner) != len(variables):
+        raise ResultError(f"{where}: a corner must list one tolerance per variable ({len(variables)})")
+    out = {}
+    for j, (v, x) in enumerate(zip(variables, corner, strict=True)):
+        p0 = exact_value(v["nominal"], f"{where}: variables[{j}].nominal")
+        r = exact_value(x, f"{where}[{j}]")
+        if r < 0:
+            raise ResultError(f"{where}[{j}] = {x!r}: a tolerance must be >= 0")
+        if v["kind"] not in ("rel", "abs"):
+            raise ResultError(f"{where}: variables[{j}].kind = {v['kind']!r}: must be 'rel' or 'abs'")
+        d = abs(p0) * r if v["kind"] == "rel" else r
+        out[v["name"]] = (p0 - d, p0 + d)
+    return out
+
+
+def front_claims(record: Mapping[str, Any], front: Sequence[Any], where: str = "payload") -> list[dict[str, Any]]:
+    """The claims (stored form) of a tolerance front: for each front corner and each
+    requirement, the requirement over every part within the corner's tolerances
+    (:func:`_corner_box`, stored exactly, decoded outward), the requirement's fixed inputs
+    and ``over`` ranges (exact, decoded outward), with its thresholds rounded on the safe
+    side (``at_least`` up, ``at_most`` down: a float target inside the exact spec).
+    Used by :func:`front_result` to write them and by ``verify`` to derive them again."""
+    from .results import encode_claim, exact_value
+
+    claims = []
+    for k, corner in enumerate(front):
+        parts = _corner_box(record, corner, f"{where}.front[{k}]")
+        shown = ", ".join(
+            f"{v['name']} +- {_shown_tolerance(v, x)}" for v, x in zip(record["variables"], corner, strict=True)
+        )
+        for i, r in enumerate(record["requirements"]):
+            w = f"{where}.spec.requirements[{i}]"
+
+            def exact(x: Any, key: str, w: str = w) -> Fraction | None:
+                return None if x is None else exact_value(x, f"{w}.{key}")
+
+            signed, lo, hi = _limits(bool(r["abs"]), exact(r["at_least"], "at_least"), exact(r["at_most"], "at_most"))
+            lo_f = -math.inf if lo is None else numeric.exact_bounds(lo)[1]  # rounded up: inside the spec
+            hi_f = math.inf if hi is None else numeric.exact_bounds(hi)[0]  # rounded down
+            box: dict[str, Any] = dict(parts)
+            box.update({n: (exact(x, f"inputs.{n}"),) * 2 for n, x in r["inputs"].items()})
+            box.update({n: (exact(a, f"over.{n}[0]"), exact(b, f"over.{n}[1]")) for n, (a, b) in r["over"].items()})
+            name = f"|{r['quantity']}|" if r["abs"] else r["quantity"]
+            claim: dict[str, Any] = {
+                "label": f"front corner {k} ({shown}): requirement {i} ({name}) for every part",
+                "quantity": r["quantity"],
+                "abs": bool(r["abs"]) and not signed,
+                "box": box,
+                "within": (lo_f, hi_f),
+            }
+            if r["quantity"] == "observer_error":
+                claim["args"] = {"designed": [], "nominal": record["observer_nominal"]}
+            claims.append(encode_claim(claim, f"{w} claim"))
+    return claims
+
+
+def _shown_tolerance(v: Mapping[str, Any], x: Any) -> str:
+    """A corner's tolerance as label text (rounded down: a claimed tolerance)."""
+    from .results import exact_value
+
+    unit = v.get("display") or ""
+    return format_lower(exact_value(x, "tolerance"), unit, digits=4) + (f" {display_unit(unit)}" if unit else "")
+
+
+def front_result(spec: ToleranceSpec, front: Front) -> dict[str, Any]:
+    """The front as a re-checkable result envelope (kind ``"tolerance_front"``).
+
+    ``parameters``: the exact values of the box (each toleranced parameter at its
+    nominal); ``tolerances``: the other uncertain inputs (exact); the claims are
+    :func:`front_claims` of the payload's ``spec`` and ``front`` (exact decimal strings),
+    which ``verify`` derives again (:func:`front_coverage`) and re-proves. The paving's
+    box counts, check count and completeness are informative."""
+    from .results import encode_exact, make_result
+
+    tol = spec.tolerances
+    uncertain = tol.uncertain_names()
+    record = spec.record()
+    corners = [[encode_exact(x) for x in c] for c in front.front]
+    return make_result(
+        "tolerance_front",
+        parameters={k: encode_exact(u.nominal) for k, u in tol.items() if k not in uncertain},
+        tolerances={k: (tol[k].lo, tol[k].hi) for k in uncertain},
+        resolution={v.name: v.eps for v in spec.variables},
+        claims=front_claims(record, corners),
+        payload={
+            "spec": record,
+            "front": corners,
+            "counts": front.counts,
+            "checks": front.checks,
+            "complete": front.complete,
+            "elapsed_s": front.elapsed,
+        },
+    )
+
+
+def front_coverage(env: Any) -> Any:
+    """What a ``tolerance_front`` payload asserts, for ``verify``: the claims of
+    :func:`front_claims` (one per front corner and requirement) must all be stored; each
+    toleranced parameter must be a declared exact value (its nominal, not a tolerance),
+    and no front corner may lie below another (a front lists maximal corners only). That
+    the front is maximal (larger tolerances fail) is not re-proved: informative."""
+    from .results import Coverage, ResultError, exact_value
+
+    cov = Coverage()
+    payload = env.payload
+    for key in ("spec", "front"):
+        if key not in payload:
+            raise ResultError(f"{env.where}.payload: no '{key}'")
+    record, front = payload["spec"], payload["front"]
+    if not isinstance(front, list):
+        raise ResultError(f"{env.where}.payload.front: must be a list of corners")
+    for j, v in enumerate(record["variables"]):
+        n = v["name"]
+        if n in env.tolerances:
+            cov.problems.append(f"payload.spec.variables[{j}] ({n}) is also a declared tolerance")
+        elif n not in env.parameters or env.parameters[n] != exact_value(v["nominal"], f"variables[{j}].nominal"):
+            cov.problems.append(
+                f"payload.spec.variables[{j}].nominal ({n} = {v['nominal']}) is not the declared parameter value"
+            )
+    corners = [[exact_value(x, f"front[{k}]") for x in c] for k, c in enumerate(front)]
+    for a, ca in enumerate(corners):
+        for b, cb in enumerate(corners):
+            if a != b and len(ca) == len(cb) and _leq(ca, cb):
+                cov.problems.append(f"payload.front[{a}] lies below payload.front[{b}]: not a front of maximal corners")
+    cov.required = front_claims(record, front, f"{env.where}.payload")
+    names = ", ".join(f"{v['name']} ({v['kind']})" for v in record["variables"])
+    cov.statement.append(
+        f"tolerance front over {names}: {len(front)} corners; for each, every requirement holds for every part "
+        "within those tolerances"
+    )
+    cov.informative.append(
+        "payload.counts, checks, complete, elapsed_s (the paving's bookkeeping) and the maximality of the front "
+        "(that larger tolerances fail) are not re-proved"
+    )
+    return cov
+
+
+# ---------------------------------------------------------------------------------
+# command line: robustpiezo design SPEC (a spec with a [synthesis] table)
+# ---------------------------------------------------------------------------------
+
+
+def constraint_text(r: Any, unit: str) -> str:
+    """A spec requirement as text: thresholds rounded outward (a weaker, still true
+    statement than the exact spec), ``over`` ranges inward (every printed value is
+    covered), fixed inputs exact to 15 digits."""
+    from .formatting import format_number
+    from .parameters import PARAMETERS
+
+    q = f"|{r.quantity}|" if r.abs else r.quantity
+    sides = []
+    if r.at_least is not None:
+        sides.append(f"{q} >= {format_lower(r.at_least, digits=15, trim=True)} {unit}".rstrip())
+    if r.at_most is not None:
+        sides.append(f"{q} <= {format_upper(r.at_most, digits=15, trim=True)} {unit}".rstrip())
+    text = " and ".join(sides)
+    over = [  # inward: lower end rounded up, upper end down
+        f"{k} in [{format_upper(a, digits=15, trim=True)}, {format_lower(b, digits=15, trim=True)}]"
+        f" {PARAMETERS[k].unit}".rstrip()
+        for k, (a, b) in r.over.items()
+    ]
+    given = [
+        f"{k} = {format_number(x, rounding='nearest', digits=15, trim=True)} {PARAMETERS[k].unit}".rstrip()
+        for k, x in r.inputs.items()
+    ]
+    if over:
+        text += " for every " + ", ".join(over)
+    if given:
+        text += " with " + ", ".join(given)
+    return text
+
+
+def run_spec(args: Any, spec: ToleranceSpec) -> int:
+    """``robustpiezo design SPEC`` for a tolerance-synthesis spec: the front, printed
+    (rounded down), ``--plot`` of two tolerances, ``--json`` (kind ``tolerance_front``).
+
+    Options are checked before any work; the outputs are written together at the end
+    (:func:`robustpiezo.files.transaction`). A spec infeasible at zero tolerance is
+    refused (exit 2) naming the binding requirement; a partial front (``--max-seconds``)
+    does not replace existing files unless ``--allow-partial``."""
+    import json
+    import os
+    import sys
+    from dataclasses import replace
+
+    from .design import quantities
+    from .files import check_figure_format, check_output, transaction
+
+    refused = {
+        "--npz": (args.npz, "a tolerance synthesis has no box arrays to write (use --json)"),
+        "--workers": (args.workers or None, "a tolerance synthesis runs in this process"),
+        "--scheduler": (getattr(args, "scheduler", None), "a tolerance synthesis runs in this process"),
+        "--progress": (args.progress or None, "a tolerance synthesis has no progress line"),
+    }
+    for option, (value, why) in refused.items():
+        if value is not None:
+            raise InputError(option, value, "", f"does not apply to a [synthesis] spec: {why}")
+    if args.eps:
+        by_name = {v.name: v for v in spec.variables}
+        variables = dict(by_name)
+        for item in args.eps:
+            name, _, value = item.partition("=")
+            name = name.strip()
+            if name not in by_name:
+                raise InputError(
+                    "--eps", inputs.shown(item), "", f"unknown tolerance variable; known: {sorted(by_name)}"
+                )
+            v = by_name[name]
+            unit = "(dimensionless)" if v.kind == "rel" else v.unit
+            eps = exact_number(value, f"--eps {name}", "resolution", unit)
+            variables[name] = replace(v, eps=eps)  # checked again (eps > 0)
+        spec = replace(spec, variables=tuple(variables[v.name] for v in spec.variables))
+    max_seconds = None
+    if args.max_seconds is not None:
+        max_seconds = inputs.finite_float(args.max_seconds, "--max-seconds", "s", positive=True)
+    names = [v.name for v in spec.variables]
+    axes = names[:2]
+    if args.axes is not None:
+        if args.plot is None:
+            raise InputError("--axes", args.axes, "", "needs --plot (the axes of the plot)")
+        axes = args.axes.split(",")
+        if len(axes) != 2 or len(set(axes)) != 2 or not set(axes) <= set(names):
+            raise InputError("--axes", inputs.shown(args.axes), "", f"must be X,Y: two different tolerances of {names}")
+    if args.plot is not None and len(names) < 2:
+        raise InputError(
+            "--plot", args.plot, "", f"draws the front of two tolerances; the spec chooses one ({names[0]})"
+        )
+    targets = {}
+    for option, path in (("--json", args.json), ("--plot", args.plot)):
+        if path is not None and not (option == "--json" and path == "-"):
+            target = check_output(path, option)
+            if target in targets.values():
+                raise InputError(option, path, "", "is also the path of another output")
+            targets[option] = target
+    if args.plot is not None:
+        check_figure_format(args.plot)
+    outcome = spec.solve(max_seconds=max_seconds)
+    if isinstance(outcome, InfeasibleAtZero):
+        print(f"robustpiezo design: {spec.source}: {outcome}", file=sys.stderr)
+        return 2
+    out = sys.stdout if args.json != "-" else sys.stderr
+    uncertain = [k for k in spec.tolerances.uncertain_names() if k not in names]
+    print(
+        f"{spec.name}: tolerance synthesis over {len(names)} tolerances, {len(spec.constraints)} constraints, "
+        f"uncertain: {', '.join(uncertain) or '(none)'}",
+        file=out,
+    )
+    known = quantities()
+    for r in spec.constraints:
+        print(f"  require {constraint_text(r, known[r.quantity][0])}", file=out)
+    for v in spec.variables:
+        unit = display_unit(v.display or v.unit)
+        nominal = format_number_exact(v.nominal, v.name)
+        print(
+            f"  choose the {v.kind} tolerance of {v.name} (nominal {nominal}) in "
+            f"[{format_lower(v.range[0], v.display, digits=6, trim=True)}, "
+            f"{format_upper(v.range[1], v.display, digits=6, trim=True)}] {unit}, "
+            f"resolution {format_upper(v.eps, v.display, digits=6, trim=True)} {unit}",
+            file=out,
+        )
+    print(outcome, file=out)
+    existing = [p for p in (args.json, args.plot) if p and p != "-" and os.path.exists(p)]
+    if not outcome.complete and existing and not args.allow_partial:
+        print(
+            f"robustpiezo design: the front is partial (time limit); not replacing {', '.join(existing)} "
+            "(--allow-partial to replace them)",
+            file=sys.stderr,
+        )
+        return 1
+    notes: list[tuple[str, Any]] = []
+    with transaction():  # every file or none
+        if args.json:
+            from .results import write_result
+
+            result = front_result(spec, outcome)
+            if args.json == "-":
+                notes.append((json.dumps(result, sort_keys=True, allow_nan=False), sys.stdout))
+            else:
+                write_result(args.json, result)
+                notes.append((f"  result: {args.json} (check it with: robustpiezo verify {args.json})", out))
+        if args.plot:
+            outcome.plot(args.plot, axes[0], axes[1])
+            notes.append((f"  plot: {args.plot} (front of {axes[0]} and {axes[1]})", out))
+    for note, stream in notes:
+        print(note, file=stream)
+    return 0
+
+
+def format_number_exact(x: Fraction, name: str) -> str:
+    """A parameter's exact value as text (15 significant digits, nearest) with its SI unit."""
+    from .formatting import format_number
+    from .parameters import PARAMETERS
+
+    unit = PARAMETERS[name].unit
+    return f"{format_number(x, rounding='nearest', digits=15, trim=True)} {unit}".rstrip()
