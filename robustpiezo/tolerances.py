@@ -43,7 +43,7 @@ from typing import Any
 from . import inputs, numeric
 from .bounds import Enclosure, bound_many
 from .errors import InputError
-from .formatting import display_unit, format_enclosure, format_lower, format_upper, to_unit_float, unit_exponent
+from .formatting import display_unit, format_lower, format_upper, to_unit_float, unit_exponent
 from .inputs import exact_number, exact_range, plausible
 from .intervals import Interval, interval
 
@@ -245,14 +245,19 @@ class InfeasibleAtZero:
         spec = " and ".join(
             s
             for s in (
-                a is not None and f">= {format_upper(a, self.unit)}",
-                b is not None and f"<= {format_lower(b, self.unit)}",
+                a is not None and f">= {format_upper(a, self.unit, digits=15, trim=True)}",
+                b is not None and f"<= {format_lower(b, self.unit, digits=15, trim=True)}",
             )
             if s
         )
-        inner = format_enclosure(self.enclosure.inner, self.unit, kind="inner")
+        lo, hi = float(self.enclosure.inner.lo), float(self.enclosure.inner.hi)
+        # the attained value beyond the spec, rounded towards the spec (still beyond it)
+        if b is not None and math.isfinite(hi) and Fraction(hi) > b:
+            attained = f"values up to {format_lower(hi, self.unit, digits=6)} or more"
+        else:
+            attained = f"values down to {format_upper(lo, self.unit, digits=6)} or less"
         return (
-            f"infeasible even at zero tolerance: {self.binding} attains {inner} ({self.unit}) for exactly "
+            f"infeasible even at zero tolerance: {self.binding} attains {attained} ({self.unit}) for exactly "
             f"known parts, beyond the spec {spec} ({self.unit})"
         )
 

@@ -9,13 +9,16 @@ every box claimed outside above it, and the boundary must hug it within ``eps``.
 from __future__ import annotations
 
 import itertools
+import json
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from robustpiezo import numeric
 from robustpiezo.errors import InputError
+from robustpiezo.formatting import format_lower
 from robustpiezo.intervals import interval
 from robustpiezo.tolerances import (
     Front,
@@ -228,3 +231,162 @@ def test_time_limit_leaves_a_partial_sound_paving_and_bad_limits_are_refused():
     with pytest.raises(InputError) as e:
         synthesize([req], variables(), {}, max_iter=0)
     assert e.value.name == "max_iter"
+
+
+# ---------------------------------------------------------------------------------
+# tolerance variables in a `robustpiezo design` spec ([synthesis] table), CLI and verify
+# ---------------------------------------------------------------------------------
+
+# tau_p = Rp Cp (s): with every other parameter exact, tau_p <= 1.21 Rp0 Cp0 has the exact
+# front (1 + ra)(1 + rb) = 1.21, as the analytic case above
+TAU_SPEC = """
+name = "tau_p tolerances"
+[synthesis]
+Rp = { rel = ["0", "0.5"], eps = "0.02" }
+Cp = { rel = ["0", "0.5"], eps = "0.02" }
+[[constraints]]
+quantity = "tau_p"
+at_most = "4335.914"
+[parameters]
+defaults = false
+"""
+
+
+def _design(tmp_path, text, *args):
+    from robustpiezo.cli import main
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(text)
+    return main(["design", str(spec), *args])
+
+
+def test_tau_limit_is_the_analytic_one():
+    assert Fraction("4335.914") == LIMIT * RP0 * CP0
+
+
+def test_synthesis_spec_runs_from_the_cli_and_verify_proves_the_front(tmp_path, capsys):
+    from robustpiezo.results import load_result, verify
+
+    out_json, out_png = tmp_path / "front.json", tmp_path / "front.png"
+    assert _design(tmp_path, TAU_SPEC, "--json", str(out_json), "--plot", str(out_png)) == 0
+    printed = capsys.readouterr().out
+    assert "tolerance front over Rp (rel, %), Cp (rel, %)" in printed and "require tau_p <= 4335.914 s" in printed
+    assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    result = load_result(out_json)
+    assert result["kind"] == "tolerance_front"
+    front = [[Fraction(x) for x in c] for c in result["payload"]["front"]]
+    assert front and all(g(ra, rb) <= LIMIT for ra, rb in front)  # each corner truly feasible
+    # maximal up to the resolution: one eps more on either tolerance leaves the exact front
+    eps = Fraction(1, 50)
+    assert all(g(ra + eps, rb) > LIMIT or ra + eps > Fraction(1, 2) for ra, rb in front)
+    # each printed corner is rounded down (a tolerance that is guaranteed)
+    for ra, rb in front:
+        shown = f"Rp <= {format_lower(ra, '%', digits=4)}, Cp <= {format_lower(rb, '%', digits=4)}"
+        assert shown in printed
+    report = verify(result)
+    assert report.ok and report.counts()["holds"] == len(front), (report.problems, report.verdicts)
+
+
+def test_forged_front_corner_is_refuted_or_uncovered(tmp_path, capsys):
+    from robustpiezo.results import content_hash, load_result, verify
+    from robustpiezo.tolerances import front_claims
+
+    out_json = tmp_path / "front.json"
+    assert _design(tmp_path, TAU_SPEC, "--json", str(out_json)) == 0
+    capsys.readouterr()
+    result = load_result(out_json)
+    forged = json.loads(json.dumps(result))
+    forged["payload"]["front"] = [["0.3", "0.3"]]  # (1.3)^2 = 1.69 > 1.21: parts violate it
+    forged["sha256"] = content_hash(forged)
+    report = verify(forged)  # claims unchanged: the new corner is covered by no claim
+    assert not report.ok and any("no claim covers" in p for p in report.problems)
+    forged["claims"] = front_claims(forged["payload"]["spec"], forged["payload"]["front"])
+    forged["sha256"] = content_hash(forged)
+    report = verify(forged)  # claims rebuilt for the forged corner: re-evaluation refutes it
+    assert not report.ok and report.counts()["refuted"] == 1
+    forged = json.loads(json.dumps(result))
+    forged["parameters"]["Rp"] = "500e9"  # the claims' nominal no longer the declared value
+    forged["sha256"] = content_hash(forged)
+    assert any("not the declared parameter value" in p for p in verify(forged).problems)
+
+
+def test_calibrated_example_spec_parses_with_its_calibration():
+    from robustpiezo import design
+    from robustpiezo.tolerances import ToleranceSpec
+
+    spec = design.load(Path(__file__).resolve().parents[1] / "examples" / "tolerance_front.toml")
+    assert isinstance(spec, ToleranceSpec)
+    assert [v.name for v in spec.variables] == ["Rp", "Cp", "hs"]
+    tol = spec.tolerances
+    assert tol["cal_ref_error"].hi == Fraction(1, 10**7) and tol["shift_d31s"].hi == Fraction(2, 100)
+    assert tol["obs_tau"].nominal == RP0 * CP0 and tol["Rp"].is_exact and tol["hs"].is_exact
+    assert tol["hal"].nominal == Fraction(150, 10**6)
+    (req,) = spec.requirements()
+    assert req.abs and req.at_most == Fraction(5, 10**6) and set(req.box) == {"F", "t", "y"}
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "Traceback" not in err, err
+    return err
+
+
+@pytest.mark.parametrize(
+    "edit, needles",
+    [
+        (('Rp = { rel = ["0", "0.5"]', 'Rp = { rel = ["-0.1", "0.5"]'), ["synthesis.Rp.rel", "must be >= 0"]),
+        (('Rp = { rel = ["0", "0.5"]', 'Rp = { rel = ["0", "1"]'), ["synthesis.Rp.rel", "would reach 0"]),
+        (("Cp = {", "Cx = {"), ["synthesis.Cx", "unknown parameter"]),
+        (('eps = "0.02" }\nCp', 'eps = "0.02", width = 1 }\nCp'), ["synthesis.Rp.width", "unknown key"]),
+        (('rel = ["0", "0.5"], eps = "0.02" }\nCp', 'eps = "0.02" }\nCp'), ["synthesis.Rp", "exactly one of rel"]),
+        (("[parameters]", "colour = 1\n[parameters]"), ["colour", "unknown key"]),
+        (("[parameters]", "[paving]\n[parameters]"), ["paving", "not both"]),
+        (("defaults = false", 'defaults = false\nRp = "400e9"'), ["parameters.Rp", "synthesis.Rp.nominal"]),
+        (('at_most = "4335.914"', 'at_most = "4335.914"\nover = { Cp = ["8e-9", "9e-9"] }'), ["over.Cp"]),
+        (('quantity = "tau_p"', 'quantity = "tau_q"'), ["constraints[0].quantity", "unknown quantity"]),
+        (('eps = "0.02" }\nCp', 'eps = "0" }\nCp'), ["synthesis.Rp.eps", "must be > 0"]),
+    ],
+)
+def test_bad_synthesis_specs_are_one_line_exit_2(tmp_path, capsys, edit, needles):
+    text = TAU_SPEC.replace(*edit, 1)
+    assert text != TAU_SPEC
+    assert _design(tmp_path, text) == 2
+    err = _one_line(capsys)
+    assert all(n in err for n in needles), err
+
+
+def test_relative_tolerance_of_a_zero_nominal_is_refused(tmp_path, capsys):
+    text = TAU_SPEC.replace("[[constraints]]", 'cal_ref_error = { rel = ["0", "0.1"], eps = "0.01" }\n[[constraints]]')
+    assert _design(tmp_path, text) == 2
+    assert "zero nominal" in _one_line(capsys)
+
+
+def test_spec_infeasible_at_zero_tolerance_names_the_binding_quantity(tmp_path, capsys):
+    # tau_p <= 3000 s while the exact part has Rp0 Cp0 = 3583.4 s
+    out = tmp_path / "never.json"
+    assert _design(tmp_path, TAU_SPEC.replace("4335.914", "3000"), "--json", str(out)) == 2
+    err = _one_line(capsys)
+    assert "infeasible even at zero tolerance" in err and "tau_p" in err and "3583.4" in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--npz", "x.npz"], "--npz"),
+        (["--workers", "2"], "--workers"),
+        (["--axes", "Rp,Cp"], "needs --plot"),
+        (["--plot", "p.png", "--axes", "Rp,hs"], "--axes"),
+        (["--eps", "Lx=0.1"], "unknown tolerance variable"),
+        (["--eps", "Rp=-1"], "must be > 0"),
+    ],
+)
+def test_bad_synthesis_options_are_refused_before_work(tmp_path, capsys, args, needle):
+    assert _design(tmp_path, TAU_SPEC, *args) == 2
+    assert needle in _one_line(capsys)
+
+
+def test_plot_of_one_tolerance_is_refused(tmp_path, capsys):
+    text = TAU_SPEC.replace('Cp = { rel = ["0", "0.5"], eps = "0.02" }\n', "")
+    assert _design(tmp_path, text, "--plot", str(tmp_path / "p.png")) == 2
+    assert "two tolerances" in _one_line(capsys)
