@@ -583,26 +583,48 @@ def calibrated_text(
     return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class CalibratedEnvelope:
+    """What :func:`robustpiezo.observer_error.plot_envelope` draws, for the calibrated
+    observer: ``envelope`` (``(t_lo, t_hi, enclosure of e)`` per slab, s and m) and the
+    reset-period ``horizon``; the plot rounds every band outward, the attained lines inward."""
+
+    settings: ObserverSettings
+    envelope: list[tuple[float, float, Enclosure]]
+    horizon: Horizon
+
+
 def run_calibrated(args: argparse.Namespace, tolerances: ToleranceSet, settings: ObserverSettings) -> int:
-    """``robustpiezo observer --calibration FILE|default``: the calibrated error budget and reset period."""
-    from .files import check_output
+    """``robustpiezo observer --calibration FILE|default``: the calibrated error budget, the
+    reset period and (unless ``--no-plot``) the envelope figure of the calibrated observer.
+
+    The calibration, the output paths and the figure format are checked before any work;
+    the figure and the JSON are written together at the end (:func:`robustpiezo.files.transaction`)."""
+    from .files import transaction
+    from .observer_error import _check_outputs, plot_envelope
 
     calibration = Calibration.load(args.calibration)
-    if args.json is not None and args.json != "-":
-        check_output(args.json, "--json")  # refused before any work
+    _check_outputs(args)  # refused before any work
     analysis = CalibratedAnalysis(tolerances, settings, calibration)
     values = analysis.calibrated_values()
     budget = error_budget(analysis)
     (period,) = reset_schedule([analysis])
+    drawn = None if args.no_plot else CalibratedEnvelope(settings, analysis.envelope(), period.horizon)
+    with transaction():  # the figure and the JSON together, or neither
+        written = None if drawn is None else plot_envelope(drawn, args.plot, observer="calibrated")  # type: ignore[arg-type]
+        if args.json:
+            from .results import write_result
+
+            result = calibrated_result(analysis, budget, period, values)
+            if args.json != "-":
+                write_result(args.json, result)
     out = sys.stderr if args.json == "-" else sys.stdout
     print(calibrated_text(analysis, budget, period, values), file=out)
+    if written:
+        print(f"\nenvelope e(t) of the calibrated observer written to {written}", file=out)
     if args.json:
-        from .results import write_result
-
-        result = calibrated_result(analysis, budget, period, values)
         if args.json == "-":
             print(json.dumps(result, indent=1, sort_keys=True, allow_nan=False))
         else:
-            write_result(args.json, result)
             print(f"result written to {args.json} (check it with: robustpiezo verify {args.json})", file=out)
     return 0

@@ -718,8 +718,11 @@ def _setting(value: Fraction, unit: str) -> str:
 # ---------------------------------------------------------------------------------
 
 
-def plot_envelope(report: ObserverReport, path: str | os.PathLike[str]) -> Path:
+def plot_envelope(report: ObserverReport, path: str | os.PathLike[str], observer: str = "") -> Path:
     """Write the envelope ``e(t)`` (µm) as a PNG (matplotlib Agg), atomically.
+
+    ``report`` needs ``settings``, ``envelope`` and ``horizon`` only; ``observer`` names
+    the observer in the title (e.g. ``"calibrated"``; default: the nominal one).
 
     The guaranteed band of each slab is drawn from its enclosure converted to µm with
     outward rounding (:func:`robustpiezo.formatting.to_unit_float`), the attained lines
@@ -761,7 +764,7 @@ def plot_envelope(report: ObserverReport, path: str | os.PathLike[str]) -> Path:
     ax.set_xlabel("t since the integrator reset (s)")
     ax.set_ylabel("e = yhat - y (µm)")
     ax.set_title(
-        f"observer error over the tolerance box, |y| <= {_setting(s.ymax, 'µm')}\n"
+        f"{observer + ' ' if observer else ''}observer error over the tolerance box, |y| <= {_setting(s.ymax, 'µm')}\n"
         f"horizon for |e| <= {_setting(s.spec, 'µm')}: {horizon}",
         fontsize=10,
     )
@@ -836,7 +839,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="analyse the observer calibrated on each part: a TOML file with a [calibration] table, or 'default'"
         " for the embedded defaults (robustpiezo.calibration); prints the error budget and the reset period"
-        " (no envelope figure)",
+        " and draws the calibrated observer's envelope (--plot, --no-plot)",
     )
 
 

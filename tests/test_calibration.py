@@ -184,10 +184,12 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
 def test_cli_calibrated_default_and_verify(tmp_path):
     cfg = tmp_path / "obs.toml"
     cfg.write_text('[observer]\nymax = "100e-6"\nT = 1\nspec = "5e-6"\nhorizon_max = 100\nt_tol = 1\n')
-    out = tmp_path / "cal.json"
-    r = _cli("observer", "--config", str(cfg), "--calibration", "default", "--json", str(out))
+    out, png = tmp_path / "cal.json", tmp_path / "cal.png"
+    r = _cli("observer", "--config", str(cfg), "--calibration", "default", "--json", str(out), "--plot", str(png))
     assert r.returncode == 0, r.stderr
     assert "share of width" in r.stdout and "reset schedule" in r.stdout
+    assert f"calibrated observer written to {png}" in r.stdout  # --plot is drawn, not ignored
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     data = json.loads(out.read_text())
     assert data["kind"] == "observer_error_calibrated"
     assert {c["quantity"] for c in data["claims"]} == {"yhat_error_calibrated", "cal_s0", "cal_g0"}
@@ -210,6 +212,47 @@ def test_cli_bad_calibration_file_is_one_line_exit_2(tmp_path):
         assert r.returncode == 2 and "--calibration" in r.stderr and reason in r.stderr, (value, r.stderr)
         assert len(r.stderr.strip().splitlines()) == 1
 
+
+def test_cli_calibrated_plot_is_checked_before_work_and_no_plot_writes_none(tmp_path):
+    bad = _cli("observer", "--calibration", "default", "--plot", str(tmp_path / "e.xyz"))
+    assert bad.returncode == 2 and "--plot" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+    same = tmp_path / "x.png"
+    both = _cli("observer", "--calibration", "default", "--plot", str(same), "--json", str(same))
+    assert both.returncode == 2 and "--json" in both.stderr and not same.exists()
+
+
+def test_calibrated_envelope_plot_bands_enclose_the_slab_enclosures(analysis, tmp_path, monkeypatch):
+    # what is drawn: each slab's guaranteed band rounded outward in µm, attained lines inward
+    from robustpiezo import observer_error
+    from robustpiezo.calibration import CalibratedEnvelope
+
+    slabs = analysis.envelope(slabs=4)
+    bands, lines = [], []
+    import matplotlib.axes
+
+    def fill_between(self, x, lo, hi, **kw):
+        bands.append((lo, hi))
+
+    def plot(self, x, y, *a, **kw):
+        lines.append(y[0])
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "fill_between", fill_between)
+    monkeypatch.setattr(matplotlib.axes.Axes, "plot", plot)
+    horizon = analysis.horizon(max_rounds=1)
+    observer_error.plot_envelope(
+        CalibratedEnvelope(analysis.settings, slabs, horizon), tmp_path / "e.png", "calibrated"
+    )
+    assert len(bands) == 4
+    for (lo, hi), (_, _, e) in zip(bands, slabs, strict=True):
+        assert (
+            Fraction(lo) <= Fraction(float(e.outer.lo)) * 10**6 and Fraction(hi) >= Fraction(float(e.outer.hi)) * 10**6
+        )
+    for k, (_, _, e) in enumerate(slabs):
+        top, bottom = lines[2 * k], lines[2 * k + 1]
+        assert (
+            Fraction(top) <= Fraction(float(e.inner.hi)) * 10**6
+            and Fraction(bottom) >= Fraction(float(e.inner.lo)) * 10**6
+        )
 
 
 def test_nominal_only_analyses_are_refused_not_silently_nominal(analysis):
