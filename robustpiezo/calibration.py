@@ -71,7 +71,8 @@ __all__ = [
 ]
 
 #: Calibration field -> (parameter of the model, SI unit, role). ``"value"``: the
-#: parameter is exactly this (> 0); ``"bound"``: the parameter is in ``[-b, b]`` (b >= 0).
+#: parameter is exactly this (> 0); ``"bound"``: the parameter is in ``[-b, b]`` (b >= 0);
+#: ``"switch"``: exactly this, >= 0, where 0 means that step is not done (``tau_time``).
 FIELDS: dict[str, tuple[str, str, str]] = {
     "stroke": ("cal_stroke", "m", "value"),
     "stroke_time": ("cal_stroke_time", "s", "value"),
@@ -79,6 +80,8 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "stroke_noise": ("cal_stroke_noise", "V", "bound"),
     "rest_time": ("cal_rest_time", "s", "value"),
     "rest_noise": ("cal_rest_noise", "V", "bound"),
+    "tau_time": ("cal_tau_time", "s", "switch"),
+    "tau_noise": ("cal_tau_noise", "V", "bound"),
     "shift_d31s": ("shift_d31s", "1", "bound"),
     "shift_s11s": ("shift_s11s", "1", "bound"),
 }
@@ -94,7 +97,11 @@ class Calibration:
     reading error; ``rest_time`` (s, > 0): duration of the at-rest drift measurement;
     ``rest_noise`` (V, >= 0): bound on the error of the output difference over it;
     ``shift_d31s``, ``shift_s11s`` (dimensionless, >= 0): bounds on the relative change of
-    the PVDF's ``d31s`` and ``s11s`` since the calibration. Defaults: module docstring.
+    the PVDF's ``d31s`` and ``s11s`` since the calibration; ``tau_time`` (s, >= 0): how long
+    the stroke is held after its reading to calibrate ``tau_p = Rp Cp`` from the decay
+    (0, the default: not done, the observer assumes the nominal ``Rp0 Cp0``);
+    ``tau_noise`` (V, >= 0): bound on the error of the reading at its end (used only when
+    ``tau_time > 0``). Defaults: module docstring.
     """
 
     stroke: Fraction = Fraction(100, 10**6)
@@ -105,6 +112,8 @@ class Calibration:
     rest_noise: Fraction = Fraction(1, 1000)
     shift_d31s: Fraction = Fraction(2, 100)
     shift_s11s: Fraction = Fraction(2, 100)
+    tau_time: Fraction = Fraction(0)
+    tau_noise: Fraction = Fraction(1, 1000)
 
     def __post_init__(self) -> None:
         for key, (_, unit, role) in FIELDS.items():
@@ -114,6 +123,8 @@ class Calibration:
                 raise InputError(f"calibration.{key}", float(v), _unit_text(unit), "must be > 0")
             if role == "bound" and v < 0:
                 raise InputError(f"calibration.{key}", float(v), _unit_text(unit), "an error bound must be >= 0")
+            if role == "switch" and v < 0:
+                raise InputError(f"calibration.{key}", float(v), _unit_text(unit), "must be >= 0 (0: step not done)")
         if self.ref_error >= self.stroke:
             raise InputError(
                 "calibration.ref_error",
@@ -130,7 +141,15 @@ class Calibration:
         extra = sorted(set(data) - set(FIELDS))
         if extra:
             raise InputError(f"calibration.{extra[0]}", data[extra[0]], "", f"unknown field; known: {sorted(FIELDS)}")
-        return cls(**{k: data[k] for k in FIELDS if k in data})
+        out = cls(**{k: data[k] for k in FIELDS if k in data})
+        if "tau_noise" in data and out.tau_time == 0:  # nothing silently ignored
+            raise InputError(
+                "calibration.tau_noise",
+                data["tau_noise"],
+                "V",
+                "is the reading error of the tau_p step: set tau_time > 0",
+            )
+        return out
 
     @classmethod
     def load(cls, source: str | Path) -> Calibration:
@@ -153,12 +172,16 @@ class Calibration:
         """``part`` plus the calibration parameters: exact procedure values, errors in ``[-b, b]``.
 
         ``obs_tau`` (the observer's leakage time constant) is the nominal ``Rp0 Cp0`` of
-        ``part``, exactly (the product of two exact rationals).
+        ``part``, exactly (the product of two exact rationals); with the ``tau_p`` step it
+        is unused (the observer measures ``tau0``). Without the step, ``cal_tau_noise`` is
+        an exact 0 (no reading is taken).
         """
         out = part
         for key, (name, _, role) in FIELDS.items():
             v = getattr(self, key)
-            out = out.with_(Uncertain.exact(name, v) if role == "value" else Uncertain.absolute(name, 0, v))
+            if key == "tau_noise" and self.tau_time == 0:
+                v = Fraction(0)
+            out = out.with_(Uncertain.exact(name, v) if role != "bound" else Uncertain.absolute(name, 0, v))
         return out.with_(Uncertain.exact("obs_tau", part["Rp"].nominal * part["Cp"].nominal))
 
     def as_dict(self) -> dict[str, float]:
@@ -169,6 +192,11 @@ class Calibration:
         """One line per field, with its unit; exact for decimal input."""
         out = []
         for key, (_, unit, role) in FIELDS.items():
+            if key == "tau_noise" and self.tau_time == 0:
+                continue
+            if key == "tau_time" and self.tau_time == 0:
+                out.append("tau_time = 0 (tau_p not calibrated: the observer assumes Rp0 Cp0)")
+                continue
             shown = _display_unit(unit)
             v = format_number(getattr(self, key), shown, rounding="nearest", digits=15, trim=True, with_unit=True)
             out.append(f"{key} = {'+- ' if role == 'bound' else ''}{v}")
@@ -227,14 +255,19 @@ class CalibratedAnalysis(ObserverAnalysis):
 
     def calibrated_values(self, max_time: float | None = None) -> dict[str, Enclosure]:
         """Enclosures over the box of what the calibration measures: the drift slope
-        ``s0`` (V/s) and the charge gain ``g0 = dp0/C0`` (V/m) (Eq. 15 divided by ``C0``)."""
+        ``s0`` (V/s), the charge gain ``g0 = dp0/C0`` (V/m) (Eq. 15 divided by ``C0``) and,
+        with the ``tau_p`` step, the leakage time constant ``tau0`` (s) the observer uses
+        (model quantities ``cal_s0``, ``cal_g0``, ``cal_tau0``)."""
         self.check_sensitive()
         box = self.box()
         box["y"], box["t"] = interval(0), interval(0)
-        return {
+        out = {
             "s0": bound(self._model.QUANTITIES["cal_s0"].func, box, max_time=max_time),
             "g0": bound(self._model.QUANTITIES["cal_g0"].func, box, max_time=max_time),
         }
+        if self.calibration.tau_time > 0:
+            out["tau0"] = bound(self._model.QUANTITIES["cal_tau0"].func, box, max_time=max_time)
+        return out
 
 
 def _with_settings(analysis: ObserverAnalysis, settings: ObserverSettings) -> ObserverAnalysis:
@@ -575,6 +608,14 @@ def calibrated_text(
         "calibrated observer over the box (Eq. 15 / C0: ibias0 = C0 s0, dp0 = C0 g0):",
         f"  s0 (drift slope) in {format_enclosure(s0.outer, 'mV/s', kind='outer')} mV/s",
         f"  g0 (charge gain) in {format_enclosure(g0.outer, 'V/m', kind='outer')} V/m",
+        *(
+            [
+                f"  tau0 (leakage time constant, from the step) in "
+                f"{format_enclosure(values['tau0'].outer, 's', kind='outer')} s"
+            ]
+            if "tau0" in values
+            else []
+        ),
         "",
         budget.table(top=12),
         "",

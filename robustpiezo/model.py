@@ -299,7 +299,13 @@ QUANTITIES: dict[str, Quantity] = {
             "cal_g0",
             "V/m",
             "charge gain g0 = dp0/C0 the calibration stroke gives (Eq. 15 solved for the gain)",
-            lambda p: calibration.calibrate(p).g0,
+            calibration.calibrated_gain,
+        ),
+        _Q(
+            "cal_tau0",
+            "s",
+            "leakage time constant tau0 the optional tau_p step measures (Eq. 12 solved for Rp Cp; cal_tau_time > 0)",
+            calibration.calibrated_tau0,
         ),
     ]
 }

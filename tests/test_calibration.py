@@ -28,6 +28,9 @@ from robustpiezo.calibration import (
 from robustpiezo.errors import InputError
 from robustpiezo.observer_error import ObserverAnalysis, ObserverSettings
 from robustpiezo.physics import calibration as cal
+from robustpiezo.physics import sensing
+from robustpiezo.physics.stack import cantilever_from_parameters
+from robustpiezo.uncertainty import ToleranceSet
 
 UM = Fraction(1, 10**6)
 SETTINGS = ObserverSettings(ymax=100 * UM, T=Fraction(1), spec=5 * UM, horizon_max=Fraction(200), t_tol=Fraction(1))
@@ -131,6 +134,61 @@ def test_calibration_beats_the_nominal_observer():
     nominal = ObserverAnalysis(settings=SETTINGS).error()
     calibrated = CalibratedAnalysis(settings=SETTINGS).error()
     assert float(calibrated.outer.hi) < 0.25 * float(nominal.inner.hi)
+
+
+# ------------------------------------------------------------------ tau_p from a step
+
+TAU_STEP = Calibration(tau_time=Fraction(100))
+
+
+@pytest.fixture(scope="module")
+def stepped() -> CalibratedAnalysis:
+    return CalibratedAnalysis(settings=SETTINGS, calibration=TAU_STEP)
+
+
+def test_tau_step_fields_and_their_box():
+    off = Calibration().tolerances(ToleranceSet.defaults())
+    assert off["cal_tau_time"].nominal == 0 and off["cal_tau_noise"].is_exact and off["cal_tau_noise"].nominal == 0
+    on = TAU_STEP.tolerances(ToleranceSet.defaults())
+    assert on["cal_tau_time"].nominal == 100 and on["cal_tau_noise"].hi == Fraction(1, 1000)
+    assert "tau_time = 100 s" in TAU_STEP.describe() and "tau_noise = +- 1 mV" in TAU_STEP.describe()
+    assert not any("tau_noise" in line for line in Calibration().describe())
+
+
+def test_tau_step_bad_values_are_refused_by_name_and_unit():
+    with pytest.raises(InputError, match=r"calibration\.tau_time.* s: must be >= 0"):
+        Calibration(tau_time=-1)
+    with pytest.raises(InputError, match=r"calibration\.tau_noise.* V: an error bound"):
+        Calibration(tau_time=100, tau_noise=-1e-3)
+    with pytest.raises(InputError, match=r"calibration\.tau_noise.*set tau_time > 0"):  # not silently ignored
+        Calibration.from_mapping({"tau_noise": "1e-3"})
+
+
+def test_monte_carlo_parts_with_the_tau_step_stay_inside_the_bound(stepped):
+    enc = stepped.error()
+    parts = sample(stepped, 2000, seed=5)
+    values = [cal.calibrated_error_direct(p) for p in parts]
+    assert min(values) >= float(enc.outer.lo) and max(values) <= float(enc.outer.hi)
+    assert max(values) - min(values) > 0.9 * (float(enc.outer.hi) - float(enc.outer.lo))
+    # the measured tau0 of each part lies in the printed enclosure, and tracks Rp Cp
+    tau0 = stepped.calibrated_values()["tau0"].outer
+    for p in parts[:300]:
+        t0 = cal.calibrate(p).tau0
+        assert float(tau0.lo) <= t0 <= float(tau0.hi)
+        # by hand: h1 - h2 = (A D/tau)(1 + eta), |eta| <= (|n_tau| + |n_stroke| + |sigma| D) tau/(|A| D)
+        tau, ts, d = p["Rp"] * p["Cp"], p["cal_stroke_time"], 100.0
+        a = abs(sensing.dp_voltage(cantilever_from_parameters(p)) * p["cal_stroke"] / p["C"])
+        sigma = abs(p["cal_rest_noise"]) / p["cal_rest_time"]
+        eta = (abs(p["cal_tau_noise"]) + abs(p["cal_stroke_noise"]) + sigma * d) * tau / (a * d)
+        eps = (sigma * ts + abs(p["cal_stroke_noise"])) / (a * (1 - ts / tau))
+        assert abs((t0 - ts) / (tau - ts) - 1) <= (eps + eta) / (1 - eta) * (1 + 1e-9)
+
+
+def test_tau_step_lengthens_the_guaranteed_reset_period(analysis, stepped):
+    # without the step the observer's tau0 = Rp0 Cp0 is off by the Rp, Cp tolerances,
+    # a gain error growing with t; measured, only the reading errors remain
+    (plain, step) = reset_schedule([analysis, stepped])
+    assert step.horizon.lo > 1.5 * plain.horizon.hi  # proved better, not just estimated
 
 
 # ------------------------------------------------------------------ budget

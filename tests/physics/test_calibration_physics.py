@@ -181,3 +181,118 @@ def test_a_batch_row_without_gain_is_undecided_and_the_others_unchanged():
         alone = {k: Interval(float(v.lo[i]), float(v.hi[i])) for k, v in batch.items()}
         one = cal.calibrated_error(alone)
         assert float(enc.lo[i]) == float(one.lo) and float(enc.hi[i]) == float(one.hi)
+
+
+# ------------------------------------------------------------------ tau_p from a step
+
+STEP = {"cal_tau_time": 100.0}
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_tau_step_makes_a_perfect_calibration_exact_whatever_obs_tau(seed):
+    # the observer measures tau0 = Rp Cp itself: the assumed obs_tau no longer matters
+    p = {**part(np.random.default_rng(50 + seed)), **STEP, "obs_tau": 1000.0}
+    for y, t in ((1e-4, 0.0), (-2.5e-4, 1.0), (3e-4, 200.0)):
+        q = {**p, "y": y, "t": t}
+        assert cal.calibrated_error(q) == pytest.approx(0.0, abs=1e-18)
+        assert cal.calibrated_error_direct(q) == pytest.approx(0.0, abs=1e-15)
+    assert cal.calibrate(p).tau0 == pytest.approx(p["Rp"] * p["Cp"], rel=1e-12)
+
+
+def test_tau_reading_error_alone_gives_the_hand_derived_tau_and_error():
+    # by hand (Eq. 12, no other error): h(t) = A (1 - t/tau), A = dp S / C; the second
+    # reading is n too high, so h2 = A (1 - t2/tau) - n and tau0 = ts + D h1 / (A D/tau + n);
+    # the gain is exact at ts, so yhat(t)/y = [k0(t)/k0(ts)] (1 - t/tau)/(1 - ts/tau)
+    p = {**part(np.random.default_rng(9)), **STEP, "cal_tau_noise": 1e-3, "y": 2e-4, "t": 50.0}
+    tau, ts, d, n = p["Rp"] * p["Cp"], p["cal_stroke_time"], 100.0, 1e-3
+    a = sensing.dp_voltage(cantilever_from_parameters(p)) * p["cal_stroke"] / p["C"]
+    tau0 = ts + d * a * (1 - ts / tau) / (a * d / tau + n)
+    assert cal.calibrate(p).tau0 == pytest.approx(tau0, rel=1e-10)
+    ratio = (tau0 / (tau0 - 50.0)) / (tau0 / (tau0 - ts)) * (1 - 50.0 / tau) / (1 - ts / tau)
+    expected = 2e-4 * (ratio - 1)
+    assert abs(expected) > 1e-8  # a real effect, not a test of zero
+    assert cal.calibrated_error(p) == pytest.approx(expected, rel=1e-8)
+    assert cal.calibrated_error_direct(p) == pytest.approx(expected, rel=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_closed_form_equals_the_procedure_with_the_tau_step(seed):
+    rng = np.random.default_rng(200 + seed)
+    for _ in range(25):
+        p = part(rng)
+        p.update(
+            y=rng.uniform(-3e-4, 3e-4),
+            t=rng.uniform(0, 300),
+            F=rng.uniform(-1e-3, 1e-3),
+            obs_tau=p["obs_tau"] * (1 + 0.3 * rng.uniform(-1, 1)),
+            cal_ref_error=rng.uniform(-1e-6, 1e-6),
+            cal_stroke_noise=rng.uniform(-1e-3, 1e-3),
+            cal_rest_noise=rng.uniform(-1e-3, 1e-3),
+            cal_tau_noise=rng.uniform(-1e-3, 1e-3),
+            cal_tau_time=rng.uniform(100, 500),  # (a decay well above the reading errors)
+            shift_d31s=rng.uniform(-0.1, 0.1),
+            shift_s11s=rng.uniform(-0.1, 0.1),
+            cal_stroke_time=rng.uniform(1e-3, 1),
+        )
+        direct = cal.calibrated_error_direct(p)
+        assert cal.calibrated_error(p) == pytest.approx(direct, rel=1e-8, abs=1e-10 * abs(p["y"]) + 1e-17)
+
+
+def test_tau_step_enclosure_contains_the_50_digit_procedure():
+    # the step-by-step procedure at 50 digits (robustpiezo.testing, mpmath) lies in the
+    # interval kernel's enclosure of the rearranged form at the same point
+    from robustpiezo.testing import classify, reference_value
+
+    rng = np.random.default_rng(12)
+    for _ in range(10):
+        p = part(rng)
+        p.update(
+            y=float(rng.uniform(-3e-4, 3e-4)),
+            t=float(rng.uniform(0, 300)),
+            cal_tau_time=float(rng.uniform(10, 500)),
+            cal_tau_noise=float(rng.uniform(-1e-3, 1e-3)),
+            cal_stroke_noise=float(rng.uniform(-1e-3, 1e-3)),
+            cal_rest_noise=float(rng.uniform(-1e-3, 1e-3)),
+        )
+        ref = reference_value(cal.calibrated_error_direct, p)
+        enc = cal.calibrated_error({k: Interval(v) for k, v in p.items()})
+        assert classify(ref, float(enc.lo), float(enc.hi)) == "inside"
+
+
+def test_tau_step_interval_box_contains_sampled_procedures():
+    rng = np.random.default_rng(13)
+    p = parameters.nominal(**model.OBSERVER_DESIGN)
+    box = {k: Interval(v) for k, v in p.items()}
+    for k, r in {"Rp": 0.2, "Cp": 0.1, "C": 0.05, "d31s": 0.1, "s11s": 0.1}.items():
+        box[k] = Interval(p[k] * (1 - r), p[k] * (1 + r)) if p[k] > 0 else Interval(p[k] * (1 + r), p[k] * (1 - r))
+    extra = {
+        "y": (-3e-4, 3e-4),
+        "t": (0.0, 200.0),
+        "cal_tau_noise": (-1e-3, 1e-3),
+        "cal_stroke_noise": (-1e-3, 1e-3),
+        "cal_rest_noise": (-1e-3, 1e-3),
+    }
+    for k, (lo, hi) in extra.items():
+        box[k] = Interval(lo, hi)
+    box["cal_tau_time"] = Interval(100.0)
+    enc = cal.calibrated_error(box)
+    for _ in range(300):
+        q = {k: float(rng.uniform(float(v.lo), float(v.hi))) for k, v in box.items()}
+        assert float(enc.lo) <= cal.calibrated_error_direct(q) <= float(enc.hi)
+
+
+def test_tau_step_switch_and_lost_decay_are_refused():
+    p = {**part(np.random.default_rng(4)), "y": 1e-4, "t": 1.0}
+    with pytest.raises(InputError, match="cal_tau_time"):
+        cal.calibrated_error({**p, "cal_tau_time": -1.0})
+    with pytest.raises(InputError, match="either 0"):  # a box mixing 'no step' and 'step'
+        cal.calibrated_error({**{k: Interval(v) for k, v in p.items()}, "cal_tau_time": Interval(0.0, 10.0)})
+    with pytest.raises(InputError, match="cal_stroke_time \\+ cal_tau_time"):  # beyond Eq. 12's validity
+        cal.calibrated_error({**p, "cal_tau_time": 1e5})
+    # a second reading error as large as the whole decay: 1 + eta <= 0
+    a = sensing.dp_voltage(cantilever_from_parameters(p)) * p["cal_stroke"] / p["C"]
+    lost = -1.5 * a * 10.0 / (p["Rp"] * p["Cp"])
+    with pytest.raises(InputError, match="1 \\+ eta"):
+        cal.calibrated_error({**p, "cal_tau_time": 10.0, "cal_tau_noise": lost})
+    with pytest.raises(InputError, match="decay measured"):
+        cal.calibrate({**p, "cal_tau_time": 10.0, "cal_tau_noise": lost})
