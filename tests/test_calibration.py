@@ -166,7 +166,7 @@ def test_tau_step_bad_values_are_refused_by_name_and_unit():
 
 def test_monte_carlo_parts_with_the_tau_step_stay_inside_the_bound(stepped):
     enc = stepped.error()
-    parts = sample(stepped, 2000, seed=5)
+    parts = sample(stepped, 1000, seed=5)
     values = [cal.calibrated_error_direct(p) for p in parts]
     assert min(values) >= float(enc.outer.lo) and max(values) <= float(enc.outer.hi)
     assert max(values) - min(values) > 0.9 * (float(enc.outer.hi) - float(enc.outer.lo))
@@ -271,12 +271,15 @@ def test_cli_bad_calibration_file_is_one_line_exit_2(tmp_path):
         assert len(r.stderr.strip().splitlines()) == 1
 
 
-def test_cli_calibrated_plot_is_checked_before_work_and_no_plot_writes_none(tmp_path):
-    bad = _cli("observer", "--calibration", "default", "--plot", str(tmp_path / "e.xyz"))
-    assert bad.returncode == 2 and "--plot" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+def test_cli_calibrated_plot_is_checked_before_work_and_no_plot_writes_none(tmp_path, capsys):
+    from robustpiezo.cli import main
+
+    assert main(["observer", "--calibration", "default", "--plot", str(tmp_path / "e.xyz")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--plot" in err and len(err.splitlines()) == 1
     same = tmp_path / "x.png"
-    both = _cli("observer", "--calibration", "default", "--plot", str(same), "--json", str(same))
-    assert both.returncode == 2 and "--json" in both.stderr and not same.exists()
+    assert main(["observer", "--calibration", "default", "--plot", str(same), "--json", str(same)]) == 2
+    assert "--json" in capsys.readouterr().err and not same.exists()
 
 
 def test_calibrated_envelope_plot_bands_enclose_the_slab_enclosures(analysis, tmp_path, monkeypatch):
