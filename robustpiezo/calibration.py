@@ -30,6 +30,16 @@ your bench; each is a bound on an error, not its standard deviation):
 - ``shift_d31s = shift_s11s = 2 %``: the PVDF's properties change reversibly with
   temperature (piezo film manufacturers publish the temperature curves of ``d33`` and
   ``g31``) and with ageing; 2 % stands for a few kelvin between the calibration and use.
+- ``tau_time = 0``: the optional ``tau_p`` step is not done (the observer assumes the
+  nominal ``Rp0 Cp0``). Holding the stroke ``tau_time = 100 s`` with ``tau_noise = 1 mV``
+  (the default reading error, used only then) measures ``Rp Cp`` of each part to a few
+  per cent and about doubles the guaranteed reset period (README); it costs 100 s of
+  line time per part, which is why it is off by default.
+- ``shift_ibias = 0``: the bias current at use equals the one measured at rest. It is
+  not: an FET-input op-amp's bias current roughly doubles every 10 K, so a few kelvin
+  between calibration and use change the nominal -1.7 pA by a few tenths of a pA, an
+  uncorrected drift of ``shift_ibias/C`` (V/s) that the observer integrates. The default
+  leaves it out so the other defaults stand alone; declare your bound (A) to include it.
 """
 
 from __future__ import annotations
@@ -84,6 +94,7 @@ FIELDS: dict[str, tuple[str, str, str]] = {
     "tau_noise": ("cal_tau_noise", "V", "bound"),
     "shift_d31s": ("shift_d31s", "1", "bound"),
     "shift_s11s": ("shift_s11s", "1", "bound"),
+    "shift_ibias": ("shift_ibias", "A", "bound"),
 }
 
 
@@ -101,7 +112,8 @@ class Calibration:
     the stroke is held after its reading to calibrate ``tau_p = Rp Cp`` from the decay
     (0, the default: not done, the observer assumes the nominal ``Rp0 Cp0``);
     ``tau_noise`` (V, >= 0): bound on the error of the reading at its end (used only when
-    ``tau_time > 0``). Defaults: module docstring.
+    ``tau_time > 0``); ``shift_ibias`` (A, >= 0): bound on the change of the op-amp's bias
+    current since the at-rest measurement (temperature; default 0). Defaults: module docstring.
     """
 
     stroke: Fraction = Fraction(100, 10**6)
@@ -114,6 +126,7 @@ class Calibration:
     shift_s11s: Fraction = Fraction(2, 100)
     tau_time: Fraction = Fraction(0)
     tau_noise: Fraction = Fraction(1, 1000)
+    shift_ibias: Fraction = Fraction(0)
 
     def __post_init__(self) -> None:
         for key, (_, unit, role) in FIELDS.items():

@@ -82,6 +82,7 @@ PARAMETERS: dict[str, Parameter] = {
         _P("cal_tau_noise", "V", "0", "error of the amplifier-output reading at the end of the tau_p step"),
         _P("shift_d31s", "1", "0", "relative change of d31s since the calibration (temperature, ageing)"),
         _P("shift_s11s", "1", "0", "relative change of s11s since the calibration (temperature, ageing)"),
+        _P("shift_ibias", "A", "0", "change of the op-amp bias current ibias since the calibration (temperature)"),
         _P("obs_tau", "s", "3583.4", "leakage time constant Rp0 Cp0 the observer assumes (437e9 ohm * 8.2e-9 F)", +1),
     ]
 }
@@ -126,6 +127,7 @@ PLAUSIBLE_RANGES: dict[str, tuple[str, str]] = {
     "cal_tau_noise": ("-1e3", "1e3"),
     "shift_d31s": ("-0.9", "0.9"),
     "shift_s11s": ("-0.9", "0.9"),
+    "shift_ibias": ("-1e-6", "1e-6"),
     "obs_tau": ("1e-6", "1e12"),
 }
 

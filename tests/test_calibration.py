@@ -321,3 +321,15 @@ def test_nominal_only_analyses_are_refused_not_silently_nominal(analysis):
     for method in (analysis.force_bias, analysis.report, analysis.headline):
         with pytest.raises(TypeError, match="nominal observer only"):
             method()
+
+
+def test_bias_current_shift_widens_the_bound_and_monte_carlo_stays_inside():
+    shifted = CalibratedAnalysis(settings=SETTINGS, calibration=Calibration(shift_ibias=Fraction(2, 10**13)))
+    enc = shifted.error()
+    assert shifted.tolerances["shift_ibias"].hi == Fraction(2, 10**13)
+    values = [cal.calibrated_error_direct(p) for p in sample(shifted, 1000, seed=9)]
+    assert min(values) >= float(enc.outer.lo) and max(values) <= float(enc.outer.hi)
+    budget = {r.name: r.share for r in error_budget(shifted).rows}
+    assert budget["shift_ibias"] > 0.05  # a lever the budget shows
+    with pytest.raises(InputError, match=r"calibration\.shift_ibias.* A: an error bound"):
+        Calibration(shift_ibias=-1e-13)

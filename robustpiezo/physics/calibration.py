@@ -26,7 +26,8 @@ taken from one parameter mapping ``p`` (names of :data:`robustpiezo.parameters.P
 4. **operation**: the observer ``yhat(t) = k0(t) (s0 t - uo(t)) / g0`` (Eq. 15 divided
    through by ``C0``: ``ibias0 = C0 s0``, ``dp0 = C0 g0``, so ``C0`` cancels and need not
    be known), on the part whose PVDF has drifted since: ``d31s (1 + shift_d31s)``,
-   ``s11s (1 + shift_s11s)`` (temperature, ageing).
+   ``s11s (1 + shift_s11s)`` (temperature, ageing), and whose op-amp bias current has
+   changed by ``shift_ibias`` (A): the drift subtracted is the one measured in step 1.
 
 ``tau0`` (s) is the leakage time constant the observer assumes: ``obs_tau`` (the nominal
 ``Rp0 Cp0``) unless it is calibrated from the step (3.). The real circuit leaks by Eq. 12 (first order), the
@@ -166,10 +167,12 @@ def calibrate(p: Mapping[str, Any]) -> CalibratedObserver:
 
 
 def operating_part(p: Mapping[str, Any]) -> dict[str, Any]:
-    """The part in operation: ``p`` with ``d31s (1 + shift_d31s)`` and ``s11s (1 + shift_s11s)``."""
+    """The part in operation: ``p`` with ``d31s (1 + shift_d31s)``, ``s11s (1 + shift_s11s)``
+    and the bias current ``ibias + shift_ibias`` (A; it was measured at rest, step 1)."""
     q = dict(p)
     q["d31s"] = p["d31s"] * (1 + p["shift_d31s"])
     q["s11s"] = p["s11s"] * (1 + p["shift_s11s"])
+    q["ibias"] = p["ibias"] + p["shift_ibias"]
     return q
 
 
@@ -222,8 +225,9 @@ def calibrated_error(p: Mapping[str, Any]) -> Any:
       ``1 + lam = k0(t)(1 - t/tau)/(k0(ts)(1 - ts/tau))``, i.e.
       ``lam = (tau - tau0)(t - ts)/((tau0 - t)(tau - ts))``, and ``r`` = :func:`shift_gain`.
 
-    So ``e = y (G - 1) - G y_F/4 + k0(t) sigma t / g0``. With zero calibration errors, no
-    shift, ``F = 0`` and ``tau0 = tau`` it is exactly 0.
+    So ``e = y (G - 1) - G y_F/4 + k0(t) (sigma - shift_ibias/C) t / g0`` (a bias current
+    that changed by ``shift_ibias`` since step 1 drifts at ``shift_ibias/C`` uncorrected).
+    With zero calibration errors, no shift, ``F = 0`` and ``tau0 = tau`` it is exactly 0.
 
     With the ``tau_p`` step (``D = cal_tau_time > 0``), ``tau0`` is measured:
     ``h1 - h2 = (Dc S D/tau)(1 + eta)``, ``eta = (cal_tau_noise - cal_stroke_noise - sigma D) tau/(Dc S D)``,
@@ -267,7 +271,11 @@ def calibrated_error(p: Mapping[str, Any]) -> Any:
     force = p.get("F", 0)
     c = sensing.LOADINGS["tip_force"] / sensing.LOADINGS["voltage"] - 1  # dp_F/dp_u - 1 = -1/4 (exact)
     y_f = actuation.tip_force_deflection(cantilever_from_parameters(operating_part(p)), force)
-    e = p["y"] * (gain - 1) + c.numerator * gain * y_f / c.denominator + k0 * sigma * t / g0
+    e = (
+        p["y"] * (gain - 1)
+        + c.numerator * gain * y_f / c.denominator
+        + k0 * (sigma - p["shift_ibias"] / p["C"]) * t / g0
+    )
     return e if bad is None else _whole_line_rows(e, bad)
 
 

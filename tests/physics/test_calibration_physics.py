@@ -296,3 +296,35 @@ def test_tau_step_switch_and_lost_decay_are_refused():
         cal.calibrated_error({**p, "cal_tau_time": 10.0, "cal_tau_noise": lost})
     with pytest.raises(InputError, match="decay measured"):
         cal.calibrate({**p, "cal_tau_time": 10.0, "cal_tau_noise": lost})
+
+
+# ------------------------------------------------------------------ bias current changed since the calibration
+
+
+def test_bias_current_shift_is_an_uncorrected_drift():
+    # by hand: the output drifts b t / C more than measured at rest, so
+    # s0 t - uo = (dp/C)(1 - t/tau) y - b t / C and, the gain being exact (g0 = dp/C),
+    # yhat - y = -k0(t) b t / dp with k0(t) = tau/(tau - t)
+    p = {**part(np.random.default_rng(21)), "shift_ibias": 2e-13, "y": 1e-4, "t": 30.0}
+    p["obs_tau"] = p["Rp"] * p["Cp"]
+    dp = sensing.dp_voltage(cantilever_from_parameters(p))
+    tau = p["obs_tau"]
+    expected = -(tau / (tau - 30.0)) * 2e-13 * 30.0 / dp
+    assert cal.calibrated_error(p) == pytest.approx(expected, rel=1e-9)
+    assert cal.calibrated_error_direct(p) == pytest.approx(expected, rel=1e-6)
+
+
+@pytest.mark.parametrize("step", [{}, STEP])
+def test_closed_form_equals_the_procedure_with_a_bias_shift(step):
+    rng = np.random.default_rng(300)
+    for _ in range(25):
+        p = {**part(rng), **step}
+        p.update(
+            y=rng.uniform(-3e-4, 3e-4),
+            t=rng.uniform(0, 100),
+            shift_ibias=rng.uniform(-5e-13, 5e-13),
+            cal_stroke_noise=rng.uniform(-1e-3, 1e-3),
+            cal_rest_noise=rng.uniform(-1e-3, 1e-3),
+        )
+        direct = cal.calibrated_error_direct(p)
+        assert cal.calibrated_error(p) == pytest.approx(direct, rel=1e-8, abs=1e-10 * abs(p["y"]) + 1e-17)
