@@ -11,7 +11,9 @@ and calibration). Prints one row per run: wall time, whether the paving is compl
 box (a lower bound, rounded down). Then one row per run of the tolerance synthesis of
 ``examples/observer_levers.py`` (t): tolerances on Rp, Cp (relative) and hs (absolute) for
 the calibrated observer error <= 5 um over 1 s: wall time, completeness, box counts,
-robust corner checks and the number of front corners.
+robust corner checks and the number of front corners. Then the same synthesis read from
+the TOML spec ``examples/tolerance_front.toml`` (the path of ``robustpiezo design``), whose
+front must be the same corners.
 """
 
 from __future__ import annotations
@@ -65,6 +67,21 @@ def main() -> None:
         c = front.counts
         boxes = f"{c['inside']} | {c['boundary']} | {c['outside']}"
         print(f"| {i + 1} | {wall:.1f} s | {front.complete} | {boxes} | {front.checks} | {len(front.front)} |")
+    spec = design.load(Path(__file__).resolve().parents[1] / "examples" / "tolerance_front.toml")
+    print("\nthe same synthesis from examples/tolerance_front.toml (robustpiezo design)")
+    print("| run | wall time | complete | inside | boundary | outside | corner checks | same front |")
+    print("|---|---|---|---|---|---|---|---|")
+    for i in range(args.repeats):
+        start = time.perf_counter()
+        from_spec = spec.solve()
+        wall = time.perf_counter() - start
+        if not isinstance(from_spec, Front):
+            print(f"| {i + 1} | {wall:.1f} s | {from_spec} |")
+            continue
+        c = from_spec.counts
+        boxes = f"{c['inside']} | {c['boundary']} | {c['outside']}"
+        same = isinstance(front, Front) and from_spec.front == front.front
+        print(f"| {i + 1} | {wall:.1f} s | {from_spec.complete} | {boxes} | {from_spec.checks} | {same} |")
 
 
 if __name__ == "__main__":

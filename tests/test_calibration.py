@@ -333,3 +333,22 @@ def test_bias_current_shift_widens_the_bound_and_monte_carlo_stays_inside():
     assert budget["shift_ibias"] > 0.05  # a lever the budget shows
     with pytest.raises(InputError, match=r"calibration\.shift_ibias.* A: an error bound"):
         Calibration(shift_ibias=-1e-13)
+
+
+def test_design_spec_calibration_table_adds_the_calibration_box():
+    from robustpiezo import design
+
+    spec = {
+        "variables": {"L": {"range": ["10e-3", "30e-3"], "eps": "1e-3"}},
+        "constraints": [{"quantity": "yhat_error_calibrated", "abs": True, "at_most": "5e-6"}],
+        "parameters": {"hal": {"nominal": "150e-6"}},
+        "calibration": {"ref_error": "0.2e-6", "tau_time": "100"},
+    }
+    tol = design.from_mapping(spec, "q.toml").tolerances
+    assert tol["cal_ref_error"].hi == Fraction(2, 10**7) and tol["cal_tau_time"].nominal == 100
+    assert tol["obs_tau"].nominal == tol["Rp"].nominal * tol["Cp"].nominal
+    assert design.from_mapping({**spec, "calibration": "default"}, "q.toml").tolerances["shift_d31s"].hi == Fraction(
+        2, 100
+    )
+    with pytest.raises(ValueError, match=r"q\.toml: calibration\.strokes"):
+        design.from_mapping({**spec, "calibration": {"strokes": 1}}, "q.toml")
