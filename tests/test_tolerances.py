@@ -346,6 +346,19 @@ def _one_line(capsys) -> str:
         (('quantity = "tau_p"', 'quantity = "tau_q"'), ["constraints[0].quantity", "unknown quantity"]),
         (('eps = "0.02" }\nCp', 'eps = "0" }\nCp'), ["synthesis.Rp.eps", "must be > 0"]),
     ],
+    ids=[
+        "negative-width",
+        "width-reaches-zero",
+        "unknown-parameter",
+        "unknown-entry-key",
+        "no-rel-or-abs",
+        "unknown-top-level-key",
+        "paving-and-synthesis",
+        "tolerance-also-in-parameters",
+        "over-on-a-tolerance-variable",
+        "unknown-quantity",
+        "zero-resolution",
+    ],
 )
 def test_bad_synthesis_specs_are_one_line_exit_2(tmp_path, capsys, edit, needles):
     text = TAU_SPEC.replace(*edit, 1)
@@ -380,6 +393,7 @@ def test_spec_infeasible_at_zero_tolerance_names_the_binding_quantity(tmp_path, 
         (["--eps", "Lx=0.1"], "unknown tolerance variable"),
         (["--eps", "Rp=-1"], "must be > 0"),
     ],
+    ids=["npz", "workers", "axes-without-plot", "axes-not-tolerances", "eps-unknown", "eps-negative"],
 )
 def test_bad_synthesis_options_are_refused_before_work(tmp_path, capsys, args, needle):
     assert _design(tmp_path, TAU_SPEC, *args) == 2
