@@ -1068,7 +1068,8 @@ def run_spec(args: Any, spec: ToleranceSpec) -> int:
     out = sys.stdout if args.json != "-" else sys.stderr
     uncertain = [k for k in spec.tolerances.uncertain_names() if k not in names]
     print(
-        f"{spec.name}: tolerance synthesis over {len(names)} tolerances, {len(spec.constraints)} constraints, "
+        f"{spec.name}: tolerance synthesis over {len(names)} tolerance{'s' * (len(names) != 1)}, "
+        f"{len(spec.constraints)} constraint{'s' * (len(spec.constraints) != 1)}, "
         f"uncertain: {', '.join(uncertain) or '(none)'}",
         file=out,
     )
