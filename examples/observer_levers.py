@@ -15,13 +15,15 @@ Run:  .venv/bin/python examples/observer_levers.py [--out DIR] [--max-seconds S]
     of the tolerance box by robust corner checks; its Pareto front, drawn).
     ibias is calibrated out (its share of the error budget is 0 %), so it is not a lever.
 (r) the longest integrator reset period for 5 um (and 10 um), nominal and calibrated
-    observers, at the observer design (hal = 150 um), with its proof.
+    observers (the latter also with the optional tau_p step: the stroke held 100 s more,
+    Rp*Cp measured from its decay), at the observer design (hal = 150 um), with its proof.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+from dataclasses import replace
 from fractions import Fraction
 
 from robustpiezo import design, tolerances
@@ -115,7 +117,8 @@ def main() -> None:
     print("\nerror budgets at the observer design (hal = 150 um), |y| <= 100 um, t in [0, 1] s:")
     for a in (nominal, calibrated):
         print(error_budget(a).table(top=6))
-    periods = reset_schedule([nominal, calibrated], specs=["5e-6", "10e-6"])
+    stepped = CalibratedAnalysis(settings=settings, calibration=replace(calibration, tau_time=Fraction(100)))
+    periods = reset_schedule([nominal, calibrated, stepped], specs=["5e-6", "10e-6"])
     print("\n(r) " + schedule_table(periods, settings.ymax))
 
 

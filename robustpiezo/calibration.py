@@ -290,7 +290,9 @@ def _with_settings(analysis: ObserverAnalysis, settings: ObserverSettings) -> Ob
 
 
 def _observer_name(analysis: ObserverAnalysis) -> str:
-    return "calibrated" if isinstance(analysis, CalibratedAnalysis) else "nominal"
+    if isinstance(analysis, CalibratedAnalysis):
+        return "calibrated+tau" if analysis.calibration.tau_time > 0 else "calibrated"
+    return "nominal"
 
 
 # ---------------------------------------------------------------------------------
@@ -413,14 +415,14 @@ def schedule_table(periods: Sequence[ResetPeriod], ymax: Fraction) -> str:
     """The reset schedule as text: lower bounds rounded down, upper bounds up."""
     lines = [
         f"reset schedule (|y| <= {_setting(ymax, 'µm')}): the longest reset period with |yhat - y| <= spec guaranteed",
-        f"  {'observer':<11} {'spec':>9} {'period (guaranteed)':>22} {'violation proved at':>22}",
+        f"  {'observer':<14} {'spec':>9} {'period (guaranteed)':>22} {'violation proved at':>22}",
     ]
     for r in periods:
         h = r.horizon
         upper = f"<= {format_upper(h.hi, 's', digits=4)} s" if math.isfinite(h.hi) else f"none up to {h.searched:g} s"
         # T* >= lo is the claim: rounded down; lo = 0 means no reset period meets the spec
         period = f">= {format_lower(h.lo, 's', digits=4)} s" if h.lo > 0 else "none"
-        lines.append(f"  {r.observer:<11} {_setting(r.spec, 'µm'):>9} {period:>22} {upper:>22}")
+        lines.append(f"  {r.observer:<14} {_setting(r.spec, 'µm'):>9} {period:>22} {upper:>22}")
     return "\n".join(lines)
 
 

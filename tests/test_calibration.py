@@ -11,6 +11,7 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import replace
 from fractions import Fraction
 from pathlib import Path
 
@@ -352,3 +353,8 @@ def test_design_spec_calibration_table_adds_the_calibration_box():
     )
     with pytest.raises(ValueError, match=r"q\.toml: calibration\.strokes"):
         design.from_mapping({**spec, "calibration": {"strokes": 1}}, "q.toml")
+
+
+def test_tau_step_example_is_the_defaults_plus_the_step():
+    example = Path(__file__).resolve().parents[1] / "examples" / "calibration_tau_step.toml"
+    assert Calibration.load(example) == replace(Calibration(), tau_time=Fraction(100))
