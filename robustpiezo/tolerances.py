@@ -213,12 +213,13 @@ class Requirement:
 class Corner:
     """One checked tolerance vector: ``verdict`` ``"feasible"`` (proved for every part),
     ``"infeasible"`` (a counterexample part exists) or ``"unknown"``; ``binding``: the
-    requirement that failed or was undecided, with its enclosure."""
+    requirement that failed or was undecided (``index``: its position), with its enclosure."""
 
     r: tuple[Fraction, ...]
     verdict: str
     binding: str | None = None
     enclosure: Enclosure | None = None
+    index: int | None = None
 
 
 @dataclass(frozen=True)
@@ -422,7 +423,7 @@ def _check(
     ]
     verdict: list[Corner | None] = [None] * len(corners)
     pending = list(range(len(corners)))
-    for req in requirements:
+    for index, req in enumerate(requirements):
         if not pending:
             break
         g = _reparametrised(req.func, variables)
@@ -437,11 +438,11 @@ def _check(
         still = []
         for k, enc in zip(pending, encs, strict=True):
             if req.violated(enc):
-                verdict[k] = Corner(corners[k], "infeasible", req.name, enc)
+                verdict[k] = Corner(corners[k], "infeasible", req.name, enc, index)
             elif req.holds(enc):
                 still.append(k)
             else:
-                verdict[k] = Corner(corners[k], "unknown", req.name, enc)
+                verdict[k] = Corner(corners[k], "unknown", req.name, enc, index)
         pending = still
     for k in pending:
         verdict[k] = Corner(corners[k], "feasible")
@@ -881,6 +882,103 @@ def front_claims(record: Mapping[str, Any], front: Sequence[Any], where: str = "
     return claims
 
 
+def counterexample_claims(
+    record: Mapping[str, Any], counterexamples: Sequence[Any], where: str = "payload"
+) -> list[dict[str, Any]]:
+    """The claims (stored form) of the counterexamples of a tolerance front: for each, the
+    requirement is violated at its ``point`` (exact values, each decoded to the tightest
+    floats around it; the other parameters at their declared values): ``outside`` the
+    exact spec enclosed outward, so a proved claim is a real part beyond the spec. Used by
+    :func:`front_result` and by ``verify`` (:func:`front_coverage`)."""
+    from .results import ResultError, encode_claim, exact_value
+
+    claims = []
+    for k, cx in enumerate(counterexamples):
+        w = f"{where}.counterexamples[{k}]"
+        if not isinstance(cx, Mapping) or set(cx) != {"corner", "requirement", "point"}:
+            raise ResultError(f"{w}: must be {{'corner', 'requirement', 'point'}}")
+        i = cx["requirement"]
+        if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < len(record["requirements"]):
+            raise ResultError(f"{w}.requirement = {i!r}: not a requirement index")
+        r = record["requirements"][i]
+
+        def exact(x: Any, key: str, w: str = w) -> Fraction | None:
+            return None if x is None else exact_value(x, f"{w}.{key}")
+
+        signed, lo, hi = _limits(bool(r["abs"]), exact(r["at_least"], "at_least"), exact(r["at_most"], "at_most"))
+        out_lo = -math.inf if lo is None else numeric.exact_bounds(lo)[0]  # the exact spec, enclosed outward
+        out_hi = math.inf if hi is None else numeric.exact_bounds(hi)[1]
+        box: dict[str, Any] = {n: (exact(x, f"point.{n}"),) * 2 for n, x in cx["point"].items()}
+        box.update({n: (exact(x, f"inputs.{n}"),) * 2 for n, x in r["inputs"].items()})
+        shown = ", ".join(
+            f"{v['name']} +- {_shown_tolerance(v, x)}" for v, x in zip(record["variables"], cx["corner"], strict=True)
+        )
+        name = f"|{r['quantity']}|" if r["abs"] else r["quantity"]
+        claim: dict[str, Any] = {
+            "label": f"counterexample {k}: a part within {shown} violates requirement {i} ({name})",
+            "quantity": r["quantity"],
+            "abs": bool(r["abs"]) and not signed,
+            "box": box,
+            "outside": (out_lo, out_hi),
+        }
+        if r["quantity"] == "observer_error":
+            claim["args"] = {"designed": [], "nominal": record["observer_nominal"]}
+        claims.append(encode_claim(claim, f"{w} claim"))
+    return claims
+
+
+def _counterexamples(spec: ToleranceSpec, front: Front) -> list[dict[str, Any]]:
+    """The minimal infeasible corners of ``front`` with the violating part the bound engine
+    found (its ``argmax``/``argmin``, ``dev_NAME`` turned back into the parameter
+    ``toleranced(p0, 1, w)`` exactly), as payload entries (exact decimal strings)."""
+    from .results import encode_exact
+
+    names = {v.name: v for v in spec.variables}
+    out = []
+    bad = [c for c in front.corners.values() if c.verdict == "infeasible" and c.enclosure is not None]
+    minimal = [c for c in bad if not any(d.r != c.r and _leq(d.r, c.r) for d in bad)]
+    reqs = spec.requirements()
+    for c in sorted(minimal, key=lambda c: c.r):
+        req, enc = reqs[c.index], c.enclosure  # type: ignore[index]
+        assert enc is not None
+        b = req.limits()[1]
+        above = b is not None and math.isfinite(float(enc.inner.hi)) and Fraction(float(enc.inner.hi)) > b
+        arg = enc.argmax if above else enc.argmin  # the attained end beyond the spec
+        point = {}
+        for k, x in arg.items():
+            if k.startswith("dev_") and k[4:] in names:
+                v = names[k[4:]]
+                point[v.name] = encode_exact(toleranced(v.nominal, 1, Fraction(x), v.kind))  # exact rationals
+            else:
+                point[k] = encode_exact(Fraction(x))
+        out.append({"corner": [encode_exact(x) for x in c.r], "requirement": c.index, "point": point})
+    return out
+
+
+def _proved_counterexamples(
+    record: Mapping[str, Any], candidates: list[dict[str, Any]], parameters: Any, tolerances: Any
+) -> list[dict[str, Any]]:
+    """The candidates whose claim ``verify`` proves (a violation within rounding is dropped,
+    never stored as a claim it could not re-prove)."""
+    from .results import base_box, claim_function, exact_value, parse_claim, verify_claim
+
+    base = base_box(
+        {k: exact_value(x, k) for k, x in parameters.items()},
+        {k: (Fraction(lo), Fraction(hi)) for k, (lo, hi) in tolerances.items()},
+    )
+    kept = []
+    for cx, c in zip(candidates, counterexample_claims(record, candidates), strict=True):
+        claim = parse_claim(c)
+        func = claim_function(claim.quantity, claim.abs, claim.tie, claim.args)
+        try:
+            status, _, _ = verify_claim(func, {**base, **claim.box}, claim.target, 512, mode="outside")
+        except (ArithmeticError, ValueError, TypeError, KeyError):
+            continue
+        if status == "holds":
+            kept.append(cx)
+    return kept
+
+
 def _shown_tolerance(v: Mapping[str, Any], x: Any) -> str:
     """A corner's tolerance as label text (rounded down: a claimed tolerance)."""
     from .results import exact_value
@@ -895,23 +993,29 @@ def front_result(spec: ToleranceSpec, front: Front) -> dict[str, Any]:
     ``parameters``: the exact values of the box (each toleranced parameter at its
     nominal); ``tolerances``: the other uncertain inputs (exact); the claims are
     :func:`front_claims` of the payload's ``spec`` and ``front`` (exact decimal strings),
-    which ``verify`` derives again (:func:`front_coverage`) and re-proves. The paving's
-    box counts, check count and completeness are informative."""
+    which ``verify`` derives again (:func:`front_coverage`) and re-proves, and one
+    ``outside`` claim per minimal infeasible corner at its counterexample part
+    (:func:`counterexample_claims`; kept only when proved here). The paving's box counts,
+    check count and completeness are informative."""
     from .results import encode_exact, make_result
 
     tol = spec.tolerances
     uncertain = tol.uncertain_names()
     record = spec.record()
     corners = [[encode_exact(x) for x in c] for c in front.front]
+    parameters = {k: encode_exact(u.nominal) for k, u in tol.items() if k not in uncertain}
+    tolerances = {k: (tol[k].lo, tol[k].hi) for k in uncertain}
+    counter = _proved_counterexamples(record, _counterexamples(spec, front), parameters, tolerances)
     return make_result(
         "tolerance_front",
-        parameters={k: encode_exact(u.nominal) for k, u in tol.items() if k not in uncertain},
-        tolerances={k: (tol[k].lo, tol[k].hi) for k in uncertain},
+        parameters=parameters,
+        tolerances=tolerances,
         resolution={v.name: v.eps for v in spec.variables},
-        claims=front_claims(record, corners),
+        claims=front_claims(record, corners) + counterexample_claims(record, counter),
         payload={
             "spec": record,
             "front": corners,
+            "counterexamples": counter,
             "counts": front.counts,
             "checks": front.checks,
             "complete": front.complete,
@@ -922,10 +1026,13 @@ def front_result(spec: ToleranceSpec, front: Front) -> dict[str, Any]:
 
 def front_coverage(env: Any) -> Any:
     """What a ``tolerance_front`` payload asserts, for ``verify``: the claims of
-    :func:`front_claims` (one per front corner and requirement) must all be stored; each
-    toleranced parameter must be a declared exact value (its nominal, not a tolerance),
-    and no front corner may lie below another (a front lists maximal corners only). That
-    the front is maximal (larger tolerances fail) is not re-proved: informative."""
+    :func:`front_claims` (one per front corner and requirement) and of
+    :func:`counterexample_claims` (one per counterexample) must all be stored; each
+    toleranced parameter must be a declared exact value (its nominal, not a tolerance);
+    no front corner may lie below another (a front lists maximal corners only); each
+    counterexample's point must be a part within its corner's tolerances (exactly), the
+    declared tolerances and its requirement's ``over`` ranges. That the front is maximal
+    between its corners and the counterexamples (the boundary) is not re-proved."""
     from .results import Coverage, ResultError, exact_value
 
     cov = Coverage()
@@ -934,13 +1041,16 @@ def front_coverage(env: Any) -> Any:
         if key not in payload:
             raise ResultError(f"{env.where}.payload: no '{key}'")
     record, front = payload["spec"], payload["front"]
-    if not isinstance(front, list):
-        raise ResultError(f"{env.where}.payload.front: must be a list of corners")
+    counter = payload.get("counterexamples", [])
+    if not isinstance(front, list) or not isinstance(counter, list):
+        raise ResultError(f"{env.where}.payload: front and counterexamples must be lists")
+    nominal = {}
     for j, v in enumerate(record["variables"]):
         n = v["name"]
+        nominal[n] = exact_value(v["nominal"], f"variables[{j}].nominal")
         if n in env.tolerances:
             cov.problems.append(f"payload.spec.variables[{j}] ({n}) is also a declared tolerance")
-        elif n not in env.parameters or env.parameters[n] != exact_value(v["nominal"], f"variables[{j}].nominal"):
+        elif n not in env.parameters or env.parameters[n] != nominal[n]:
             cov.problems.append(
                 f"payload.spec.variables[{j}].nominal ({n} = {v['nominal']}) is not the declared parameter value"
             )
@@ -950,14 +1060,39 @@ def front_coverage(env: Any) -> Any:
             if a != b and len(ca) == len(cb) and _leq(ca, cb):
                 cov.problems.append(f"payload.front[{a}] lies below payload.front[{b}]: not a front of maximal corners")
     cov.required = front_claims(record, front, f"{env.where}.payload")
+    cov.required += counterexample_claims(record, counter, f"{env.where}.payload")
+    for k, cx in enumerate(counter):  # (its shape was checked by counterexample_claims)
+        w = f"payload.counterexamples[{k}]"
+        parts = _corner_box(record, cx["corner"], w)
+        over = record["requirements"][cx["requirement"]]["over"]
+        for n, x in cx["point"].items():
+            value = exact_value(x, f"{w}.point.{n}")
+            if n in parts:
+                lo, hi = parts[n]
+            elif n in over:
+                lo, hi = (exact_value(e, f"{w}: over.{n}") for e in over[n])
+            elif n in env.tolerances:
+                lo, hi = env.tolerances[n]
+            else:
+                cov.problems.append(
+                    f"{w}.point.{n}: neither a tolerance variable, a declared tolerance nor an over input"
+                )
+                continue
+            if not lo <= value <= hi:
+                cov.problems.append(f"{w}.point.{n} = {x}: outside its range [{lo}, {hi}] (not a part within it)")
     names = ", ".join(f"{v['name']} ({v['kind']})" for v in record["variables"])
     cov.statement.append(
         f"tolerance front over {names}: {len(front)} corners; for each, every requirement holds for every part "
         "within those tolerances"
     )
+    if counter:
+        cov.statement.append(
+            f"{len(counter)} counterexamples: at each, a part within those tolerances violates a requirement, so "
+            "every tolerance vector at or above that corner fails"
+        )
     cov.informative.append(
         "payload.counts, checks, complete, elapsed_s (the paving's bookkeeping) and the maximality of the front "
-        "(that larger tolerances fail) are not re-proved"
+        "between its corners and the counterexamples (the boundary) are not re-proved"
     )
     return cov
 
@@ -1087,6 +1222,14 @@ def run_spec(args: Any, spec: ToleranceSpec) -> int:
             file=out,
         )
     print(outcome, file=out)
+    infeasible = [c.r for c in outcome.corners.values() if c.verdict == "infeasible"]
+    minimal = [c for c in infeasible if not any(d != c and _leq(d, c) for d in infeasible)]
+    if minimal:
+        print(
+            f"  {len(minimal)} minimal corners proved infeasible (a part violating the spec each: every tolerance "
+            "vector at or above one fails; --json stores those verify re-proves)",
+            file=out,
+        )
     existing = [p for p in (args.json, args.plot) if p and p != "-" and os.path.exists(p)]
     if not outcome.complete and existing and not args.allow_partial:
         print(

@@ -283,13 +283,19 @@ def test_synthesis_spec_runs_from_the_cli_and_verify_proves_the_front(tmp_path, 
     for ra, rb in front:
         shown = f"Rp <= {format_lower(ra, '%', digits=4)}, Cp <= {format_lower(rb, '%', digits=4)}"
         assert shown in printed
+    # the counterexamples: parts beyond the exact front, at corners above the curve
+    counter = result["payload"]["counterexamples"]
+    assert counter and all(g(*(Fraction(x) for x in c["corner"])) > LIMIT for c in counter)
+    for c in counter:
+        rp, cp = (Fraction(c["point"].get(n, str(x))) for n, x in (("Rp", RP0), ("Cp", CP0)))  # absent: nominal
+        assert rp * cp > LIMIT * RP0 * CP0  # the part's tau_p truly violates the spec
     report = verify(result)
-    assert report.ok and report.counts()["holds"] == len(front), (report.problems, report.verdicts)
+    assert report.ok and report.counts()["holds"] == len(front) + len(counter), (report.problems, report.verdicts)
 
 
 def test_forged_front_corner_is_refuted_or_uncovered(tmp_path, capsys):
     from robustpiezo.results import content_hash, load_result, verify
-    from robustpiezo.tolerances import front_claims
+    from robustpiezo.tolerances import counterexample_claims, front_claims
 
     out_json = tmp_path / "front.json"
     assert _design(tmp_path, TAU_SPEC, "--json", str(out_json)) == 0
@@ -300,10 +306,31 @@ def test_forged_front_corner_is_refuted_or_uncovered(tmp_path, capsys):
     forged["sha256"] = content_hash(forged)
     report = verify(forged)  # claims unchanged: the new corner is covered by no claim
     assert not report.ok and any("no claim covers" in p for p in report.problems)
-    forged["claims"] = front_claims(forged["payload"]["spec"], forged["payload"]["front"])
+    forged["claims"] = front_claims(forged["payload"]["spec"], forged["payload"]["front"]) + counterexample_claims(
+        forged["payload"]["spec"], forged["payload"]["counterexamples"]
+    )
     forged["sha256"] = content_hash(forged)
     report = verify(forged)  # claims rebuilt for the forged corner: re-evaluation refutes it
     assert not report.ok and report.counts()["refuted"] == 1
+    # a counterexample moved inside the front: its claim no longer holds
+    forged = json.loads(json.dumps(result))
+    cx = forged["payload"]["counterexamples"][0]
+    cx["point"] = {"Rp": str(RP0), "Cp": str(CP0)}
+    forged["claims"] = front_claims(forged["payload"]["spec"], forged["payload"]["front"]) + counterexample_claims(
+        forged["payload"]["spec"], forged["payload"]["counterexamples"]
+    )
+    forged["sha256"] = content_hash(forged)
+    report = verify(forged)
+    assert not report.ok and report.counts()["refuted"] + report.counts()["unproved"] >= 1
+    # a counterexample point beyond its corner's tolerances: not a part within them
+    forged = json.loads(json.dumps(result))
+    cx = forged["payload"]["counterexamples"][0]
+    cx["point"]["Rp"] = str(RP0 * 10)
+    forged["claims"] = front_claims(forged["payload"]["spec"], forged["payload"]["front"]) + counterexample_claims(
+        forged["payload"]["spec"], forged["payload"]["counterexamples"]
+    )
+    forged["sha256"] = content_hash(forged)
+    assert any("outside its range" in p for p in verify(forged).problems)
     forged = json.loads(json.dumps(result))
     forged["parameters"]["Rp"] = "500e9"  # the claims' nominal no longer the declared value
     forged["sha256"] = content_hash(forged)
