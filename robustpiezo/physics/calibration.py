@@ -274,7 +274,7 @@ def calibrated_error(p: Mapping[str, Any]) -> Any:
     e = (
         p["y"] * (gain - 1)
         + c.numerator * gain * y_f / c.denominator
-        + k0 * (sigma - p["shift_ibias"] / p["C"]) * t / g0
+        + k0 * _uncorrected_drift(sigma, p) * t / g0
     )
     return e if bad is None else _whole_line_rows(e, bad)
 
@@ -345,6 +345,17 @@ def _zero_gain_rows(g0: Any) -> Any:
         CalibratedObserver(0, 0, g0)  # raises if any (here: every) value may be 0
         return None
     return bad
+
+
+def _uncorrected_drift(sigma: Any, p: Mapping[str, Any]) -> Any:
+    """``sigma - shift_ibias/C`` (V/s): the drift the observer does not subtract. An exact
+    0 shift (the default) is skipped: ``sigma - 0/C`` is ``sigma`` exactly, and the
+    engines evaluate this quantity on thousands of boxes."""
+    shift = p["shift_ibias"]
+    lo, hi = bounds(shift)
+    if bool((lo == 0).all() and (hi == 0).all()):
+        return sigma
+    return sigma - shift / p["C"]
 
 
 def _nonpositive_rows(v: Any, what: str) -> Any:
