@@ -69,6 +69,7 @@ from .uncertainty import ToleranceSet, Uncertain, exact_number
 __all__ = [
     "BudgetRow",
     "CalibratedAnalysis",
+    "CalibratedEnvelope",
     "Calibration",
     "ErrorBudget",
     "ResetPeriod",

@@ -48,12 +48,22 @@ from .inputs import exact_number, exact_range, plausible
 from .intervals import Interval, interval
 
 __all__ = [
+    "SYNTHESIS_ENTRY_KEYS",
+    "SYNTHESIS_TOP_KEYS",
     "Corner",
     "Front",
     "InfeasibleAtZero",
     "Requirement",
     "ToleranceBox",
+    "ToleranceSpec",
     "ToleranceVariable",
+    "constraint_text",
+    "counterexample_claims",
+    "front_claims",
+    "front_coverage",
+    "front_result",
+    "run_spec",
+    "spec_from_mapping",
     "synthesize",
     "toleranced",
 ]
@@ -1213,7 +1223,7 @@ def run_spec(args: Any, spec: ToleranceSpec) -> int:
         print(f"  require {constraint_text(r, known[r.quantity][0])}", file=out)
     for v in spec.variables:
         unit = display_unit(v.display or v.unit)
-        nominal = format_number_exact(v.nominal, v.name)
+        nominal = _exact_text(v.nominal, v.name)
         print(
             f"  choose the {v.kind} tolerance of {v.name} (nominal {nominal}) in "
             f"[{format_lower(v.range[0], v.display, digits=6, trim=True)}, "
@@ -1257,7 +1267,7 @@ def run_spec(args: Any, spec: ToleranceSpec) -> int:
     return 0
 
 
-def format_number_exact(x: Fraction, name: str) -> str:
+def _exact_text(x: Fraction, name: str) -> str:
     """A parameter's exact value as text (15 significant digits, nearest) with its SI unit."""
     from .formatting import format_number
     from .parameters import PARAMETERS
