@@ -28,6 +28,13 @@ TOML layout (numbers in SI units, decimal strings read exactly)::
 A variable's ``sets`` lets one variable drive several parameters (a symmetric stack:
 ``h`` sets ``hah`` and ``hal``). A design variable is exact (its default manufacturing
 tolerance is not applied). Bad input raises ``ValueError`` naming the file and key.
+
+Two more tables: ``[calibration]`` (a table of :class:`robustpiezo.calibration.Calibration`
+fields, or ``calibration = "default"``) adds the calibration of each part to the box, for
+requirements on ``yhat_error_calibrated``; a ``[synthesis]`` table instead of
+``[variables]`` makes the design variables *tolerances* (``Rp = { rel = ["0", "0.5"],
+eps = "0.02" }``): :func:`load` then returns a :class:`robustpiezo.tolerances.ToleranceSpec`
+and ``robustpiezo design`` prints its Pareto front (:func:`robustpiezo.tolerances.run_spec`).
 """
 
 from __future__ import annotations
@@ -1261,7 +1268,12 @@ def _finite(x: Any) -> bool:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``robustpiezo design``."""
-    parser.add_argument("spec", nargs="?", help="design spec (TOML); default: the embedded actuator query")
+    parser.add_argument(
+        "spec",
+        nargs="?",
+        help="design spec (TOML); default: the embedded actuator query. A spec with a [synthesis] table "
+        "chooses tolerances: it prints their Pareto front (--plot: two of them, --json: re-checkable)",
+    )
     parser.add_argument(
         "--eps",
         action="append",
