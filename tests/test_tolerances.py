@@ -431,3 +431,13 @@ def test_plot_of_one_tolerance_is_refused(tmp_path, capsys):
     text = TAU_SPEC.replace('Cp = { rel = ["0", "0.5"], eps = "0.02" }\n', "")
     assert _design(tmp_path, text, "--plot", str(tmp_path / "p.png")) == 2
     assert "two tolerances" in _one_line(capsys)
+
+
+def test_partial_front_does_not_replace_an_existing_result_and_json_to_stdout(tmp_path, capsys):
+    out = tmp_path / "front.json"
+    out.write_text("previous")
+    assert _design(tmp_path, TAU_SPEC, "--max-seconds", "1e-9", "--json", str(out)) == 1
+    assert out.read_text() == "previous" and "partial" in capsys.readouterr().err
+    assert _design(tmp_path, TAU_SPEC, "--json") == 0  # '-': the JSON alone on stdout, the text on stderr
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["kind"] == "tolerance_front" and "tolerance front over" in captured.err
