@@ -1162,7 +1162,8 @@ def run_spec(args: Any, spec: ToleranceSpec) -> int:
         "--npz": (args.npz, "a tolerance synthesis has no box arrays to write (use --json)"),
         "--workers": (args.workers or None, "a tolerance synthesis runs in this process"),
         "--scheduler": (getattr(args, "scheduler", None), "a tolerance synthesis runs in this process"),
-        "--progress": (args.progress or None, "a tolerance synthesis has no progress line"),
+        "--progress": (getattr(args, "progress", None) or None, "a tolerance synthesis has no progress line"),
+        "--json-boxes": (getattr(args, "json_boxes", None), "a tolerance front has no box arrays (all in the JSON)"),
     }
     for option, (value, why) in refused.items():
         if value is not None:

@@ -415,12 +415,13 @@ def test_spec_infeasible_at_zero_tolerance_names_the_binding_quantity(tmp_path, 
     [
         (["--npz", "x.npz"], "--npz"),
         (["--workers", "2"], "--workers"),
+        (["--json", "f.json", "--json-boxes", "side"], "--json-boxes"),
         (["--axes", "Rp,Cp"], "needs --plot"),
         (["--plot", "p.png", "--axes", "Rp,hs"], "--axes"),
         (["--eps", "Lx=0.1"], "unknown tolerance variable"),
         (["--eps", "Rp=-1"], "must be > 0"),
     ],
-    ids=["npz", "workers", "axes-without-plot", "axes-not-tolerances", "eps-unknown", "eps-negative"],
+    ids=["npz", "workers", "json-boxes", "axes-without-plot", "axes-not-tolerances", "eps-unknown", "eps-negative"],
 )
 def test_bad_synthesis_options_are_refused_before_work(tmp_path, capsys, args, needle):
     assert _design(tmp_path, TAU_SPEC, *args) == 2
