@@ -135,7 +135,8 @@ class ToleranceVariable:
             unit_exponent(shown_in)
         except ValueError:
             raise InputError(f"{field_}.display", self.display, "", "unknown display unit") from None
-        fits = shown_in in ("%", "") if self.kind == "rel" else display_unit(shown_in).endswith(spec.unit)
+        dimensionless = self.kind == "rel" or spec.unit == "1"  # (an absolute tolerance of a ratio: % too)
+        fits = shown_in in ("%", "", "1") if dimensionless else display_unit(shown_in).endswith(spec.unit)
         if not fits:
             raise InputError(
                 f"{field_}.display", self.display, "", f"not a unit of this {self.kind} tolerance ({unit})"
@@ -1274,4 +1275,5 @@ def _exact_text(x: Fraction, name: str) -> str:
     from .parameters import PARAMETERS
 
     unit = PARAMETERS[name].unit
-    return f"{format_number(x, rounding='nearest', digits=15, trim=True)} {unit}".rstrip()
+    shown = "" if unit == "1" else unit  # (dimensionless)
+    return f"{format_number(x, rounding='nearest', digits=15, trim=True)} {shown}".rstrip()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import tomllib
 from fractions import Fraction
 from pathlib import Path
 
@@ -442,3 +443,20 @@ def test_partial_front_does_not_replace_an_existing_result_and_json_to_stdout(tm
     assert _design(tmp_path, TAU_SPEC, "--json") == 0  # '-': the JSON alone on stdout, the text on stderr
     captured = capsys.readouterr()
     assert json.loads(captured.out)["kind"] == "tolerance_front" and "tolerance front over" in captured.err
+
+
+def test_calibration_accuracy_front_example_and_its_clash_with_the_table(tmp_path, capsys):
+    # tolerances on calibration errors: chosen, so refused when [calibration] sets them too
+    example = (Path(__file__).resolve().parents[1] / "examples" / "calibration_front.toml").read_text()
+    from robustpiezo import design
+
+    spec = design.from_mapping(tomllib.loads(example), "calibration_front.toml")
+    assert [(v.name, v.kind, v.nominal) for v in spec.variables] == [
+        ("cal_ref_error", "abs", 0),
+        ("shift_d31s", "abs", 0),
+    ]
+    assert spec.tolerances["shift_s11s"].hi == Fraction(2, 100)  # the other calibration fields: defaults
+    clash = example.replace('stroke_noise = "1e-3"', 'stroke_noise = "1e-3"\nref_error = "0.1e-6"')
+    assert _design(tmp_path, clash) == 2
+    err = _one_line(capsys)
+    assert "synthesis.cal_ref_error" in err and "calibration.ref_error" in err
