@@ -13,7 +13,8 @@ Run:  .venv/bin/python examples/observer_levers.py [--out DIR] [--max-seconds S]
     hs (absolute) guarantee 5 um over 1 s (|y| <= 100 um) for the calibrated observer, every
     other parameter at its default tolerance (robustpiezo.tolerances: a staircase paving
     of the tolerance box by robust corner checks; its Pareto front, drawn).
-    ibias is calibrated out (its share of the error budget is 0 %), so it is not a lever.
+    ibias is calibrated out (its share of the error budget is 0 %), so it is not a lever
+    (its change after the calibration is: Calibration.shift_ibias).
 (r) the longest integrator reset period for 5 um (and 10 um), nominal and calibrated
     observers (the latter also with the optional tau_p step: the stroke held 100 s more,
     Rp*Cp measured from its decay), at the observer design (hal = 150 um), with its proof.
