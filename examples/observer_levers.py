@@ -118,7 +118,9 @@ def main() -> None:
     print("\nerror budgets at the observer design (hal = 150 um), |y| <= 100 um, t in [0, 1] s:")
     for a in (nominal, calibrated):
         print(error_budget(a).table(top=6))
-    stepped = CalibratedAnalysis(settings=settings, calibration=replace(calibration, tau_time=Fraction(100)))
+    stepped = CalibratedAnalysis(
+        settings=settings, calibration=replace(calibration, tau_time=Fraction(100), tau_noise=Fraction(1, 1000))
+    )
     periods = reset_schedule([nominal, calibrated, stepped], specs=["5e-6", "10e-6"])
     print("\n(r) " + schedule_table(periods, settings.ymax))
 

@@ -126,10 +126,17 @@ class Calibration:
     shift_d31s: Fraction = Fraction(2, 100)
     shift_s11s: Fraction = Fraction(2, 100)
     tau_time: Fraction = Fraction(0)
-    tau_noise: Fraction = Fraction(1, 1000)
+    tau_noise: Fraction | None = None  # 1 mV with the tau_p step, 0 without (no reading is taken)
     shift_ibias: Fraction = Fraction(0)
 
     def __post_init__(self) -> None:
+        step = exact_number(self.tau_time, "calibration.tau_time", unit="s") > 0
+        if self.tau_noise is None:
+            object.__setattr__(self, "tau_noise", Fraction(1, 1000) if step else Fraction(0))
+        elif not step and exact_number(self.tau_noise, "calibration.tau_noise", unit="V") != 0:
+            raise InputError(  # nothing silently ignored
+                "calibration.tau_noise", self.tau_noise, "V", "is the reading error of the tau_p step: set tau_time > 0"
+            )
         for key, (_, unit, role) in FIELDS.items():
             v = exact_number(getattr(self, key), f"calibration.{key}", unit=_unit_text(unit))
             object.__setattr__(self, key, v)
@@ -155,15 +162,7 @@ class Calibration:
         extra = sorted(set(data) - set(FIELDS))
         if extra:
             raise InputError(f"calibration.{extra[0]}", data[extra[0]], "", f"unknown field; known: {sorted(FIELDS)}")
-        out = cls(**{k: data[k] for k in FIELDS if k in data})
-        if "tau_noise" in data and out.tau_time == 0:  # nothing silently ignored
-            raise InputError(
-                "calibration.tau_noise",
-                data["tau_noise"],
-                "V",
-                "is the reading error of the tau_p step: set tau_time > 0",
-            )
-        return out
+        return cls(**{k: data[k] for k in FIELDS if k in data})
 
     @classmethod
     def load(cls, source: str | Path) -> Calibration:
@@ -192,9 +191,7 @@ class Calibration:
         """
         out = part
         for key, (name, _, role) in FIELDS.items():
-            v = getattr(self, key)
-            if key == "tau_noise" and self.tau_time == 0:
-                v = Fraction(0)
+            v = getattr(self, key)  # (tau_noise is 0 without the tau_p step)
             out = out.with_(Uncertain.exact(name, v) if role != "bound" else Uncertain.absolute(name, 0, v))
         return out.with_(Uncertain.exact("obs_tau", part["Rp"].nominal * part["Cp"].nominal))
 
@@ -499,6 +496,15 @@ def calibrated_claims(resolution: Mapping[str, Any], payload: Mapping[str, Any])
             "within": payload["calibrated"]["g0"]["outer"],
         },
     ]
+    if "tau0" in payload["calibrated"]:  # the tau_p step (calibration.tau_time > 0)
+        claims.append(
+            {
+                "label": "tau0 enclosure (leakage time constant the tau_p step measures, s)",
+                "quantity": "cal_tau0",
+                "box": zero,
+                "within": payload["calibrated"]["tau0"]["outer"],
+            }
+        )
     period = payload["reset_period"]
     for a, b in period["proof_slabs_s"]:
         claims.append(
@@ -575,9 +581,12 @@ def calibrated_coverage(env: Any) -> Any:
         v = cal.get(key)
         if v is None:
             cov.problems.append(f"resolution.calibration has no {key}")
+        elif role == "bound" and v == 0:  # a zero bound: the parameter is exactly 0, not a tolerance
+            if name in tols or not holds(name, v, v):
+                cov.problems.append(f"parameter {name} is not exactly 0 (the calibration's +-{key} = 0)")
         elif role == "bound" and (name not in tols or not tols[name][0] <= -v <= v <= tols[name][1]):
             cov.problems.append(f"the tolerance of {name} does not hold the calibration's +-{key} = +-{v}")
-        elif role == "value" and (name in tols or not holds(name, v, v)):
+        elif role in ("value", "switch") and (name in tols or not holds(name, v, v)):
             cov.problems.append(f"parameter {name} is not the calibration's {key} = {v}")
     for k, pair in budget.items():
         if k not in box or [float(box[k].lo), float(box[k].hi)] != [float(x) for x in pair]:

@@ -304,7 +304,7 @@ QUANTITIES: dict[str, Quantity] = {
         _Q(
             "cal_tau0",
             "s",
-            "leakage time constant tau0 the optional tau_p step measures (Eq. 12 solved for Rp Cp; cal_tau_time > 0)",
+            "leakage time constant tau0 the calibrated observer uses: obs_tau, or measured by the tau_p step (Eq. 12)",
             calibration.calibrated_tau0,
         ),
     ]

@@ -11,7 +11,6 @@ import json
 import math
 import subprocess
 import sys
-from dataclasses import replace
 from fractions import Fraction
 from pathlib import Path
 
@@ -357,4 +356,5 @@ def test_design_spec_calibration_table_adds_the_calibration_box():
 
 def test_tau_step_example_is_the_defaults_plus_the_step():
     example = Path(__file__).resolve().parents[1] / "examples" / "calibration_tau_step.toml"
-    assert Calibration.load(example) == replace(Calibration(), tau_time=Fraction(100))
+    assert Calibration.load(example) == Calibration(tau_time=Fraction(100))  # (tau_noise: 1 mV with the step)
+    assert Calibration.load(example).tau_noise == Fraction(1, 1000) and Calibration().tau_noise == 0

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from robustpiezo.errors import InputError, SensorInsensitive
+from robustpiezo.errors import SensorInsensitive
 from robustpiezo.physics import actuation, circuit, observer, sensing
 from robustpiezo.physics._checks import bounds, require_below, require_nonnegative, require_positive
 from robustpiezo.physics.stack import Cantilever, Role, cantilever_from_parameters
@@ -304,11 +304,13 @@ def _decay_error(p: Mapping[str, Any], tau: Any, a: Any, sigma: Any) -> Any:
 
 
 def calibrated_tau0(p: Mapping[str, Any]) -> Any:
-    """The ``tau0`` (s) the ``tau_p`` step measures (``cal_tau_time > 0``), rearranged as in
-    :func:`calibrated_error`: ``ts + (tau - ts)(1 + eps)/(1 + eta)``, each reading error
-    once (the step-by-step form is :func:`calibrated_tau`)."""
+    """The leakage time constant ``tau0`` (s) the calibrated observer uses: ``obs_tau``
+    without the ``tau_p`` step; with it (``cal_tau_time > 0``) the measured one, rearranged
+    as in :func:`calibrated_error`: ``ts + (tau - ts)(1 + eps)/(1 + eta)``, each reading
+    error once (the step-by-step form is :func:`calibrated_tau`)."""
     if not tau_step_done(p):
-        raise InputError("cal_tau_time", 0, "s", "tau0 is measured only by the tau_p step (cal_tau_time > 0)")
+        require_positive("obs_tau", p["obs_tau"], "s")
+        return p["obs_tau"]
     tau, ts, a, sigma, eps = _step_terms(p)
     return ts + (tau - ts) * (1 + eps) / (1 + _decay_error(p, tau, a, sigma))
 
