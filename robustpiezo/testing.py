@@ -1071,6 +1071,15 @@ CALIBRATION_RANGES: dict[str, tuple[Fraction, Fraction]] = {
     "obs_tau": (Fraction("2000"), Fraction("5000")),
 }
 
+#: Ranges that switch on the optional calibration steps of :data:`CALIBRATION_RANGES`'
+#: observer: the tau_p step (``cal_tau_time`` > 0 always: a range holding 0 would mix
+#: "step off" and "step on") and a change of ibias since the calibration.
+CALIBRATION_STEP_RANGES: dict[str, tuple[Fraction, Fraction]] = {
+    "cal_tau_time": (Fraction("50"), Fraction("500")),
+    "cal_tau_noise": (Fraction("-1e-2"), Fraction("1e-2")),
+    "shift_ibias": (Fraction("-2e-13"), Fraction("2e-13")),
+}
+
 
 def campaign_boxes() -> dict[str, dict[str, Interval]]:
     """The outer boxes of the soundness campaign (SI units):
@@ -1080,11 +1089,17 @@ def campaign_boxes() -> dict[str, dict[str, Interval]]:
     - ``"observer"``: the same with the asymmetric ``hal = 150 um +- 2 um`` of the
       observer design (``robustpiezo.model.OBSERVER_DESIGN``) and the calibration
       parameters in :data:`CALIBRATION_RANGES`;
+    - ``"calibrated+tau"``: the observer box with the tau_p step and a bias-current
+      change switched on (:data:`CALIBRATION_STEP_RANGES`); only the calibration
+      quantities differ there, so the suite runs only those on it;
     - ``"physical"``: the whole :data:`PHYSICAL_RANGES` (huge boxes, many scales).
     """
     physical = {k: _enclose(Fraction(a), Fraction(b)) for k, (a, b) in PHYSICAL_RANGES.items()}
     return {
         "paper": tolerance_box(),
         "observer": tolerance_box(overrides={"hal": (Fraction("148e-6"), Fraction("152e-6")), **CALIBRATION_RANGES}),
+        "calibrated+tau": tolerance_box(
+            overrides={"hal": (Fraction("148e-6"), Fraction("152e-6")), **CALIBRATION_RANGES, **CALIBRATION_STEP_RANGES}
+        ),
         "physical": tolerance_box(overrides=physical),
     }

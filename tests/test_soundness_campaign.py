@@ -26,6 +26,8 @@ from robustpiezo.testing import campaign_boxes, soundness_campaign
 PAIRS = int(os.environ.get("ROBUSTPIEZO_CAMPAIGN_PAIRS", "120"))
 PYINTERVAL_PAIRS = max(PAIRS // 6, 1)
 BOXES = campaign_boxes()
+#: the quantities that read the tau_p step or the bias-current shift
+CALIBRATION_STEP_QUANTITIES = ("yhat_error_calibrated", "cal_s0", "cal_g0", "cal_tau0")
 
 try:
     import interval  # noqa: F401 - optional scalar reference
@@ -43,6 +45,8 @@ def test_no_escape(name, report):
     total = {"pairs": 0, "escapes": 0, "undecided": 0, "refused": 0, "pyi": 0, "pyi_esc": 0, "disjoint": 0}
     per_box, ratios = [], []
     for seed, (box_name, outer) in enumerate(BOXES.items()):
+        if box_name == "calibrated+tau" and name not in CALIBRATION_STEP_QUANTITIES:
+            continue  # the other quantities do not read the step's parameters
         res = soundness_campaign(
             name,
             q.func,
