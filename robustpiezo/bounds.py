@@ -57,7 +57,17 @@ import numpy as np
 from .autodiff import value_and_gradient
 from .intervals import Interval, interval
 
-__all__ = ["Enclosure", "as_box", "bound", "bound_many", "natural", "readable_unit"]
+__all__ = [
+    "Enclosure",
+    "as_box",
+    "bound",
+    "bound_many",
+    "centred_form_centres",
+    "centred_lower",
+    "monotone_faces",
+    "natural",
+    "readable_unit",
+]
 
 Function = Callable[[Mapping[str, Any]], Any]
 
@@ -271,7 +281,7 @@ def _as_batch(x: Any, m: int) -> Interval:
     return Interval._make(np.broadcast_to(x.lo, (m,)), np.broadcast_to(x.hi, (m,)))
 
 
-def _collapse(lo: np.ndarray, hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def monotone_faces(lo: np.ndarray, hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Step (a) for a minimum: move each box to the face where ``f`` is least.
 
     ``g`` encloses the gradient of the objective over the box (or over a superset).
@@ -281,7 +291,7 @@ def _collapse(lo: np.ndarray, hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray
     return np.where(down, hi, lo), np.where(up, lo, hi)
 
 
-def _centres(lo: np.ndarray, hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray) -> np.ndarray:
+def centred_form_centres(lo: np.ndarray, hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray) -> np.ndarray:
     """Baumann's lower-bound-optimal centre of the mean-value form (any point is valid)."""
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         c = (g_hi * lo - g_lo * hi) / (g_hi - g_lo)
@@ -291,7 +301,7 @@ def _centres(lo: np.ndarray, hi: np.ndarray, g_lo: np.ndarray, g_hi: np.ndarray)
     return np.clip(c, lo, hi)
 
 
-def _mean_value_lower(
+def centred_lower(
     fc: Interval, g_lo: np.ndarray, g_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray
 ) -> np.ndarray:
     """Lower end of ``f(c) + sum_j G_j (X_j - c_j)`` (all rounded outward by the kernel)."""
@@ -450,7 +460,7 @@ def bound_many(
     t_lo, t_hi = lo0[task_prob].copy(), hi0[task_prob].copy()
     tv, tg_lo, tg_hi = signed(v0[task_prob], g0[task_prob], task_sign)
     for _ in range(k + 1):
-        new_lo, new_hi = _collapse(t_lo, t_hi, tg_lo, tg_hi)
+        new_lo, new_hi = monotone_faces(t_lo, t_hi, tg_lo, tg_hi)
         if np.array_equal(new_lo, t_lo) and np.array_equal(new_hi, t_hi):
             break
         t_lo, t_hi = new_lo, new_hi
@@ -567,7 +577,7 @@ def bound_many(
         c_lo, c_hi = pool_lo[chosen], pool_hi[chosen]
         c_glo, c_ghi = pool_glo[chosen], pool_ghi[chosen]
         c_task = pool_task[chosen]
-        c_lo, c_hi = _collapse(c_lo, c_hi, c_glo, c_ghi)  # (a) on the parent, with its gradient
+        c_lo, c_hi = monotone_faces(c_lo, c_hi, c_glo, c_ghi)  # (a) on the parent, with its gradient
         mag = np.maximum(np.abs(c_glo), np.abs(c_ghi))
         smear = np.where(c_hi > c_lo, np.where(np.isfinite(mag), mag, 1e300) * (c_hi - c_lo), -1.0)
         dim = np.argmax(smear, axis=1) if k else np.zeros(len(chosen), dtype=int)
@@ -585,8 +595,8 @@ def bound_many(
         ch_glo = np.concatenate([c_glo, c_glo[can]])
         ch_ghi = np.concatenate([c_ghi, c_ghi[can]])
         # (a) again on each child with the parent's gradient (valid on a subset)
-        ch_lo, ch_hi = _collapse(ch_lo, ch_hi, ch_glo, ch_ghi)
-        centre = _centres(ch_lo, ch_hi, ch_glo, ch_ghi)
+        ch_lo, ch_hi = monotone_faces(ch_lo, ch_hi, ch_glo, ch_ghi)
+        centre = centred_form_centres(ch_lo, ch_hi, ch_glo, ch_ghi)
         inside = _inside(centre, lo_in[task_prob[ch_task]], hi_in[task_prob[ch_task]])
         n_ch = ch_lo.shape[0]
         n_pt = pending_x.shape[0]
@@ -610,7 +620,7 @@ def bound_many(
         # children lower bounds: max(natural, mean-value form), step (b)
         fc = sv[n_ch : 2 * n_ch]
         lb_nat = sv.lo[:n_ch]
-        lb_mv = _mean_value_lower(fc, sg_lo[:n_ch], sg_hi[:n_ch], ch_lo, ch_hi, centre)
+        lb_mv = centred_lower(fc, sg_lo[:n_ch], sg_hi[:n_ch], ch_lo, ch_hi, centre)
         lb = np.fmax(lb_nat, np.where(np.isnan(lb_mv), -np.inf, lb_mv))
         # update the pool: drop the parents, add the children
         keep_mask = np.ones(len(pool_lb), dtype=bool)

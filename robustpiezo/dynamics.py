@@ -42,15 +42,17 @@ observer error under the Sec. 4.2 drive) use the bound engine on the full box wi
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from robustpiezo import model, numeric
+from robustpiezo import model, numeric, profiles
 from robustpiezo.bounds import Enclosure, as_box, bound, bound_many
 from robustpiezo.errors import InputError
 from robustpiezo.intervals import Interval, interval
@@ -197,7 +199,9 @@ class Tube:
 @dataclass(frozen=True)
 class ModalEnclosure:
     """Enclosures over the box of the static gain ``K`` (m/V) and ``omega_r`` (rad/s),
-    the box itself, and real sample points with their float ``K``, ``wr``."""
+    the box itself, real sample points with their float ``K``, ``wr``, and the *pieces*:
+    sub-boxes of the parameters ``K`` and ``wr`` share, each with joint enclosures of
+    ``K wr^a`` (m/V (rad/s)^a) for ``a`` in :data:`GAIN_POWERS` and of ``wr``."""
 
     K: Enclosure
     omega_r: Enclosure
@@ -205,10 +209,28 @@ class ModalEnclosure:
     points: dict[str, np.ndarray]
     K_points: np.ndarray
     wr_points: np.ndarray
-    #: ``(a, enclosure of K wr^a)`` for the further reductions (method step 2):
-    #: ``a = 2`` is the high-frequency gain and the initial curvature of the step
-    #: response, ``a = 1`` sits between it and ``K`` (the rising edge)
-    reductions: tuple[tuple[int, Enclosure], ...] = ()
+    #: ``a -> Interval array`` (one entry per piece): ``K wr^a`` over the piece
+    piece_gains: dict[int, Interval] = field(default_factory=dict)
+    #: ``wr`` (rad/s) over each piece
+    piece_wr: Interval | None = None
+    #: the parameters bisected into pieces (both K and wr read them), with their weights
+    #: (first-order share of the width of K plus that of wr over the whole box)
+    coupled: tuple[str, ...] = ()
+    weights: tuple[float, ...] = ()
+    #: the pieces themselves (sub-boxes of the modal box)
+    piece_boxes: tuple[dict[str, Interval], ...] = ()
+
+
+#: The forms ``y = (K wr^a) * (response / wr^a)`` bounded per piece, intersected: ``a = 0``
+#: is tight where the response reads ``K`` (late times, low frequencies), ``a = 2`` where
+#: it reads ``K wr^2`` (the start of a step, high frequencies), ``a = 1`` between them.
+GAIN_POWERS = (0, 1, 2)
+
+#: Bisection rounds of the bound engine per piece enclosure.
+PIECE_ITERATIONS = 3
+
+#: Pieces per coupled parameter (method step 1): 2 gives 2^6 = 64 pieces on the defaults.
+SPLITS = 2
 
 
 def _modal_box(box: Mapping[str, Any]) -> dict[str, Interval]:
@@ -220,48 +242,136 @@ def _modal_box(box: Mapping[str, Any]) -> dict[str, Interval]:
     return b
 
 
-def modal_enclosure(box: Mapping[str, Any] | Any, samples: int = 4096, seed: int = 0) -> ModalEnclosure:
-    """Bound ``K`` and ``omega_r`` over ``box`` and draw the real points used for the
-    attained values (corner-biased: each coordinate at an end with probability 0.8)."""
-    b = _modal_box(box)
-    modal = {k: v for k, v in b.items() if k not in _NOT_MODAL}
-    K_enc = bound(model.QUANTITIES["K"].func, modal)
-    wr_enc = bound(model.QUANTITIES["omega_r"].func, modal)
-    names = [n for n in modal if float(modal[n].hi) > float(modal[n].lo)]
-    rng = np.random.default_rng(seed)
-    pts: dict[str, np.ndarray] = {}
-    for n in names:
-        lo, hi = _inside_bounds(modal[n])
-        u = rng.random(samples)
-        pick = rng.random(samples)
-        x = np.where(pick < 0.4, lo, np.where(pick < 0.8, hi, lo + u * (hi - lo)))
-        for j, arg in enumerate((K_enc.argmin, K_enc.argmax, wr_enc.argmin, wr_enc.argmax)):
-            x[j] = arg.get(n, x[j])
-        pts[n] = np.clip(x, lo, hi)
-    const = {n: float(modal[n].mid()) for n in modal if n not in names}
-    p = {**const, **pts}
-    K_pts = np.asarray(model.QUANTITIES["K"].func(p), dtype=float) * np.ones(samples)
-    wr_pts = np.asarray(model.QUANTITIES["omega_r"].func(p), dtype=float) * np.ones(samples)
-    reductions = tuple((a, bound(_gain_times_wr_power(a), modal)) for a in REDUCTION_POWERS)
-    return ModalEnclosure(K_enc, wr_enc, b, pts, K_pts, wr_pts, reductions)
-
-
-#: Cells whose ratio outer/inner exceeds this after the reduced bound are re-bounded on
-#: the full box (method step 4), within :data:`REFINE_TIME` seconds per tube.
-REFINE_ABOVE = 1.015
-REFINE_TIME = 20.0
-
-
-#: The powers ``a`` of the reductions ``(K wr^a, wr)`` bounded beside ``(K, wr)``.
-REDUCTION_POWERS = (1, 2)
-
-
 def _gain_times_wr_power(a: int) -> Callable[[Mapping[str, Any]], Any]:
     def g(p: Mapping[str, Any]) -> Any:
         """``K wr^a`` (m/V (rad/s)^a), one expression so that the engine sees the cancellations."""
         return model.QUANTITIES["K"].func(p) * model.QUANTITIES["omega_r"].func(p) ** a
 
     return g
+
+
+def _pieces(modal: dict[str, Interval], coupled: Sequence[str], splits: int) -> list[dict[str, Interval]]:
+    """The box cut into ``splits`` equal parts along each coupled parameter (float cuts:
+    the pieces' union is the float box, which encloses the real one)."""
+    cuts = {}
+    for n in coupled:
+        lo, hi = float(modal[n].lo), float(modal[n].hi)
+        c = np.linspace(lo, hi, splits + 1)
+        c[0], c[-1] = lo, hi
+        cuts[n] = c
+    out = []
+    for idx in itertools.product(range(splits), repeat=len(coupled)):
+        p = dict(modal)
+        for n, i in zip(coupled, idx, strict=True):
+            p[n] = Interval(float(cuts[n][i]), float(cuts[n][i + 1]))
+        out.append(p)
+    return out
+
+
+def modal_enclosure(
+    box: Mapping[str, Any] | Any, samples: int = 4096, seed: int = 0, splits: int = SPLITS
+) -> ModalEnclosure:
+    """Bound ``K`` and ``omega_r`` over ``box``, cut the box into pieces along the
+    parameters both read (``splits`` per parameter) and bound ``wr`` and ``K wr^a`` on each
+    (the bound engine), and draw the real points used for the attained values:
+    corner-biased samples, every vertex of the varying modal parameters and points along
+    the edges from each vertex (the extremes of ``K`` at given ``wr`` lie on such edges
+    when ``K`` and ``wr`` are monotone in each parameter)."""
+    if isinstance(splits, bool) or not isinstance(splits, int) or not 1 <= splits <= 8:
+        raise InputError("splits", splits, "pieces per parameter", "must be a whole number in [1, 8]")
+    b = _modal_box(box)
+    modal = {k: v for k, v in b.items() if k not in _NOT_MODAL}
+    K_enc = bound(model.QUANTITIES["K"].func, modal, local=False)
+    wr_enc = bound(model.QUANTITIES["omega_r"].func, modal, local=False)
+    k_share, w_share = dict(K_enc.drivers), dict(wr_enc.drivers)
+    # the parameters K or wr vary with (first-order share of their width > 0)
+    names = [n for n in modal if k_share.get(n, 0) > 0 or w_share.get(n, 0) > 0]
+    coupled = tuple(n for n in names if k_share.get(n, 0) > 0 and w_share.get(n, 0) > 0)
+    weights = tuple(k_share[n] + w_share[n] for n in coupled)
+    pieces = _pieces(modal, coupled, splits)
+    wr_iv, gains = _piece_enclosures(pieces)
+    # each piece is a subset of the box: the whole-box enclosures hold on it too
+    wr_iv = Interval(np.fmax(wr_iv.lo, float(wr_enc.outer.lo)), np.fmin(wr_iv.hi, float(wr_enc.outer.hi)))
+    gains[0] = Interval(np.fmax(gains[0].lo, float(K_enc.outer.lo)), np.fmin(gains[0].hi, float(K_enc.outer.hi)))
+    # ---- real points (floats inside the real box; they only choose points) ----------
+    rng = np.random.default_rng(seed)
+    ends = {n: _inside_bounds(modal[n]) for n in names}
+    cols: dict[str, list[np.ndarray]] = {n: [] for n in names}
+    u = rng.random((samples, len(names)))
+    pick = rng.random((samples, len(names)))
+    for j, n in enumerate(names):
+        lo, hi = ends[n]
+        cols[n].append(np.where(pick[:, j] < 0.4, lo, np.where(pick[:, j] < 0.8, hi, lo + u[:, j] * (hi - lo))))
+    if len(names) <= 10:
+        bits = (np.arange(2 ** len(names))[:, None] >> np.arange(len(names))) & 1
+        verts = {n: np.where(bits[:, j] == 1, ends[n][1], ends[n][0]) for j, n in enumerate(names)}
+        grid = np.linspace(0.0, 1.0, 8)[1:-1]
+        for n in names:
+            cols[n].append(verts[n])
+        for m in names:  # from every vertex along the edge of m (interior points)
+            mlo, mhi = ends[m]
+            for n in names:
+                nv = verts[n].size
+                cols[n].append(np.tile(mlo + grid * (mhi - mlo), nv) if n == m else np.repeat(verts[n], grid.size))
+    pts = {n: np.clip(np.concatenate(cols[n]), *ends[n]) for n in names}
+    for e in (K_enc, wr_enc):
+        for arg in (e.argmin, e.argmax):
+            for n in names:
+                pts[n] = np.append(pts[n], np.clip(arg.get(n, pts[n][0]), *ends[n]))
+    me = ModalEnclosure(K_enc, wr_enc, b, pts, np.zeros(0), np.zeros(0), gains, wr_iv, coupled, weights, tuple(pieces))
+    K_pts, wr_pts = _modal_floats(me, pts)
+    return dataclasses.replace(me, K_points=K_pts, wr_points=wr_pts)
+
+
+def _enclosures(f: Callable[[Mapping[str, Any]], Any], boxes: Sequence[Mapping[str, Interval]]) -> Interval:
+    encs = bound_many(f, list(boxes), ratio_goal=1.001, max_iter=PIECE_ITERATIONS, local=False, samples=4, batch=4)
+    return Interval(np.array([float(e.outer.lo) for e in encs]), np.array([float(e.outer.hi) for e in encs]))
+
+
+def _piece_enclosures(boxes: Sequence[Mapping[str, Interval]]) -> tuple[Interval, dict[int, Interval]]:
+    """``wr`` and ``K wr^a`` (``a`` in :data:`GAIN_POWERS`) enclosed over each piece by the
+    bound engine (a short run: monotonicity, centred forms, a few bisections)."""
+    wr = _enclosures(model.QUANTITIES["omega_r"].func, boxes)
+    gains = {
+        a: _enclosures(model.QUANTITIES["K"].func if a == 0 else _gain_times_wr_power(a), boxes) for a in GAIN_POWERS
+    }
+    return wr, gains
+
+
+def _split_pieces(me: ModalEnclosure, which: np.ndarray) -> ModalEnclosure:
+    """``me`` with the pieces ``which`` each cut in two along the coupled parameter of the
+    largest weighted relative width. The halves' union is the piece, and their
+    enclosures are intersected with the piece's (both are valid), so the new pieces
+    cover the box and no enclosure widens."""
+    assert me.piece_wr is not None
+    new_boxes: list[dict[str, Interval]] = []
+    parent = []
+    for j in which:
+        box = me.piece_boxes[int(j)]
+        score = [
+            w * float(box[n].hi - box[n].lo) / float(me.box[n].hi - me.box[n].lo)
+            for n, w in zip(me.coupled, me.weights, strict=True)
+        ]
+        n = me.coupled[int(np.argmax(score))]
+        lo, hi = float(box[n].lo), float(box[n].hi)
+        cut = 0.5 * lo + 0.5 * hi
+        new_boxes += [box | {n: Interval(lo, cut)}, box | {n: Interval(cut, hi)}]
+        parent += [int(j), int(j)]
+    wr, gains = _piece_enclosures(new_boxes)
+    par = np.array(parent)
+    keep = np.setdiff1d(np.arange(len(me.piece_boxes)), which)
+
+    def merged(old: Interval, new: Interval) -> Interval:
+        lo = np.maximum(new.lo, old.lo[par])
+        hi = np.minimum(new.hi, old.hi[par])
+        return Interval(np.concatenate([old.lo[keep], lo]), np.concatenate([old.hi[keep], hi]))
+
+    return dataclasses.replace(
+        me,
+        piece_wr=merged(me.piece_wr, wr),
+        piece_gains={a: merged(me.piece_gains[a], gains[a]) for a in GAIN_POWERS},
+        piece_boxes=tuple(me.piece_boxes[int(j)] for j in keep) + tuple(new_boxes),
+    )
 
 
 def _inside_bounds(iv: Interval) -> tuple[float, float]:
@@ -273,232 +383,362 @@ def _inside_bounds(iv: Interval) -> tuple[float, float]:
     return lo, hi
 
 
-def _real_point(me: ModalEnclosure, i: int) -> dict[str, Any]:
-    """Sample point ``i`` as a parameter mapping of scalar Intervals (exact floats)."""
-    p: dict[str, Any] = {n: v for n, v in me.box.items()}
-    for n, x in me.points.items():
-        p[n] = Interval(float(x[i]))
-    return p
+# --------------------------------------------------------------------------- normalised responses
+# The first-mode responses divided by their gain, as functions of theta (wr t for the
+# step, w/wr for the frequency response) and zeta: physics/dynamics.py at wr = 1.
+def _sigma(theta: Any, zeta: Any) -> Any:
+    """``y/(K U)`` of the step response at ``wr t = theta`` (dimensionless)."""
+    return dynamics.step_response(1.0, 1.0, zeta, 1.0, theta)
 
 
-# --------------------------------------------------------------------------- reduced tubes
-def _reduced_tube(
-    name: str,
-    unit: str,
+def _sigma_over_theta_power(b: int) -> Callable[[Any, Any], Any]:
+    def psi(theta: Any, zeta: Any) -> Any:
+        return _sigma(theta, zeta) / theta**b
+
+    return psi
+
+
+def _impulse(theta: Any, zeta: Any) -> Any:
+    """``d sigma/d theta``: the normalised impulse response ``exp(-zeta theta) S(theta)``."""
+    return dynamics.free_response_pair(1.0, zeta, theta)[1]
+
+
+def _half_impulse_slope(theta: Any, zeta: Any) -> Any:
+    """``(d^2 sigma/d theta^2)/2 = (eC - zeta eS)/2`` (module docstring of physics/dynamics.py)."""
+    e_c, e_s = dynamics.free_response_pair(1.0, zeta, theta)
+    return (e_c - zeta * e_s) / 2
+
+
+def _magnitude(theta: Any, zeta: Any) -> Any:
+    """``|G|/K`` at ``w/wr = theta`` (dimensionless)."""
+    return dynamics.magnitude(1.0, 1.0, zeta, theta)
+
+
+def _phase_profile(theta: Any, zeta: Any) -> Any:
+    """The phase (rad) at ``w/wr = theta``."""
+    return dynamics.phase(1.0, zeta, theta)
+
+
+@dataclass(frozen=True)
+class _Forms:
+    """Tables of ``psi(theta) theta^-b`` for the powers ``b`` used, ``theta = x wr^e``."""
+
+    e: int
+    tables: dict[int, profiles.ProfileTable]
+
+
+#: Bin width of the step-response table in ``theta = wr t`` (rad) and of the frequency
+#: tables relative to ``theta = w/wr``: small enough that one bin adds at most ~1e-3 of
+#: the normalised response at the steepest slope.
+STEP_BIN = 2e-3
+FREQUENCY_BIN = 1e-4
+
+
+def _step_forms(theta_max: float, zeta: Interval) -> _Forms:
+    edges = profiles.uniform_edges(0.0, theta_max, STEP_BIN, fine_from_zero=1e-2)
+    t0 = profiles.build_profile(_sigma, edges, zeta)
+    tables = {0: t0}
+    # sigma/theta^b: from the sigma table where a bin is thin relative to theta (the
+    # quotient of two enclosures encloses the quotient), enclosed directly below
+    direct = edges[1:] <= 1.0
+    e_dir = edges[: int(direct.sum()) + 1]
+    for b in (1, 2):
+        lo = np.empty(t0.lo.size)
+        hi = np.empty(t0.lo.size)
+        n_dir = e_dir.size - 1
+        d = profiles.build_profile(_sigma_over_theta_power(b), e_dir[1:], zeta)
+        # the first bin [0, e1] holds theta = 0, where sigma/theta^b is 0/0: Taylor with
+        # the Lagrange remainder, sigma(0) = sigma'(0) = 0, gives sigma(theta)/theta =
+        # sigma'(xi) and sigma(theta)/theta^2 = sigma''(xi)/2 for some xi in [0, theta]
+        first = profiles.build_profile(_impulse if b == 1 else _half_impulse_slope, e_dir[:2], zeta)
+        lo[0], hi[0] = first.lo[0], first.hi[0]
+        lo[1:n_dir], hi[1:n_dir] = d.lo, d.hi
+        th = Interval(edges[n_dir:-1], edges[n_dir + 1 :])
+        q = Interval(t0.lo[n_dir:], t0.hi[n_dir:]) / th**b
+        lo[n_dir:], hi[n_dir:] = q.lo, q.hi
+        tables[b] = profiles.ProfileTable(edges, lo, hi)
+    return _Forms(1, tables)
+
+
+def _frequency_forms(
+    psi: Callable[[Any, Any], Any], theta_lo: float, theta_hi: float, zeta: Interval, powers: Sequence[int]
+) -> _Forms:
+    edges = profiles.geometric_edges(theta_lo, theta_hi, FREQUENCY_BIN)
+    t0 = profiles.build_profile(psi, edges, zeta)
+    tables = {0: t0}
+    th = Interval(edges[:-1], edges[1:])
+    for b in powers:
+        if b:
+            # psi theta^-b: the product of two enclosures encloses the product
+            q = Interval(t0.lo, t0.hi) * (th ** (-b) if b < 0 else 1 / th**b)
+            tables[b] = profiles.ProfileTable(edges, q.lo, q.hi)
+    return _Forms(-1, tables)
+
+
+def _lo(x: Interval) -> np.ndarray:
+    return np.asarray(x.lo, dtype=float)
+
+
+def _hi(x: Interval) -> np.ndarray:
+    return np.asarray(x.hi, dtype=float)
+
+
+def _times(a: np.ndarray, b: np.ndarray) -> Interval:
+    """The product of two float arrays, enclosed (rounded outward by the kernel)."""
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    return Interval(a) * Interval(b)
+
+
+def _power(x: np.ndarray, b: int) -> Interval:
+    """``x^b`` enclosed (``x > 0`` floats, ``b`` an integer)."""
+    p = Interval(np.asarray(x, dtype=float)) ** abs(b)
+    return p if b >= 0 else 1 / p
+
+
+def _form_range(
+    forms: _Forms, b: int, x0: np.ndarray, x1: np.ndarray, v_lo: np.ndarray, v_hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Enclosure of ``x^b psi_b(theta)`` over ``{x in [x0, x1], theta = x v, v in [v_lo, v_hi]}``
+    (``psi_b = psi theta^-b``, ``x, v > 0``; arrays broadcast).
+
+    At fixed ``theta`` the set of ``x`` is ``[max(x0, theta/v_hi), min(x1, theta/v_lo)]``
+    and, where ``psi_b >= 0``, ``x^b psi_b`` is extreme at one end of it: its maximum is
+    ``psi(theta) v_lo^-b`` for ``theta <= x1 v_lo`` and ``x1^b psi_b(theta)`` above (``b > 0``;
+    mirrored for ``b < 0`` and for the minimum), so each extreme is the larger (smaller)
+    of two table look-ups over a theta range: no dependency between ``x`` and ``theta``
+    is lost. Ranges are widened to their rounded ends (a wider range only loosens). Where
+    the table does not prove ``psi_b >= 0`` the plain product ``[x0, x1]^b psi_b(theta range)``
+    is used (sound for any sign); both are valid, so they are intersected."""
+    tab0, tabb = forms.tables[0], forms.tables[b]
+    th_a, th_b = _lo(_times(x0, v_lo)), _hi(_times(x1, v_hi))
+    w_lo, w_hi = tabb.over(th_a, th_b)
+    if b == 0:
+        return w_lo, w_hi
+    xb = Interval(*np.broadcast_arrays(np.asarray(x0, dtype=float), np.asarray(x1, dtype=float)))
+    xb = xb ** abs(b) if b > 0 else 1 / xb ** abs(b)
+    with np.errstate(invalid="ignore"):
+        plain = xb * Interval._make(*np.broadcast_arrays(w_lo, w_hi))
+    f_lo = np.where(np.isnan(plain.lo), -np.inf, plain.lo)
+    f_hi = np.where(np.isnan(plain.hi), np.inf, plain.hi)
+    x0_lo_v = _times(x0, v_lo)
+    x1_lo_v = _times(x1, v_lo)
+    x0_hi_v = _times(x0, v_hi)
+    x1_hi_v = _times(x1, v_hi)
+
+    def part(tab: profiles.ProfileTable, a: Interval, c: Interval, factor: Interval, upper: bool) -> np.ndarray:
+        lo, hi = tab.over(_lo(a), _hi(c))
+        end = hi if upper else lo
+        with np.errstate(invalid="ignore"):
+            v = Interval._make(*np.broadcast_arrays(end, end)) * factor
+        out = _hi(v) if upper else _lo(v)
+        return np.where(np.isnan(out), np.inf if upper else -np.inf, out)
+
+    if b > 0:
+        top = np.maximum(
+            part(tab0, x0_lo_v, x1_lo_v, _power(v_lo, -b), True), part(tabb, x1_lo_v, x1_hi_v, _power(x1, b), True)
+        )
+        bottom = np.minimum(
+            part(tabb, x0_lo_v, x0_hi_v, _power(x0, b), False), part(tab0, x0_hi_v, x1_hi_v, _power(v_hi, -b), False)
+        )
+    else:
+        top = np.maximum(
+            part(tabb, x0_lo_v, x0_hi_v, _power(x0, b), True), part(tab0, x0_hi_v, x1_hi_v, _power(v_hi, -b), True)
+        )
+        bottom = np.minimum(
+            part(tab0, x0_lo_v, x1_lo_v, _power(v_lo, -b), False), part(tabb, x1_lo_v, x1_hi_v, _power(x1, b), False)
+        )
+    nonneg = (w_lo >= 0) & (tab0.over(th_a, th_b)[0] >= 0)
+    f_hi = np.where(nonneg, np.minimum(f_hi, top), f_hi)
+    f_lo = np.where(nonneg, np.maximum(f_lo, bottom), f_lo)
+    return f_lo, f_hi
+
+
+def _piece_bounds(
+    me: ModalEnclosure, forms: _Forms, cells: Interval, scale: Interval | None, powers: Sequence[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Guaranteed ``(lo, hi)`` per piece and cell (arrays ``(pieces, cells)``) of
+    ``scale * (K wr^a) * x^b psi_b(theta)`` with ``b = e a`` (``scale`` None: no gain, ``psi`` alone, one piece: the whole ``wr`` box).
+
+    Sound (method step 2): every real parameter point lies in some piece ``j``, where
+    ``(K wr^a)(p)`` is in the piece's enclosure and ``wr(p)`` in its ``wr`` enclosure, so
+    the response is in the product of that gain enclosure and :func:`_form_range` for
+    every ``a``: in their intersection, hence in the hull over the pieces (taken by
+    :func:`_outer_tube`)."""
+    x0 = np.asarray(cells.lo, dtype=float)[None, :]
+    x1 = np.asarray(cells.hi, dtype=float)[None, :]
+    wr = (
+        me.piece_wr
+        if scale is not None
+        else Interval(np.array([float(me.omega_r.outer.lo)]), np.array([float(me.omega_r.outer.hi)]))
+    )
+    assert wr is not None
+    if forms.e > 0:
+        v_lo, v_hi = _lo(wr)[:, None], _hi(wr)[:, None]
+    else:
+        inv = 1 / wr
+        v_lo, v_hi = _lo(inv)[:, None], _hi(inv)[:, None]
+    lo = np.full((v_lo.shape[0], x0.shape[1]), -np.inf)
+    hi = np.full_like(lo, np.inf)
+    for a in powers:
+        f_lo, f_hi = _form_range(forms, forms.e * a, x0, x1, v_lo, v_hi)
+        if scale is None:
+            y_lo, y_hi = f_lo, f_hi
+        else:
+            g = me.piece_gains[a] * scale
+            gi = Interval._make(*np.broadcast_arrays(_lo(g)[:, None], _hi(g)[:, None]))
+            with np.errstate(invalid="ignore"):
+                y = gi * Interval._make(*np.broadcast_arrays(f_lo, f_hi))
+            y_lo = np.where(np.isnan(y.lo), -np.inf, y.lo)
+            y_hi = np.where(np.isnan(y.hi), np.inf, y.hi)
+        lo, hi = np.maximum(lo, y_lo), np.minimum(hi, y_hi)
+    return lo, hi
+
+
+#: Adaptive pieces (method step 4): cells looser than :data:`REFINE_ABOVE` have the
+#: pieces that hold their guaranteed ends beyond the attained ones (by more than the
+#: goal allows) cut in two, at most :data:`REFINE_ROUNDS` times and up to
+#: :data:`MAX_PIECES` pieces per tube.
+REFINE_ABOVE = 1.01
+REFINE_ROUNDS = 4
+MAX_PIECES = 1024
+
+
+def _outer_tube(
+    me: ModalEnclosure,
+    forms: _Forms,
+    cells: Interval,
+    scale: Interval | None,
+    powers: Sequence[int],
+    inner: tuple[np.ndarray, np.ndarray],
+    transform: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
+    rounds: int = REFINE_ROUNDS,
+) -> tuple[tuple[np.ndarray, np.ndarray], int]:
+    """Guaranteed ``(lo, hi)`` per cell: the hull over the pieces of
+    :func:`_piece_bounds` (then ``transform``, increasing, e.g. to dB), with the pieces
+    refined where cells are loose; also the number of pieces used."""
+    i_lo, i_hi = inner
+    cols = np.arange(int(cells.lo.size))
+    lo = np.full(cols.size, -np.inf)
+    hi = np.full(cols.size, np.inf)
+    for r in range(rounds + 1):
+        # the new pieces are subsets of the old: the hull over them, intersected with the
+        # one kept from before (both enclose the tube), is needed on the loose cells only
+        p_lo, p_hi = _piece_bounds(me, forms, cells[cols], scale, powers)
+        if transform is not None:
+            p_lo, p_hi = transform(p_lo, p_hi)
+        lo[cols] = np.maximum(lo[cols], p_lo.min(axis=0))
+        hi[cols] = np.minimum(hi[cols], p_hi.max(axis=0))
+        n = len(me.piece_boxes)
+        if r == rounds or scale is None or n >= MAX_PIECES:
+            break
+        w_in = i_hi[cols] - i_lo[cols]
+        loose = (hi[cols] - lo[cols]) > REFINE_ABOVE * w_in
+        if not loose.any():
+            break
+        tol = (REFINE_ABOVE - 1) * w_in / 2
+        crit = ((p_hi > (i_hi[cols] + tol)[None, :]) | (p_lo < (i_lo[cols] - tol)[None, :])) & loose[None, :]
+        which = np.flatnonzero(crit.any(axis=1))[: MAX_PIECES - n]
+        if which.size == 0:
+            break
+        cols = cols[loose]
+        me = _split_pieces(me, which)
+    return (lo, hi), len(me.piece_boxes)
+
+
+# --------------------------------------------------------------------------- attained values
+def _frontier(K: np.ndarray, wr: np.ndarray, bins: int = 256) -> np.ndarray:
+    """Indices of the real points with the largest and the least ``K`` in each ``wr`` bin:
+    for a response ``K * r(wr, ...)`` the extremes over the points lie among them."""
+    b = np.clip(((wr - wr.min()) / max(float(np.ptp(wr)), 1e-300) * bins).astype(int), 0, bins - 1)
+    order = np.lexsort((K, b))
+    sb = b[order]
+    first = np.r_[0, np.flatnonzero(sb[1:] != sb[:-1]) + 1]
+    last = np.r_[first[1:] - 1, sb.size - 1]
+    return np.unique(np.concatenate([order[first], order[last]]))
+
+
+def _attained(
     shape: Callable[[Mapping[str, Any]], Any],
     me: ModalEnclosure,
     cell_name: str,
     cells: Interval,
     fixed: Mapping[str, Any],
-    ratio_goal: float,
-    max_iter: int,
-    neighbours: int = 24,
-    reads_gain: bool = True,
-    full: str | None = None,
-    refine_above: float = REFINE_ABOVE,
-    refine_time: float = REFINE_TIME,
-) -> Tube:
-    """The tube of ``shape(q)`` over the reduced boxes ``{K, wr, zeta, cell_name: cell}``
-    (method step 2), attained values from real points (step 3); cells whose ratio stays
-    above ``refine_above`` re-bounded on the full box by ``model.QUANTITIES[full]``
-    (step 4, at most ``refine_time`` s, loosest cells first)."""
-    start = time.perf_counter()
+    keep: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Values the model attains in each cell (method step 3): per cell and side, the best
+    real points of the ``(K, wr)`` frontier on a coarse ``(zeta, x)`` grid, each then
+    zoomed in ``(zeta, x)``; the chosen points are re-evaluated in interval arithmetic at
+    the real parameter point (a maximum keeps the lower end of that point enclosure, a
+    minimum the upper end). Floats only choose points."""
     n = int(cells.lo.size)
-    base = {"K": me.K.outer, "wr": me.omega_r.outer, "zeta": me.box["zeta"], **fixed}
-    boxes = [base | {cell_name: cells[k]} for k in range(n)]
-    encs = bound_many(
-        shape,
-        boxes,
-        wrt=["K", "wr", "zeta", cell_name],
-        ratio_goal=ratio_goal,
-        max_iter=max_iter,
-        local=False,
-        samples=16,
-        batch=8,
-    )
-    o_lo = np.array([float(e.outer.lo) for e in encs])
-    o_hi = np.array([float(e.outer.hi) for e in encs])
-    for a, g_enc in me.reductions if reads_gain else ():
-        # a further reduction: (g = K wr^a, wr) instead of (K, wr), K = g/wr^a. Every real
-        # point has (g(p), wr(p)) in [g] x [wr] too, so this is another valid outer bound
-        # and the intersection of valid bounds is valid. (K, wr) is tight where the
-        # response reads K (low frequency, late times), (K wr^2, wr) where it reads
-        # K wr^2 (high frequency, the start of a step), K wr on the rising edge.
-        def alt(q: Mapping[str, Any], a: int = a) -> Any:
-            return shape({**q, "K": q["g"] / q["wr"] ** a})
-
-        alt_boxes = [{**{k: v for k, v in b.items() if k != "K"}, "g": g_enc.outer} for b in boxes]
-        encs2 = bound_many(
-            alt,
-            alt_boxes,
-            wrt=["g", "wr", "zeta", cell_name],
-            ratio_goal=ratio_goal,
-            max_iter=max_iter,
-            local=False,
-            samples=16,
-            batch=8,
-        )
-        o_lo = np.maximum(o_lo, np.array([float(e.outer.lo) for e in encs2]))
-        o_hi = np.minimum(o_hi, np.array([float(e.outer.hi) for e in encs2]))
-    # ---- step 3: extremal candidates by a zooming float grid of the reduced box, then
-    # moved to real points (floats only choose points; values come from step 4) -------
-    order = np.argsort(me.wr_points)
-    wr_sorted = me.wr_points[order]
-    best_lo = np.full(n, np.inf)  # attained min: the least upper end of point enclosures
-    best_hi = np.full(n, -np.inf)
+    cand = _frontier(me.K_points, me.wr_points)
+    Kc, wc = me.K_points[cand], me.wr_points[cand]
     consts = {k: float(v.mid()) for k, v in fixed.items()}
     z_lo, z_hi = _inside_bounds(me.box["zeta"])
-    w_lo, w_hi = float(me.wr_points.min()), float(me.wr_points.max())
     x_lo, x_hi = cells.lo.astype(float), cells.hi.astype(float)
+    zs = np.array([z_lo, 0.5 * (z_lo + z_hi), z_hi])
+    out_lo, out_hi = np.full(n, np.inf), np.full(n, -np.inf)
     for side in (+1, -1):
-        wr_star, zeta, x = _grid_search(shape, side, me, consts, cell_name, (w_lo, w_hi), (z_lo, z_hi), (x_lo, x_hi))
-        # the nearest neighbours in wr of the grid optimum, and the best of every sample
-        # at the optimum's (zeta, x) (evaluated in chunks of cells)
-        pos = np.searchsorted(wr_sorted, wr_star)
-        idx = np.clip(pos[:, None] + np.arange(-neighbours // 2, neighbours // 2)[None, :], 0, wr_sorted.size - 1)
-        cand = np.concatenate([order[idx], _best_samples(shape, side, me, consts, cell_name, zeta, x)[:, None]], 1)
-        q = {"K": me.K_points[cand], "wr": me.wr_points[cand], "zeta": zeta[:, None], cell_name: x[:, None], **consts}
-        with np.errstate(all="ignore"):
-            vals = np.asarray(shape(q), dtype=float) * side
-        pick = cand[np.arange(n), np.nanargmax(np.where(np.isfinite(vals), vals, -np.inf), axis=1)]
-        # the real point's wr differs from wr*: re-optimise zeta and the cell coordinate,
-        # then descend coordinate-wise in the real parameters (each on a grid of its range)
+        picks = np.empty((n, keep), dtype=int)
+        for a in range(0, n, 128):
+            sl = slice(a, min(n, a + 128))
+            m = sl.stop - sl.start
+            xs = np.stack([x_lo[sl], 0.5 * (x_lo[sl] + x_hi[sl]), x_hi[sl]], axis=1)  # (m, 3)
+            q = {
+                "K": Kc[None, :, None, None],
+                "wr": wc[None, :, None, None],
+                "zeta": zs[None, None, :, None],
+                cell_name: xs[:, None, None, :],
+                **consts,
+            }
+            with np.errstate(all="ignore"):
+                v = np.asarray(shape(q), dtype=float) * side
+            v = np.where(np.isfinite(v), v, -np.inf).reshape(m, Kc.size, -1).max(axis=2)
+            picks[sl] = np.argsort(-v, axis=1)[:, :keep]
+        rows = np.repeat(np.arange(n), keep)
+        ci = cand[picks.ravel()]
+        zeta0 = np.full(rows.size, zs[1])
+        x0 = 0.5 * (x_lo[rows] + x_hi[rows])
         zeta, x = _refine_at_points(
-            shape, side, me.K_points[pick], me.wr_points[pick], consts, cell_name, (z_lo, z_hi), (x_lo, x_hi), zeta, x
+            shape,
+            side,
+            me.K_points[ci],
+            me.wr_points[ci],
+            consts,
+            cell_name,
+            (z_lo, z_hi),
+            (x_lo[rows], x_hi[rows]),
+            zeta0,
+            x0,
         )
-        pts = {name: xs[pick].copy() for name, xs in me.points.items()}
-        pts, zeta, x = _descend(shape, side, me, pts, consts, cell_name, (z_lo, z_hi), (x_lo, x_hi), zeta, x)
-        pts, zeta, x = _polish(shape, side, me, pts, consts, cell_name, (z_lo, z_hi), (x_lo, x_hi), zeta, x)
+        with np.errstate(all="ignore"):
+            val = (
+                np.asarray(
+                    shape({"K": me.K_points[ci], "wr": me.wr_points[ci], "zeta": zeta, cell_name: x, **consts}),
+                    dtype=float,
+                )
+                * side
+            )
+        val = np.where(np.isfinite(val), val, -np.inf).reshape(n, keep)
+        best = np.argmax(val, axis=1)
+        sel = np.arange(n) * keep + best
+        pi, zeta, x = ci[sel], zeta[sel], x[sel]
         # rigorous re-evaluation at the chosen real points, all cells in one call
-        real: dict[str, Any] = dict(me.box)
-        real.update({name: Interval(xs) for name, xs in pts.items()})
-        modal = {k: v for k, v in real.items() if k not in _NOT_MODAL}
+        real: dict[str, Any] = {k: v for k, v in me.box.items() if k not in _NOT_MODAL}
+        real.update({name: Interval(xs[pi]) for name, xs in me.points.items()})
         q_iv = {
-            "K": model.QUANTITIES["K"].func(modal),
-            "wr": model.QUANTITIES["omega_r"].func(modal),
+            "K": model.QUANTITIES["K"].func(real),
+            "wr": model.QUANTITIES["omega_r"].func(real),
             "zeta": Interval(zeta),
             cell_name: Interval(x),
             **dict(fixed),
         }
         v = shape(q_iv)
         if side > 0:
-            best_hi = np.maximum(best_hi, v.lo)
+            out_hi = np.maximum(out_hi, np.broadcast_to(v.lo, (n,)))
         else:
-            best_lo = np.minimum(best_lo, v.hi)
-    # a cell thinner than the rounding: report a point of the codomain as attained
-    thin = best_lo > best_hi
-    best_lo = np.where(thin, np.clip(best_hi, o_lo, o_hi), best_lo)
-    best_hi = np.where(thin, best_lo, best_hi)
-    if full is not None:
-        o_lo, o_hi, best_lo, best_hi = _refine_full(
-            full, me, cell_name, cells, fixed, (o_lo, o_hi, best_lo, best_hi), refine_above, refine_time
-        )
-    if np.any(best_lo < o_lo) or np.any(best_hi > o_hi):
-        raise RuntimeError("internal soundness check failed: an attained value lies outside the tube; please report")
-    return Tube(
-        name,
-        unit,
-        cells,
-        Interval(o_lo, o_hi),
-        Interval(best_lo, best_hi),
-        time.perf_counter() - start,
-    )
-
-
-def _refine_full(
-    full: str,
-    me: ModalEnclosure,
-    cell_name: str,
-    cells: Interval,
-    fixed: Mapping[str, Any],
-    bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    refine_above: float,
-    refine_time: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Method step 4: the loose cells re-bounded by the bound engine over the *full* box
-    (every real parameter, ``zeta``, the drive and the cell), where ``K`` and ``wr`` keep
-    their shared dependence on ``L`` and the thicknesses that the reduced boxes lose.
-
-    Sound: the engine's outer bound encloses the same quantity over the same set, so the
-    intersection with the reduced bound is again an enclosure; its inner values are
-    attained by real points (re-evaluated in interval arithmetic by the engine), and the
-    quantity is continuous on the connected box x cell, so the hull of two attained
-    ranges is attained too."""
-    o_lo, o_hi, i_lo, i_hi = (np.array(a, dtype=float) for a in bounds)
-    ratios = np.array([_ratio(*v) for v in zip(o_lo, o_hi, i_lo, i_hi, strict=True)])
-    loose = np.flatnonzero(ratios > refine_above)
-    if loose.size == 0:
-        return o_lo, o_hi, i_lo, i_hi
-    loose = loose[np.argsort(ratios[loose])[::-1]]
-    func = model.QUANTITIES[full].func
-    base = {**me.box, **dict(fixed)}
-    start = time.perf_counter()
-    for a in range(0, loose.size, 16):
-        left = refine_time - (time.perf_counter() - start)
-        if left <= 0:
-            break
-        group = loose[a : a + 16]
-        encs = bound_many(
-            func,
-            [base | {cell_name: cells[int(k)]} for k in group],
-            ratio_goal=1.01,
-            max_iter=20,
-            max_time=left,
-            samples=32,
-            batch=16,
-            # the engine's local search costs 10x the time for the same ratios here
-            # (measured: 218 loose step cells, 80 s against 7 s, worst 1.0552 / 1.0555)
-            local=False,
-        )
-        for k, e in zip(group, encs, strict=True):
-            o_lo[k] = max(o_lo[k], float(e.outer.lo))
-            o_hi[k] = min(o_hi[k], float(e.outer.hi))
-            i_lo[k] = min(i_lo[k], float(e.inner.lo))
-            i_hi[k] = max(i_hi[k], float(e.inner.hi))
-    return o_lo, o_hi, i_lo, i_hi
-
-
-def _grid_search(
-    shape: Callable[[Mapping[str, Any]], Any],
-    side: int,
-    me: ModalEnclosure,
-    consts: Mapping[str, float],
-    cell_name: str,
-    wr_range: tuple[float, float],
-    z_range: tuple[float, float],
-    x_range: tuple[np.ndarray, np.ndarray],
-    points: int = 9,
-    rounds: int = 4,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(wr, zeta, x)`` per cell maximising ``side*shape`` on a float grid (``K`` at its
-    largest real sample on the maximising side), zoomed ``rounds`` times around the best."""
-    n = x_range[0].size
-    K_ext = float(me.K_points.max()) if side > 0 else float(me.K_points.min())
-    lo = [np.full(n, wr_range[0]), np.full(n, z_range[0]), x_range[0].copy()]
-    hi = [np.full(n, wr_range[1]), np.full(n, z_range[1]), x_range[1].copy()]
-    full = [(lo[d].copy(), hi[d].copy()) for d in range(3)]
-    g = np.linspace(0.0, 1.0, points)
-    best = [0.5 * (lo[d] + hi[d]) for d in range(3)]
-    for _ in range(rounds):
-        axes = [lo[d][:, None] + g[None, :] * (hi[d] - lo[d])[:, None] for d in range(3)]  # (n, points)
-        W = axes[0][:, :, None, None]
-        Z = axes[1][:, None, :, None]
-        X = axes[2][:, None, None, :]
-        for K_try in {K_ext, float(me.K_points.max()), float(me.K_points.min())}:
-            q = {"K": K_try, "wr": W, "zeta": Z, cell_name: X, **consts}
-            with np.errstate(all="ignore"):
-                v = np.asarray(shape(q), dtype=float) * side
-            v = np.broadcast_to(np.where(np.isfinite(v), v, -np.inf), (n, points, points, points)).reshape(n, -1)
-            arg = np.argmax(v, axis=1)
-            i, j, k = np.unravel_index(arg, (points, points, points))
-            cand = [axes[0][np.arange(n), i], axes[1][np.arange(n), j], axes[2][np.arange(n), k]]
-            if K_try == K_ext:
-                best = cand
-        for d in range(3):
-            step = (hi[d] - lo[d]) / (points - 1)
-            lo[d] = np.maximum(best[d] - 2 * step, full[d][0])
-            hi[d] = np.minimum(best[d] + 2 * step, full[d][1])
-    return best[0], best[1], best[2]
+            out_lo = np.minimum(out_lo, np.broadcast_to(v.hi, (n,)))
+    return out_lo, out_hi
 
 
 def _refine_at_points(
@@ -515,7 +755,8 @@ def _refine_at_points(
     points: int = 9,
     rounds: int = 4,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(zeta, x)`` per cell maximising ``side*shape`` at fixed real ``(K, wr)``, zoomed."""
+    """``(zeta, x)`` per row maximising ``side*shape`` at fixed real ``(K, wr)``, on a grid
+    zoomed ``rounds`` times around the best (the incumbent kept)."""
     n = K.size
     lo = [np.full(n, z_range[0]), x_range[0].copy()]
     hi = [np.full(n, z_range[1]), x_range[1].copy()]
@@ -524,7 +765,7 @@ def _refine_at_points(
     best = [zeta, x]
     for _ in range(rounds):
         axes = [lo[d][:, None] + g[None, :] * (hi[d] - lo[d])[:, None] for d in range(2)]
-        axes = [np.concatenate([axes[d], best[d][:, None]], axis=1) for d in range(2)]  # keep the incumbent
+        axes = [np.concatenate([axes[d], best[d][:, None]], axis=1) for d in range(2)]
         m = points + 1
         q = {
             "K": K[:, None, None],
@@ -545,27 +786,6 @@ def _refine_at_points(
     return best[0], best[1]
 
 
-def _best_samples(
-    shape: Callable[[Mapping[str, Any]], Any],
-    side: int,
-    me: ModalEnclosure,
-    consts: Mapping[str, float],
-    cell_name: str,
-    zeta: np.ndarray,
-    x: np.ndarray,
-    chunk: int = 64,
-) -> np.ndarray:
-    """Per cell, the index of the sample point maximising ``side*shape`` at ``(zeta, x)``."""
-    out = np.empty(x.size, dtype=int)
-    for a in range(0, x.size, chunk):
-        sl = slice(a, a + chunk)
-        q = {"K": me.K_points[None, :], "wr": me.wr_points[None, :], "zeta": zeta[sl, None], cell_name: x[sl, None]}
-        with np.errstate(all="ignore"):
-            v = np.asarray(shape({**q, **consts}), dtype=float) * side
-        out[sl] = np.argmax(np.where(np.isfinite(v), v, -np.inf), axis=1)
-    return out
-
-
 def _modal_floats(me: ModalEnclosure, pts: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Float ``K`` (m/V) and ``wr`` (rad/s) at real points (floats: used to choose points only)."""
     n = next(iter(pts.values())).size
@@ -577,126 +797,23 @@ def _modal_floats(me: ModalEnclosure, pts: Mapping[str, np.ndarray]) -> tuple[np
     return K, wr
 
 
-def _descend(
-    shape: Callable[[Mapping[str, Any]], Any],
-    side: int,
-    me: ModalEnclosure,
-    pts: dict[str, np.ndarray],
-    consts: Mapping[str, float],
-    cell_name: str,
-    z_range: tuple[float, float],
-    x_range: tuple[np.ndarray, np.ndarray],
-    zeta: np.ndarray,
-    x: np.ndarray,
-    sweeps: int = 3,
-    grid: int = 9,
-) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
-    """Coordinate descent of ``side*shape`` over the real points ``pts`` (one per cell):
-    each modal parameter in turn tried on ``grid`` values of its range (ends included),
-    the best kept; then ``zeta`` and the cell coordinate re-optimised. Floats only choose
-    points: every point stays inside the real box (its ends shrunk by one float)."""
-    n = x.size
-    rows = np.arange(n)
-
-    def value(p: Mapping[str, np.ndarray], z: np.ndarray, xx: np.ndarray) -> np.ndarray:
-        K, wr = _modal_floats(me, p)
-        with np.errstate(all="ignore"):
-            v = np.asarray(shape({"K": K, "wr": wr, "zeta": z, cell_name: xx, **consts}), dtype=float) * side
-        return np.where(np.isfinite(v), v, -np.inf)
-
-    best = value(pts, zeta, x)
-    g = np.linspace(0.0, 1.0, grid)
-    for _ in range(sweeps):
-        for name in pts:
-            lo, hi = _inside_bounds(me.box[name])
-            trial_vals = []
-            for gk in g:
-                trial = dict(pts)
-                trial[name] = np.full(n, lo + gk * (hi - lo) if gk < 1 else hi)
-                trial_vals.append(value(trial, zeta, x))
-            tv = np.stack(trial_vals, axis=1)
-            j = np.argmax(tv, axis=1)
-            better = tv[rows, j] > best
-            new = np.where(j == grid - 1, hi, lo + g[j] * (hi - lo))
-            pts[name] = np.where(better, np.clip(new, lo, hi), pts[name])
-            best = np.maximum(best, tv[rows, j])
-        K, wr = _modal_floats(me, pts)
-        zeta, x = _refine_at_points(shape, side, K, wr, consts, cell_name, z_range, x_range, zeta, x)
-        best = value(pts, zeta, x)
-    return pts, zeta, x
-
-
-def _polish(
-    shape: Callable[[Mapping[str, Any]], Any],
-    side: int,
-    me: ModalEnclosure,
-    pts: dict[str, np.ndarray],
-    consts: Mapping[str, float],
-    cell_name: str,
-    z_range: tuple[float, float],
-    x_range: tuple[np.ndarray, np.ndarray],
-    zeta: np.ndarray,
-    x: np.ndarray,
-    iterations: int = 40,
-) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
-    """Projected gradient ascent of ``side*shape`` in every real parameter, ``zeta`` and
-    the cell coordinate at once, all cells vectorised (the coordinate descent cannot
-    follow a ridge where two parameters trade off, e.g. ``L`` against a thickness at
-    fixed ``wr``). Coordinates scaled to ``[0, 1]``; forward differences; per-cell step
-    grown on success, halved on failure, so a cell never gets worse. Floats only choose
-    points: each coordinate is clipped into the real box (its ends shrunk by one float)."""
-    names = list(pts)
-    ranges = [_inside_bounds(me.box[nm]) for nm in names] + [z_range]
-    lo = np.array([r[0] for r in ranges])[None, :] * np.ones((x.size, 1))
-    hi = np.array([r[1] for r in ranges])[None, :] * np.ones((x.size, 1))
-    lo = np.column_stack([lo, x_range[0]])
-    hi = np.column_stack([hi, x_range[1]])
-    span = np.where(hi > lo, hi - lo, 0.0)
-    safe = np.where(span > 0, span, 1.0)
-    u = np.column_stack([*(pts[nm] for nm in names), zeta, x])
-    u = np.clip((u - lo) / safe, 0.0, 1.0)
-
-    def value(uu: np.ndarray) -> np.ndarray:
-        xx = np.clip(lo + uu * span, lo, hi)
-        p = {nm: xx[:, j] for j, nm in enumerate(names)}
-        K, wr = _modal_floats(me, p)
-        with np.errstate(all="ignore"):
-            v = shape({"K": K, "wr": wr, "zeta": xx[:, -2], cell_name: xx[:, -1], **consts})
-            v = np.asarray(v, dtype=float) * side
-        return np.where(np.isfinite(v), v, -np.inf)
-
-    best = value(u)
-    step = np.full(x.size, 0.05)
-    h = 1e-6
-    for _ in range(iterations):
-        grad = np.empty_like(u)
-        for j in range(u.shape[1]):
-            e = u.copy()
-            # step inward at the upper end, so the difference stays inside [0, 1]
-            dj = np.where(u[:, j] + h <= 1.0, h, -h)
-            e[:, j] += dj
-            grad[:, j] = (value(e) - best) / dj
-        grad = np.where(np.isfinite(grad) & (span > 0), grad, 0.0)
-        # no push through an active bound
-        grad = np.where(((u <= 0.0) & (grad < 0)) | ((u >= 1.0) & (grad > 0)), 0.0, grad)
-        norm = np.linalg.norm(grad, axis=1)
-        d = grad / np.where(norm > 0, norm, 1.0)[:, None]
-        trial = np.clip(u + step[:, None] * d, 0.0, 1.0)
-        tv = value(trial)
-        ok = tv > best
-        u = np.where(ok[:, None], trial, u)
-        best = np.where(ok, tv, best)
-        step = np.where(ok, np.minimum(step * 1.5, 0.5), step * 0.5)
-    xx = np.clip(lo + u * span, lo, hi)
-    return {nm: xx[:, j] for j, nm in enumerate(names)}, xx[:, -2], xx[:, -1]
-
-
-def _real_points(me: ModalEnclosure, idx: np.ndarray) -> dict[str, Any]:
-    """The sample points ``idx`` as one parameter mapping of Interval arrays."""
-    p: dict[str, Any] = dict(me.box)
-    for n, x in me.points.items():
-        p[n] = Interval(x[idx])
-    return p
+def _assemble(
+    name: str,
+    unit: str,
+    cells: Interval,
+    outer: tuple[np.ndarray, np.ndarray],
+    inner: tuple[np.ndarray, np.ndarray],
+    start: float,
+) -> Tube:
+    o_lo, o_hi = outer
+    i_lo, i_hi = inner
+    # a cell thinner than the rounding: report a point of the codomain as attained
+    thin = i_lo > i_hi
+    i_lo = np.where(thin, np.clip(i_hi, o_lo, o_hi), i_lo)
+    i_hi = np.where(thin, i_lo, i_hi)
+    if np.any(i_lo < o_lo) or np.any(i_hi > o_hi) or not (np.all(np.isfinite(o_lo)) and np.all(np.isfinite(o_hi))):
+        raise RuntimeError("internal soundness check failed: an attained value lies outside the tube; please report")
+    return Tube(name, unit, cells, Interval(o_lo, o_hi), Interval(i_lo, i_hi), time.perf_counter() - start)
 
 
 def _step_shape(q: Mapping[str, Any]) -> Any:
@@ -708,32 +825,22 @@ def step_tube(
     duration: float,
     cells: int = 1000,
     amplitude: str | float = "100",
-    ratio_goal: float = 1.005,
-    max_iter: int = 12,
     modal: ModalEnclosure | None = None,
-    refine_above: float = REFINE_ABOVE,
-    refine_time: float = REFINE_TIME,
+    refine_rounds: int = REFINE_ROUNDS,
 ) -> Tube:
     """Tube of the tip deflection ``y(t)`` (m) after a step of ``amplitude`` V at ``t = 0``,
-    over ``[0, duration]`` (s) in ``cells`` equal time cells and the whole ``box``; cells
-    looser than ``refine_above`` re-bounded on the full box within ``refine_time`` s."""
+    over ``[0, duration]`` (s) in ``cells`` equal time cells and the whole ``box``
+    (``refine_rounds``: rounds of adaptive pieces, method step 4; 0 keeps the first pieces)."""
+    start = time.perf_counter()
     t = time_cells(duration, cells)
     me = modal if modal is not None else modal_enclosure(box)
     u = amplitude if isinstance(amplitude, Interval) else interval(amplitude)
-    return _reduced_tube(
-        "y_step",
-        "m",
-        _step_shape,
-        me,
-        "t",
-        t,
-        {"u": u},
-        ratio_goal,
-        max_iter,
-        full="y_step",
-        refine_above=refine_above,
-        refine_time=refine_time,
-    )
+    assert me.piece_wr is not None
+    theta_max = float(_hi(_times(np.array(float(t.hi[-1])), np.array(float(np.max(_hi(me.piece_wr))))))) * (1 + 1e-6)
+    forms = _step_forms(theta_max, me.box["zeta"])
+    inner = _attained(_step_shape, me, "t", t, {"u": u})
+    outer, _ = _outer_tube(me, forms, t, u, GAIN_POWERS, inner, rounds=refine_rounds)
+    return _assemble("y_step", "m", t, outer, inner, start)
 
 
 def _gain_db_shape(q: Mapping[str, Any]) -> Any:
@@ -746,38 +853,42 @@ def _phase_shape(q: Mapping[str, Any]) -> Any:
     return dynamics.phase(q["wr"], q["zeta"], w)
 
 
+def _to_db(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``20 log10(|G| / 1 um/V)`` of an enclosure of ``|G|`` (m/V): increasing, so the
+    image of the enclosure's ends (each rounded outward by the kernel) encloses it."""
+    g = Interval(lo, hi)
+    d = 20 * numeric.log(g / numeric.constant("1e-6", g)) / numeric.log(numeric.constant(10, g))
+    return _lo(d), _hi(d)
+
+
 def frequency_envelope(
     box: Mapping[str, Any] | Any,
     f_lo: float,
     f_hi: float,
     cells: int = 500,
-    ratio_goal: float = 1.005,
-    max_iter: int = 12,
     modal: ModalEnclosure | None = None,
-    refine_above: float = REFINE_ABOVE,
-    refine_time: float = REFINE_TIME,
+    refine_rounds: int = REFINE_ROUNDS,
 ) -> tuple[Tube, Tube]:
     """Envelopes of ``|G(j 2 pi f)|`` (dB re 1 um/V) and of its phase (rad) over
-    ``[f_lo, f_hi]`` (Hz) in ``cells`` log-equal frequency cells and the whole ``box``;
-    ``|G|`` cells looser than ``refine_above`` re-bounded on the full box within
-    ``refine_time`` s (the phase reads no gain: no decoupling to undo)."""
+    ``[f_lo, f_hi]`` (Hz) in ``cells`` log-equal frequency cells and the whole ``box``."""
+    start = time.perf_counter()
     f = frequency_cells(f_lo, f_hi, cells)
     me = modal if modal is not None else modal_enclosure(box)
-    gain = _reduced_tube(
-        "G_db",
-        "dB",
-        _gain_db_shape,
-        me,
-        "f",
-        f,
-        {},
-        ratio_goal,
-        max_iter,
-        full="G_db",
-        refine_above=refine_above,
-        refine_time=refine_time,
-    )
-    phase = _reduced_tube("G_phase", "rad", _phase_shape, me, "f", f, {}, ratio_goal, max_iter, reads_gain=False)
+    assert me.piece_wr is not None
+    w = 2 * numeric.constant("pi", f) * f  # rad/s, enclosed
+    wr_all = me.omega_r.outer  # holds every piece's wr enclosure (they are intersected with it)
+    th_lo = float(np.min(_lo(w / wr_all))) * (1 - 1e-6)
+    th_hi = float(np.max(_hi(w / wr_all))) * (1 + 1e-6)
+    w_cells = Interval(_lo(w), _hi(w))
+    gain_forms = _frequency_forms(_magnitude, th_lo, th_hi, me.box["zeta"], [-a for a in GAIN_POWERS])
+    inner = _attained(_gain_db_shape, me, "f", f, {})
+    outer, _ = _outer_tube(me, gain_forms, w_cells, interval("1"), GAIN_POWERS, inner, _to_db, refine_rounds)
+    gain = _assemble("G_db", "dB", f, outer, inner, start)
+    start = time.perf_counter()
+    phase_forms = _frequency_forms(_phase_profile, th_lo, th_hi, me.box["zeta"], [0])
+    inner = _attained(_phase_shape, me, "f", f, {})
+    outer, _ = _outer_tube(me, phase_forms, w_cells, None, (0,), inner, rounds=0)
+    phase = _assemble("G_phase", "rad", f, outer, inner, start)
     return gain, phase
 
 

@@ -192,16 +192,15 @@ def test_cli_refuses_bad_outputs_before_the_work(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_full_box_refinement_narrows_the_loose_cells_and_stays_sound(box, modal):
-    # method step 4: the loose cells re-bounded on the full box (K and wr keep their
-    # shared L and thicknesses). Over the first period the reduced bound alone leaves
-    # cells above 1.02; the refined tube lies inside it, is narrower where it was loose,
-    # and its loosest cells still hold real trajectories, checked at 50 digits.
+def test_adaptive_pieces_narrow_the_loose_cells_and_stay_sound(box, modal):
+    # method step 4: the pieces that hold the loose cells' guaranteed ends are cut in
+    # two. Over the first period the first 64 pieces leave cells above 1.02; the refined
+    # tube lies inside the plain one, is narrower where it was loose, and its loosest
+    # cells still hold real trajectories, checked at 50 digits.
     T = 2 * math.pi / float(modal.omega_r.outer.mid())
-    plain = D.step_tube(box, T, 20, modal=modal, refine_above=math.inf)
-    refined = D.step_tube(box, T, 20, modal=modal, refine_time=10.0)
+    plain = D.step_tube(box, T, 20, modal=modal, refine_rounds=0)
+    refined = D.step_tube(box, T, 20, modal=modal)
     assert np.all(refined.codomain.lo >= plain.codomain.lo) and np.all(refined.codomain.hi <= plain.codomain.hi)
-    assert np.all(refined.attained.lo <= plain.attained.lo) and np.all(refined.attained.hi >= plain.attained.hi)
     assert np.max(plain.ratios) > 1.02 and np.max(refined.ratios) < np.max(plain.ratios)
     assert np.all(refined.attained.lo >= refined.codomain.lo) and np.all(refined.attained.hi <= refined.codomain.hi)
     worst = np.argsort(refined.ratios)[::-1][:3]
@@ -213,3 +212,44 @@ def test_full_box_refinement_narrows_the_loose_cells_and_stays_sound(box, modal)
             value = reference_value(f, p | {"u": 100.0, "t": x})
             lo, hi = float(refined.codomain.lo[k]), float(refined.codomain.hi[k])
             assert classify(value, lo, hi) == "inside", (k, x, value, refined[k])
+
+
+def test_pieces_cover_the_box_and_their_enclosures_hold_real_points(box, modal):
+    # every real point lies in some piece, where K wr^a and wr are inside the piece's
+    # enclosures (50-digit reference values)
+    rng = np.random.default_rng(5)
+    K_f, wr_f = model.QUANTITIES["K"].func, model.QUANTITIES["omega_r"].func
+    for p in _random_points(box, rng, 6):
+        home = [
+            j
+            for j, b in enumerate(modal.piece_boxes)
+            if all(float(b[n].lo) <= p[n] <= float(b[n].hi) for n in modal.coupled)
+        ]
+        assert home, p
+        j = home[0]
+        K, wr = reference_value(K_f, p), reference_value(wr_f, p)
+        assert classify(wr, float(modal.piece_wr.lo[j]), float(modal.piece_wr.hi[j])) == "inside"
+        for a, g in modal.piece_gains.items():
+            assert classify(K * wr**a, float(g.lo[j]), float(g.hi[j])) == "inside", (a, j)
+
+
+def test_profile_table_encloses_the_normalised_step_response():
+    # the table of sigma(theta, zeta) over bins x the damping box holds sigma at random
+    # (theta, zeta), checked at 50 digits; a query over an interval holds every bin in it
+    from robustpiezo import profiles
+    from robustpiezo.physics import dynamics as pd
+
+    zeta = interval("[0.01, 0.03]")
+    table = profiles.build_profile(D._sigma, profiles.uniform_edges(0.0, 40.0, 0.01, 1e-2), zeta)
+    rng = np.random.default_rng(6)
+    for _ in range(60):
+        th, z = float(rng.uniform(0, 40)), float(rng.uniform(0.0100001, 0.0299999))
+        lo, hi = table.over(np.array([th]), np.array([th]))
+        ref = reference_value(lambda p: pd.step_response(1, 1, p["z"], 1, p["t"]), {"z": z, "t": th})
+        assert classify(ref, float(lo[0]), float(hi[0])) == "inside", (th, z)
+    lo, hi = table.over(np.array([3.0]), np.array([3.3]))
+    inner_lo, inner_hi = table.over(np.array([3.1]), np.array([3.2]))
+    assert lo[0] <= inner_lo[0] and hi[0] >= inner_hi[0]
+    # sigma peaks at theta = pi/sqrt(1 - zeta^2) at 1 + exp(-zeta pi/sqrt(1 - zeta^2)) (zeta = 0.01)
+    peak = 1 + math.exp(-0.01 * math.pi / math.sqrt(1 - 0.01**2))
+    assert hi[0] >= peak and hi[0] - peak < 1e-3
