@@ -557,7 +557,8 @@ def _piece_bounds(
     me: ModalEnclosure, forms: _Forms, cells: Interval, scale: Interval | None, powers: Sequence[int]
 ) -> tuple[np.ndarray, np.ndarray]:
     """Guaranteed ``(lo, hi)`` per piece and cell (arrays ``(pieces, cells)``) of
-    ``scale * (K wr^a) * x^b psi_b(theta)`` with ``b = e a`` (``scale`` None: no gain, ``psi`` alone, one piece: the whole ``wr`` box).
+    ``scale * (K wr^a) * x^b psi_b(theta)`` with ``b = e a`` (``scale`` None: no gain,
+    ``psi`` alone, one piece: the whole ``wr`` box).
 
     Sound (method step 2): every real parameter point lies in some piece ``j``, where
     ``(K wr^a)(p)`` is in the piece's enclosure and ``wr(p)`` in its ``wr`` enclosure, so
@@ -816,6 +817,56 @@ def _assemble(
     return Tube(name, unit, cells, Interval(o_lo, o_hi), Interval(i_lo, i_hi), time.perf_counter() - start)
 
 
+#: Cells still looser than this after the pieces are re-bounded by the bound engine on
+#: the full box (every real parameter, ``zeta``, the drive and the cell), loosest first,
+#: at most :data:`FULL_BOX_CELLS` cells within :data:`FULL_BOX_TIME` seconds.
+FULL_BOX_ABOVE = 1.015
+FULL_BOX_CELLS = 32
+FULL_BOX_TIME = 2.0
+
+
+def _refine_full(
+    full: str, me: ModalEnclosure, cell_name: str, cells: Interval, fixed: Mapping[str, Any], tube: Tube
+) -> Tube:
+    """Method step 5: the loosest cells re-bounded by :func:`bound_many` over the full
+    box, where ``K`` and ``wr`` keep their shared dependence on ``L`` and the thicknesses
+    (tight at the first rise of a step, where the pieces' decoupling is largest).
+
+    Sound: the engine's outer bound encloses the same quantity over the same set, so its
+    intersection with the tube's is an enclosure; its inner values are attained by real
+    points (re-evaluated in interval arithmetic by the engine) and the quantity is
+    continuous on the connected box x cell, so the hull of two attained ranges is attained."""
+    r = tube.ratios
+    loose = np.flatnonzero(r > FULL_BOX_ABOVE)
+    if loose.size == 0:
+        return tube
+    loose = loose[np.argsort(r[loose])[::-1]][:FULL_BOX_CELLS]
+    start = time.perf_counter()
+    encs = bound_many(
+        model.QUANTITIES[full].func,
+        [{**me.box, **dict(fixed), cell_name: cells[int(k)]} for k in loose],
+        ratio_goal=1.01,
+        max_iter=20,
+        max_time=FULL_BOX_TIME,
+        samples=32,
+        batch=16,
+        local=False,
+    )
+    o_lo, o_hi = tube.codomain.lo.copy(), tube.codomain.hi.copy()
+    i_lo, i_hi = tube.attained.lo.copy(), tube.attained.hi.copy()
+    for k, e in zip(loose, encs, strict=True):
+        o_lo[k], o_hi[k] = max(o_lo[k], float(e.outer.lo)), min(o_hi[k], float(e.outer.hi))
+        i_lo[k], i_hi[k] = min(i_lo[k], float(e.inner.lo)), max(i_hi[k], float(e.inner.hi))
+    return Tube(
+        tube.quantity,
+        tube.unit,
+        tube.domain,
+        Interval(o_lo, o_hi),
+        Interval(i_lo, i_hi),
+        tube.elapsed + time.perf_counter() - start,
+    )
+
+
 def _step_shape(q: Mapping[str, Any]) -> Any:
     return dynamics.step_response(q["K"], q["wr"], q["zeta"], q["u"], q["t"])
 
@@ -840,7 +891,8 @@ def step_tube(
     forms = _step_forms(theta_max, me.box["zeta"])
     inner = _attained(_step_shape, me, "t", t, {"u": u})
     outer, _ = _outer_tube(me, forms, t, u, GAIN_POWERS, inner, rounds=refine_rounds)
-    return _assemble("y_step", "m", t, outer, inner, start)
+    tube = _assemble("y_step", "m", t, outer, inner, start)
+    return _refine_full("y_step", me, "t", t, {"u": u}, tube) if refine_rounds else tube
 
 
 def _gain_db_shape(q: Mapping[str, Any]) -> Any:
