@@ -408,11 +408,54 @@ def bound_many(
     evaluated together, one call of ``f`` per iteration. ``max_time`` is the total.
     ``decide=(a, b)``: a problem also stops as soon as its outer enclosure is proved
     inside ``[a, b]`` or its inner one is proved to leave it (set inversion tests).
+
+    The pipeline (module docstring): :func:`_problems` (the boxes as arrays, two tasks
+    per box: its minimum and its maximum), :func:`_monotone_start` (step (a) on the
+    whole box), :func:`_inner_estimate` (attained points), :func:`_branch_and_bound`
+    (steps (a), (b), (c) on sub-boxes: :func:`monotone_faces`, :func:`centred_lower`,
+    :func:`_bisect`) and :func:`_enclosures` (the results).
     """
     start = time.perf_counter()
     _check_settings(ratio_goal, max_time, max_iter, batch, samples, decide)
     if not boxes:
         return []
+    pr = _problems(f, boxes, wrt)
+    st = _monotone_start(pr)
+    inner = _inner_estimate(pr, st, samples, local, seed)
+    search = _branch_and_bound(pr, st, inner, ratio_goal, max_time, max_iter, batch, decide, start)
+    return _enclosures(f, pr, st, inner, search, ratio_goal, start)
+
+
+@dataclass
+class _Problems:
+    """The boxes of :func:`bound_many` as arrays: problem ``p`` has the tasks ``2p`` (its
+    minimum, objective ``+f``) and ``2p + 1`` (its maximum, objective ``-f``)."""
+
+    names: list[str]
+    ev: _Evaluator
+    lo0: np.ndarray  # (P, k) float boxes (enclosing the real ones)
+    hi0: np.ndarray
+    lo_in: np.ndarray  # (P, k) boxes shrunk by one float: inside the real boxes
+    hi_in: np.ndarray
+    task_prob: np.ndarray  # (2P,) problem of each task
+    task_sign: np.ndarray  # (2P,) +1 (minimum of f) or -1 (minimum of -f)
+
+    @property
+    def k(self) -> int:
+        return len(self.names)
+
+    @property
+    def n_prob(self) -> int:
+        return self.lo0.shape[0]
+
+    @property
+    def n_task(self) -> int:
+        return 2 * self.n_prob
+
+
+def _problems(f: Function, boxes: Sequence[Mapping[str, Any] | Any], wrt: Sequence[str] | None) -> _Problems:
+    """The variables (``wrt``, or every entry wider than an exact-decimal enclosure or not
+    the same in every box), the constants, and the boxes as float arrays."""
     bxs = [as_box(b) for b in boxes]
     keys = set(bxs[0])
     for b in bxs[1:]:
@@ -430,7 +473,6 @@ def bound_many(
         if unknown:
             raise KeyError(f"wrt names {unknown} are not in the box; box has {sorted(keys)}")
     constants = {n: v for n, v in bxs[0].items() if n not in names}
-    ev = _Evaluator(f, constants, names)
     k = len(names)
     n_prob = len(bxs)
     lo0 = np.array([[float(b[n].lo) for n in names] for b in bxs]).reshape(n_prob, k)
@@ -440,36 +482,68 @@ def bound_many(
     bad = lo_in > hi_in  # a box two floats wide: take its midpoint, inside the real box
     lo_in = np.where(bad, 0.5 * lo0 + 0.5 * hi0, lo_in)
     hi_in = np.where(bad, lo_in, hi_in)
-    rng = np.random.default_rng(seed)
-
-    # ---- whole-box evaluation: natural enclosure, drivers, global monotonicity -----
-    v0, g0 = ev.ad(lo0, hi0)
-    n_task = 2 * n_prob
     task_prob = np.repeat(np.arange(n_prob), 2)
-    task_sign = np.tile([1.0, -1.0], n_prob)  # objective s*f: +1 min problem, -1 max problem
-    task_sign[:, None]
+    task_sign = np.tile([1.0, -1.0], n_prob)
+    return _Problems(names, _Evaluator(f, constants, names), lo0, hi0, lo_in, hi_in, task_prob, task_sign)
 
-    def signed(v: Interval, g: Interval, s: np.ndarray) -> tuple[Interval, np.ndarray, np.ndarray]:
-        # s*f and s*grad f, exact (negation)
-        v_lo = np.where(s > 0, v.lo, -v.hi)
-        v_hi = np.where(s > 0, v.hi, -v.lo)
-        sc = s[:, None]
-        return Interval._make(v_lo, v_hi), np.where(sc > 0, g.lo, -g.hi), np.where(sc > 0, g.hi, -g.lo)
 
-    # initial boxes of the 2P tasks, collapsed by monotonicity until stable
-    t_lo, t_hi = lo0[task_prob].copy(), hi0[task_prob].copy()
-    tv, tg_lo, tg_hi = signed(v0[task_prob], g0[task_prob], task_sign)
-    for _ in range(k + 1):
+def _signed(v: Interval, g: Interval, s: np.ndarray) -> tuple[Interval, np.ndarray, np.ndarray]:
+    """``s*f`` and ``s*grad f`` from enclosures of ``f`` and ``grad f`` (negation is exact)."""
+    v_lo = np.where(s > 0, v.lo, -v.hi)
+    v_hi = np.where(s > 0, v.hi, -v.lo)
+    sc = s[:, None]
+    return Interval._make(v_lo, v_hi), np.where(sc > 0, g.lo, -g.hi), np.where(sc > 0, g.hi, -g.lo)
+
+
+@dataclass
+class _Start:
+    """Step (a) on the whole boxes: the natural enclosure and gradient of each problem,
+    and each task's box collapsed by monotonicity with its value and gradient there."""
+
+    v0: Interval  # (P,)
+    g0: Interval  # (P, k)
+    t_lo: np.ndarray  # (2P, k)
+    t_hi: np.ndarray
+    tv: Interval  # (2P,) enclosure of s*f over the task's box
+    tg_lo: np.ndarray  # (2P, k) enclosure of s*grad f
+    tg_hi: np.ndarray
+
+
+def _monotone_start(pr: _Problems) -> _Start:
+    """Whole-box evaluation (natural enclosure, drivers, global monotonicity), then each
+    task's box collapsed to its monotone faces until stable (at most ``k + 1`` rounds)."""
+    v0, g0 = pr.ev.ad(pr.lo0, pr.hi0)
+    t_lo, t_hi = pr.lo0[pr.task_prob].copy(), pr.hi0[pr.task_prob].copy()
+    tv, tg_lo, tg_hi = _signed(v0[pr.task_prob], g0[pr.task_prob], pr.task_sign)
+    for _ in range(pr.k + 1):
         new_lo, new_hi = monotone_faces(t_lo, t_hi, tg_lo, tg_hi)
         if np.array_equal(new_lo, t_lo) and np.array_equal(new_hi, t_hi):
             break
         t_lo, t_hi = new_lo, new_hi
-        v, g = ev.ad(t_lo, t_hi)
-        tv, tg_lo, tg_hi = signed(v, g, task_sign)
+        v, g = pr.ev.ad(t_lo, t_hi)
+        tv, tg_lo, tg_hi = _signed(v, g, pr.task_sign)
+    return _Start(v0, g0, t_lo, t_hi, tv, tg_lo, tg_hi)
 
-    # ---- inner estimate: vertices + random points (floats), local search -----------
-    best_ub = np.full(n_task, np.inf)  # least upper bound of s*f at an attained point
-    best_x = np.zeros((n_task, k))
+
+@dataclass
+class _Inner:
+    """The attained side: per task the least upper bound of ``s*f`` at a real point and
+    that point, and the candidate points still to be re-evaluated rigorously."""
+
+    best_ub: np.ndarray  # (2P,)
+    best_x: np.ndarray  # (2P, k)
+    pending_x: np.ndarray
+    pending_t: np.ndarray
+
+
+def _inner_estimate(pr: _Problems, st: _Start, samples: int, local: bool, seed: int) -> _Inner:
+    """Vertices and random points of each task's collapsed box (floats), a greedy vertex
+    descent from the best, ``scipy.optimize`` from those (``local``); the best four
+    candidates per task are kept for the rigorous re-evaluation (the first batch of the
+    branch and bound evaluates them in interval arithmetic)."""
+    ev, n_task, task_prob, task_sign = pr.ev, pr.n_task, pr.task_prob, pr.task_sign
+    lo_in, hi_in, t_lo, t_hi = pr.lo_in, pr.hi_in, st.t_lo, st.t_hi
+    rng = np.random.default_rng(seed)
     cand_x: list[np.ndarray] = []
     cand_t: list[np.ndarray] = []
     for t in range(n_task):
@@ -519,42 +593,130 @@ def bound_many(
         if sel.size:
             order = np.argsort(np.where(np.isnan(fv[sel]), np.inf, fv[sel]))
             keep.extend(sel[order[:4]].tolist())
-    pending_x, pending_t = px[keep], pt[keep]
+    return _Inner(np.full(n_task, np.inf), np.zeros((n_task, pr.k)), px[keep], pt[keep])
 
-    # ---- branch and bound ------------------------------------------------------------
-    pool_lo, pool_hi = t_lo, t_hi
-    pool_task = np.arange(n_task)
-    pool_lb = tv.lo.copy()
-    pool_glo, pool_ghi = tg_lo, tg_hi
-    pool_fresh = np.zeros(n_task, dtype=bool)  # gradient computed on this very box
+
+@dataclass
+class _Pool:
+    """The branch and bound's kept sub-boxes: box, task, lower bound of ``s*f`` and the
+    gradient enclosure (of ``s*f``) over the box or a superset of it."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    task: np.ndarray
+    lb: np.ndarray
+    g_lo: np.ndarray
+    g_hi: np.ndarray
+
+    def replace(self, chosen: np.ndarray, children: _Pool) -> _Pool:
+        """The pool with the ``chosen`` boxes replaced by ``children``."""
+        keep = np.ones(len(self.lb), dtype=bool)
+        keep[chosen] = False
+        return _Pool(*(np.concatenate([getattr(self, n)[keep], getattr(children, n)]) for n in _POOL_FIELDS))
+
+    def prune(self, best_ub: np.ndarray) -> _Pool:
+        """Drop the boxes whose lower bound exceeds an attained value of their task: they
+        cannot hold its minimum."""
+        alive = ~(self.lb > best_ub[self.task])
+        return _Pool(*(getattr(self, n)[alive] for n in _POOL_FIELDS))
+
+
+_POOL_FIELDS = ("lo", "hi", "task", "lb", "g_lo", "g_hi")
+
+
+@dataclass
+class _Search:
+    """What the branch and bound ends with: per task the least lower bound over its kept
+    boxes (``inf`` once nothing is kept), and the number of boxes processed."""
+
+    lb_task: np.ndarray
+    processed: int
+
+
+def _task_lower_bounds(pool: _Pool, n_task: int) -> np.ndarray:
+    lb_min = np.full(n_task, np.inf)
+    np.minimum.at(lb_min, pool.task, pool.lb)
+    return lb_min
+
+
+def _problems_done(
+    lb_task: np.ndarray, best_ub: np.ndarray, ratio_goal: float, decide: tuple[float, float] | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per problem: whether it is done (ratio goal met, outer width at the level of
+    rounding, or ``decide`` settled), and its attained width."""
+    outer_lo = lb_task[0::2]
+    outer_hi = -lb_task[1::2]
+    inner_lo = best_ub[0::2]
+    inner_hi = -best_ub[1::2]
+    w_in = inner_hi - inner_lo
+    w_out = outer_hi - outer_lo
+    ratio = np.where(w_in > 0, w_out / np.where(w_in > 0, w_in, 1.0), np.where(w_out <= 0, 1.0, np.inf))
+    done = ratio <= ratio_goal
+    # an outer width at the level of rounding cannot be improved: stop there too
+    mag = np.maximum(np.abs(outer_lo), np.abs(outer_hi))
+    done |= np.isfinite(w_out) & (w_out <= 1e-13 * mag)
+    if decide is not None:
+        done |= (outer_lo >= decide[0]) & (outer_hi <= decide[1])
+        done |= (inner_lo < decide[0]) | (inner_hi > decide[1])
+    return done, w_in
+
+
+def _bisect(pool: _Pool, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Step (c): each chosen box collapsed by (a) with its gradient, then cut in half
+    along the dimension of largest ``mag(G_j) wid(X_j)``; the children (both halves
+    where cut, the collapsed parent alone otherwise) collapsed again with the parent's
+    gradient (valid on a subset). Returns the children's boxes, tasks and gradients."""
+    k = pool.lo.shape[1]
+    c_lo, c_hi = pool.lo[chosen], pool.hi[chosen]
+    c_glo, c_ghi = pool.g_lo[chosen], pool.g_hi[chosen]
+    c_task = pool.task[chosen]
+    c_lo, c_hi = monotone_faces(c_lo, c_hi, c_glo, c_ghi)  # (a) on the parent, with its gradient
+    mag = np.maximum(np.abs(c_glo), np.abs(c_ghi))
+    smear = np.where(c_hi > c_lo, np.where(np.isfinite(mag), mag, 1e300) * (c_hi - c_lo), -1.0)
+    dim = np.argmax(smear, axis=1) if k else np.zeros(len(chosen), dtype=int)
+    can = smear[np.arange(len(chosen)), dim] > 0 if k else np.zeros(len(chosen), dtype=bool)
+    left_lo, left_hi, right_lo, right_hi = c_lo.copy(), c_hi.copy(), c_lo.copy(), c_hi.copy()
+    rows = np.arange(len(chosen))
+    cut = 0.5 * c_lo[rows, dim] + 0.5 * c_hi[rows, dim]
+    cut = np.clip(cut, c_lo[rows, dim], c_hi[rows, dim])
+    left_hi[rows, dim] = np.where(can, cut, left_hi[rows, dim])
+    right_lo[rows, dim] = np.where(can, cut, right_lo[rows, dim])
+    ch_lo = np.concatenate([left_lo, right_lo[can]])
+    ch_hi = np.concatenate([left_hi, right_hi[can]])
+    ch_task = np.concatenate([c_task, c_task[can]])
+    ch_glo = np.concatenate([c_glo, c_glo[can]])
+    ch_ghi = np.concatenate([c_ghi, c_ghi[can]])
+    ch_lo, ch_hi = monotone_faces(ch_lo, ch_hi, ch_glo, ch_ghi)
+    return ch_lo, ch_hi, ch_task, ch_glo, ch_ghi
+
+
+def _branch_and_bound(
+    pr: _Problems,
+    st: _Start,
+    inner: _Inner,
+    ratio_goal: float,
+    max_time: float | None,
+    max_iter: int,
+    batch: int,
+    decide: tuple[float, float] | None,
+    start: float,
+) -> _Search:
+    """Steps (a)-(c) on sub-boxes, every problem in shared batches: per iteration, the
+    pending children and points are evaluated in ONE interval-AD call of ``f``; each
+    child's lower bound is the max of its natural and mean-value (centred) bounds
+    (:func:`centred_lower`, Baumann's centre); points improve the attained side (the
+    upper end of a point's enclosure, when the point is inside the real box). Stops when
+    every problem is done, after ``max_iter`` batches or ``max_time`` seconds: the
+    least kept lower bound is <= the true minimum whenever it stops."""
+    ev, k, n_task, task_prob, task_sign = pr.ev, pr.k, pr.n_task, pr.task_prob, pr.task_sign
+    best_ub, best_x = inner.best_ub, inner.best_x
+    pending_x, pending_t = inner.pending_x, inner.pending_t
+    pool = _Pool(st.t_lo, st.t_hi, np.arange(n_task), st.tv.lo.copy(), st.tg_lo, st.tg_hi)
     processed = n_task
     iters = 0
-    prob_done = np.zeros(n_prob, dtype=bool)
-
-    def task_stats() -> tuple[np.ndarray, np.ndarray]:
-        lb_min = np.full(n_task, np.inf)
-        np.minimum.at(lb_min, pool_task, pool_lb)
-        return lb_min, best_ub
-
     while True:
-        # evaluate pending children boxes and points in ONE call
         iters += 1
-        lb_task, _ = task_stats()
-        # ratios per problem
-        outer_lo = lb_task[0::2]
-        outer_hi = -lb_task[1::2]
-        inner_lo = best_ub[0::2]
-        inner_hi = -best_ub[1::2]
-        w_in = inner_hi - inner_lo
-        w_out = outer_hi - outer_lo
-        ratio = np.where(w_in > 0, w_out / np.where(w_in > 0, w_in, 1.0), np.where(w_out <= 0, 1.0, np.inf))
-        prob_done = ratio <= ratio_goal
-        # an outer width at the level of rounding cannot be improved: stop there too
-        mag = np.maximum(np.abs(outer_lo), np.abs(outer_hi))
-        prob_done |= np.isfinite(w_out) & (w_out <= 1e-13 * mag)
-        if decide is not None:
-            prob_done |= (outer_lo >= decide[0]) & (outer_hi <= decide[1])
-            prob_done |= (inner_lo < decide[0]) | (inner_hi > decide[1])
+        prob_done, w_in = _problems_done(_task_lower_bounds(pool, n_task), best_ub, ratio_goal, decide)
         if pending_x.shape[0] == 0:
             elapsed = time.perf_counter() - start
             if prob_done.all() or (max_time is not None and elapsed > max_time) or iters > max_iter:
@@ -562,10 +724,10 @@ def bound_many(
         # choose boxes to split: per unfinished task, those with lb < ub - tol
         tol = (ratio_goal - 1.0) * np.where(np.isfinite(w_in) & (w_in > 0), w_in, 0.0) / 2.0
         tol_task = np.repeat(tol, 2)
-        width = pool_hi - pool_lo
-        splittable = width.max(axis=1) > 0 if k else np.zeros(len(pool_lb), dtype=bool)
-        want = ~prob_done[task_prob[pool_task]] & (pool_lb < best_ub[pool_task] - tol_task[pool_task]) & splittable
-        chosen = _choose(np.flatnonzero(want), pool_task, pool_lb, batch)
+        width = pool.hi - pool.lo
+        splittable = width.max(axis=1) > 0 if k else np.zeros(len(pool.lb), dtype=bool)
+        want = ~prob_done[task_prob[pool.task]] & (pool.lb < best_ub[pool.task] - tol_task[pool.task]) & splittable
+        chosen = _choose(np.flatnonzero(want), pool.task, pool.lb, batch)
         if chosen.size == 0 and pending_x.shape[0] == 0:
             break
         elapsed = time.perf_counter() - start
@@ -573,38 +735,16 @@ def bound_many(
             chosen = chosen[:0]
             if pending_x.shape[0] == 0:
                 break
-        # split the chosen boxes
-        c_lo, c_hi = pool_lo[chosen], pool_hi[chosen]
-        c_glo, c_ghi = pool_glo[chosen], pool_ghi[chosen]
-        c_task = pool_task[chosen]
-        c_lo, c_hi = monotone_faces(c_lo, c_hi, c_glo, c_ghi)  # (a) on the parent, with its gradient
-        mag = np.maximum(np.abs(c_glo), np.abs(c_ghi))
-        smear = np.where(c_hi > c_lo, np.where(np.isfinite(mag), mag, 1e300) * (c_hi - c_lo), -1.0)
-        dim = np.argmax(smear, axis=1) if k else np.zeros(len(chosen), dtype=int)
-        can = smear[np.arange(len(chosen)), dim] > 0 if k else np.zeros(len(chosen), dtype=bool)
-        left_lo, left_hi, right_lo, right_hi = c_lo.copy(), c_hi.copy(), c_lo.copy(), c_hi.copy()
-        rows = np.arange(len(chosen))
-        cut = 0.5 * c_lo[rows, dim] + 0.5 * c_hi[rows, dim]
-        cut = np.clip(cut, c_lo[rows, dim], c_hi[rows, dim])
-        left_hi[rows, dim] = np.where(can, cut, left_hi[rows, dim])
-        right_lo[rows, dim] = np.where(can, cut, right_lo[rows, dim])
-        # children: both halves where split, the (collapsed) parent alone otherwise
-        ch_lo = np.concatenate([left_lo, right_lo[can]])
-        ch_hi = np.concatenate([left_hi, right_hi[can]])
-        ch_task = np.concatenate([c_task, c_task[can]])
-        ch_glo = np.concatenate([c_glo, c_glo[can]])
-        ch_ghi = np.concatenate([c_ghi, c_ghi[can]])
-        # (a) again on each child with the parent's gradient (valid on a subset)
-        ch_lo, ch_hi = monotone_faces(ch_lo, ch_hi, ch_glo, ch_ghi)
+        ch_lo, ch_hi, ch_task, ch_glo, ch_ghi = _bisect(pool, chosen)
         centre = centred_form_centres(ch_lo, ch_hi, ch_glo, ch_ghi)
-        inside = _inside(centre, lo_in[task_prob[ch_task]], hi_in[task_prob[ch_task]])
+        inside = _inside(centre, pr.lo_in[task_prob[ch_task]], pr.hi_in[task_prob[ch_task]])
         n_ch = ch_lo.shape[0]
         n_pt = pending_x.shape[0]
         all_lo = np.concatenate([ch_lo, centre, pending_x]) if k else np.zeros((n_ch * 2 + n_pt, 0))
         all_hi = np.concatenate([ch_hi, centre, pending_x]) if k else np.zeros((n_ch * 2 + n_pt, 0))
         all_task = np.concatenate([ch_task, ch_task, pending_t]).astype(int)
         v, g = ev.ad(all_lo, all_hi)
-        sv, sg_lo, sg_hi = signed(v, g, task_sign[all_task])
+        sv, sg_lo, sg_hi = _signed(v, g, task_sign[all_task])
         processed += n_ch
         # points: attained values of s*f are below the upper ends of their enclosures
         pt_ub = sv.hi[n_ch:]
@@ -622,27 +762,23 @@ def bound_many(
         lb_nat = sv.lo[:n_ch]
         lb_mv = centred_lower(fc, sg_lo[:n_ch], sg_hi[:n_ch], ch_lo, ch_hi, centre)
         lb = np.fmax(lb_nat, np.where(np.isnan(lb_mv), -np.inf, lb_mv))
-        # update the pool: drop the parents, add the children
-        keep_mask = np.ones(len(pool_lb), dtype=bool)
-        keep_mask[chosen] = False
-        pool_lo = np.concatenate([pool_lo[keep_mask], ch_lo])
-        pool_hi = np.concatenate([pool_hi[keep_mask], ch_hi])
-        pool_task = np.concatenate([pool_task[keep_mask], ch_task])
-        pool_lb = np.concatenate([pool_lb[keep_mask], lb])
-        pool_glo = np.concatenate([pool_glo[keep_mask], sg_lo[:n_ch]])
-        pool_ghi = np.concatenate([pool_ghi[keep_mask], sg_hi[:n_ch]])
-        pool_fresh = np.concatenate([pool_fresh[keep_mask], np.ones(n_ch, dtype=bool)])
-        # prune: a box whose lower bound exceeds an attained value cannot hold the optimum
-        alive = ~(pool_lb > best_ub[pool_task])
-        pool_lo, pool_hi, pool_task, pool_lb = pool_lo[alive], pool_hi[alive], pool_task[alive], pool_lb[alive]
-        pool_glo, pool_ghi, pool_fresh = pool_glo[alive], pool_ghi[alive], pool_fresh[alive]
+        children = _Pool(ch_lo, ch_hi, ch_task, lb, sg_lo[:n_ch], sg_hi[:n_ch])
+        pool = pool.replace(chosen, children).prune(best_ub)
         pending_x, pending_t = np.zeros((0, k)), np.zeros(0, dtype=int)
+    return _Search(_task_lower_bounds(pool, n_task), processed)
 
-    # ---- results ------------------------------------------------------------------------
-    lb_task, _ = task_stats()
+
+def _enclosures(
+    f: Function, pr: _Problems, st: _Start, inner: _Inner, search: _Search, ratio_goal: float, start: float
+) -> list[Enclosure]:
+    """One :class:`Enclosure` per problem: the outer bound (the search's, intersected with
+    the natural enclosure: both are valid), the attained range, the drivers and the
+    monotone variables from the whole-box gradient."""
+    names, k, lo0, hi0, v0, g0 = pr.names, pr.k, pr.lo0, pr.hi0, st.v0, st.g0
+    lb_task, best_ub, best_x = search.lb_task, inner.best_ub, inner.best_x
     elapsed = time.perf_counter() - start
     results = []
-    for p in range(n_prob):
+    for p in range(pr.n_prob):
         t_min, t_max = 2 * p, 2 * p + 1
         nat = Interval._make(v0.lo[p], v0.hi[p])
         # the natural enclosure is valid too: intersecting two valid enclosures is valid
@@ -693,8 +829,8 @@ def bound_many(
                 monotone=mono,
                 natural=nat,
                 converged=bool(ratio <= ratio_goal),
-                calls=ev.calls,
-                boxes=processed,
+                calls=pr.ev.calls,
+                boxes=search.processed,
                 elapsed=elapsed,
                 variables=tuple(names),
                 unit=str(getattr(f, "unit", "") or ""),

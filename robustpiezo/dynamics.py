@@ -600,8 +600,9 @@ def _piece_bounds(
 #: goal allows) cut in two, at most :data:`REFINE_ROUNDS` times and up to
 #: :data:`MAX_PIECES` pieces per tube.
 REFINE_ABOVE = 1.01
-REFINE_ROUNDS = 4
+REFINE_ROUNDS = 2
 MAX_PIECES = 1024
+SPLITS_PER_ROUND = 32
 
 
 def _outer_tube(
@@ -638,7 +639,11 @@ def _outer_tube(
             break
         tol = (REFINE_ABOVE - 1) * w_in / 2
         crit = ((p_hi > (i_hi[cols] + tol)[None, :]) | (p_lo < (i_lo[cols] - tol)[None, :])) & loose[None, :]
-        which = np.flatnonzero(crit.any(axis=1))[: MAX_PIECES - n]
+        # the pieces beyond the attained ends by the most (relative to the cell's width) first
+        excess = np.where(crit, np.maximum(p_hi - i_hi[cols][None, :], i_lo[cols][None, :] - p_lo), 0.0)
+        score = np.max(excess / np.where(w_in > 0, w_in, np.inf)[None, :], axis=1)
+        which = np.flatnonzero(crit.any(axis=1))
+        which = which[np.argsort(score[which])[::-1]][: min(SPLITS_PER_ROUND, MAX_PIECES - n)]
         if which.size == 0:
             break
         cols = cols[loose]
@@ -679,23 +684,29 @@ def _attained(
     x_lo, x_hi = cells.lo.astype(float), cells.hi.astype(float)
     zs = np.array([z_lo, 0.5 * (z_lo + z_hi), z_hi])
     out_lo, out_hi = np.full(n, np.inf), np.full(n, -np.inf)
+    # the coarse grid once for both sides: per cell and candidate, the largest and the
+    # least value over the grid; the best `keep` candidates of each side
+    best_picks = {1: np.empty((n, keep), dtype=int), -1: np.empty((n, keep), dtype=int)}
+    for a in range(0, n, 128):
+        sl = slice(a, min(n, a + 128))
+        m = sl.stop - sl.start
+        xs = np.stack([x_lo[sl], 0.5 * (x_lo[sl] + x_hi[sl]), x_hi[sl]], axis=1)  # (m, 3)
+        q = {
+            "K": Kc[None, :, None, None],
+            "wr": wc[None, :, None, None],
+            "zeta": zs[None, None, :, None],
+            cell_name: xs[:, None, None, :],
+            **consts,
+        }
+        with np.errstate(all="ignore"):
+            v = np.asarray(shape(q), dtype=float)
+        v = np.broadcast_to(v, (m, Kc.size, zs.size, 3)).reshape(m, Kc.size, -1)
+        top = np.where(np.isfinite(v), v, -np.inf).max(axis=2)
+        bottom = np.where(np.isfinite(v), v, np.inf).min(axis=2)
+        best_picks[1][sl] = np.argsort(-top, axis=1)[:, :keep]
+        best_picks[-1][sl] = np.argsort(bottom, axis=1)[:, :keep]
     for side in (+1, -1):
-        picks = np.empty((n, keep), dtype=int)
-        for a in range(0, n, 128):
-            sl = slice(a, min(n, a + 128))
-            m = sl.stop - sl.start
-            xs = np.stack([x_lo[sl], 0.5 * (x_lo[sl] + x_hi[sl]), x_hi[sl]], axis=1)  # (m, 3)
-            q = {
-                "K": Kc[None, :, None, None],
-                "wr": wc[None, :, None, None],
-                "zeta": zs[None, None, :, None],
-                cell_name: xs[:, None, None, :],
-                **consts,
-            }
-            with np.errstate(all="ignore"):
-                v = np.asarray(shape(q), dtype=float) * side
-            v = np.where(np.isfinite(v), v, -np.inf).reshape(m, Kc.size, -1).max(axis=2)
-            picks[sl] = np.argsort(-v, axis=1)[:, :keep]
+        picks = best_picks[side]
         rows = np.repeat(np.arange(n), keep)
         ci = cand[picks.ravel()]
         zeta0 = np.full(rows.size, zs[1])

@@ -53,6 +53,7 @@ from __future__ import annotations
 # isort: off
 # core first: it binds the operators to the modules that import it (see its end)
 from .core import Interval, _as_interval, hull  # noqa: F401
+
 # isort: on
 from .arithmetic import (
     _SMALL,  # noqa: F401 - read by tests (they patch arithmetic._SMALL)

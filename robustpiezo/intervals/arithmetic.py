@@ -117,11 +117,9 @@ def _prod_kernel(out_lo, out_hi, m, scr, x, y) -> None:
     np.add(pi, mask, out=out_hi.view(_I64))
 
 
-
 def _square_bounds(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tight directed bounds of ``a*a`` (``a >= 0``), see :func:`_product_bounds`."""
     return _product_bounds(a, a)
-
 
 
 def _pow_nonneg_side(a: np.ndarray, n: int, upper: bool) -> np.ndarray:
@@ -154,7 +152,6 @@ def _pow_nonneg_bounds(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return _pow_nonneg_side(a, n, False), _pow_nonneg_side(a, n, True)
 
 
-
 def _operands(a: Any, b: Any) -> tuple[Interval, Interval]:
     return _as_interval(a), _as_interval(b)
 
@@ -169,7 +166,6 @@ def _operands(a: Any, b: Any) -> tuple[Interval, Interval]:
 # the same as the whole-array formulas; blocking changes speed, never results.
 
 _BLOCK = 16384
-
 
 
 def _flat(x: np.ndarray, shape: tuple[int, ...], size: int) -> np.ndarray:
@@ -196,7 +192,6 @@ def _blockwise(kernel: Callable[..., None], n_scratch: int, *operands: np.ndarra
                 blocks = [x if x.ndim == 0 else x[s:e] for x in flat]
                 kernel(lo[s:e], hi[s:e], e - s, scratch, *blocks)
     return lo.reshape(shape), hi.reshape(shape)
-
 
 
 def _clamp_by_sign(out_lo: np.ndarray, out_hi: np.ndarray, nonneg: np.ndarray, nonpos: np.ndarray) -> None:
@@ -693,7 +688,6 @@ def _stacked_fast(a: Interval, fn: Callable[[np.ndarray], np.ndarray | None]) ->
     return Interval._make(out[0].reshape(lo.shape), out[1].reshape(lo.shape))
 
 
-
 def _pow_pos_fast(a: Interval, n: int) -> Interval | None:
     """``pown(a, n)`` for ``n >= 2`` when every bound lies in ``[2**-(900//n), 2**(990//n)]``.
 
@@ -877,6 +871,7 @@ def _sqrt_pos(x: np.ndarray) -> np.ndarray | None:
 
 # The float just above ln(MAX) = 709.782712893383996843...: exp of any x >= it exceeds
 
+
 def fabs(a: Any) -> Interval:
     """``|a|`` (exact)."""
     a = _as_interval(a)
@@ -894,6 +889,3 @@ def maximum(a: Any, b: Any) -> Interval:
     """Elementwise ``max`` (IEEE 1788 ``max``, exact)."""
     a, b = _operands(a, b)
     return Interval._make(np.maximum(a._lo, b._lo), np.maximum(a._hi, b._hi))
-
-
-

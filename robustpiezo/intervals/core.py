@@ -473,7 +473,6 @@ def _as_interval(x: Any) -> Interval:
     return Interval(x)
 
 
-
 def hull(*xs: Any) -> Interval:
     """The interval hull of the arguments, elementwise (empty arguments are ignored)."""
     if not xs:
@@ -482,9 +481,6 @@ def hull(*xs: Any) -> Interval:
     for x in xs[1:]:
         out = out.hull(x)
     return out
-
-
-
 
 
 # The implementations behind the operators and numpy protocols live in modules that

@@ -65,7 +65,6 @@ def _bounds_of(value: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
     return f, f
 
 
-
 def _equal(a: Any, b: Any) -> np.ndarray:
     a, b = _operands(a, b)
     return a.set_equal(b)
@@ -180,7 +179,6 @@ _FUNCTIONS: dict[Callable, Callable[..., Any]] = {
 }
 for _name in ("reshape", "broadcast_to", "squeeze", "expand_dims", "transpose", "moveaxis", "atleast_1d", "copy"):
     _FUNCTIONS[getattr(np, _name)] = _shape_fn(_name)
-
 
 
 def interval(lo: Any, hi: Any = None) -> Interval:
@@ -302,4 +300,3 @@ def _register_pyinterval() -> None:
 
 
 _register_pyinterval()
-

@@ -138,6 +138,7 @@ _SPLITTER = 134217729.0  # 2**27 + 1, Veltkamp's splitting constant for binary64
 _SAFE_LO = 2.0**-480
 _SAFE_HI = 2.0**510
 
+
 def _product_bounds_plain(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tight directed bounds of ``x*y`` (``x, y >= 0``).
 
@@ -161,7 +162,6 @@ def _product_bounds_plain(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.
     return np.where(zero, 0.0, lo), np.where(zero, 0.0, hi)
 
 
-
 def _diff_upper(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A tight upper bound of ``a - b``.
 
@@ -178,6 +178,7 @@ def _diff_upper(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 _I64 = np.int64
+
 
 def _round_out(
     c: np.ndarray, m: int, out_lo: np.ndarray, out_hi: np.ndarray, tmp: np.ndarray, exact_zero_lo: bool = False
@@ -285,8 +286,6 @@ def _dekker(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         yl = y - yh
     err = (((xh * yh - p) + xh * yl) + xl * yh) + xl * yl
     return p, err
-
-
 
 
 def _two_sum(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -235,6 +235,7 @@ class LocalProcesses:
 #: a scheduler address: PROTOCOL://HOST:PORT, HOST a name, an IPv4 or a [bracketed] IPv6
 _ADDRESS = re.compile(r"(tcp|tls|ws|wss|ucx)://(\[[0-9A-Fa-f:.]+\]|[^\s/:\[\]]+):\d{1,5}/?")
 
+
 def connect(scheduler: str, timeout: float = 5.0) -> Any:
     """A ``distributed.Client`` of the scheduler at ``scheduler`` (e.g. ``tcp://host:8786``).
 
