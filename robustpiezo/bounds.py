@@ -34,6 +34,12 @@ Method (each step is a sound refinement of the natural interval evaluation):
     lies in some kept sub-box, so the least kept lower bound is <= the true minimum:
     the outer bound stays guaranteed at every iteration, whenever the loop stops.
 
+:func:`bound_many` is these steps as a pipeline of named functions (``_problems``,
+``_monotone_start``, ``_inner_estimate``, ``_branch_and_bound`` with ``_bisect``,
+``_enclosures``); the steps (a) and (b) themselves, :func:`monotone_faces`,
+:func:`centred_form_centres` and :func:`centred_lower`, are public so that other
+engines apply the same rules (:mod:`robustpiezo.profiles`: the dynamics tubes).
+
 Inner estimate: vertices of the undecided dimensions and random points of the reduced
 boxes (floats), then ``scipy.optimize.minimize`` (L-BFGS-B, exact float gradients by
 AD) from the best ones, then the branch-and-bound centres. Every candidate is

@@ -8,32 +8,41 @@ holds values the model provably takes in the cell and the box (inner). An *envel
 is the same over frequency cells (``|G|`` in dB re 1 um/V and the phase).
 
 Method (the first mode depends on the material and geometry only through the static
-gain ``K`` and ``wr = 2 pi f_r``):
+gain ``K`` and ``wr = 2 pi f_r``, and its responses are gains times *normalised*
+responses of two variables: ``y = K U sigma(wr t, zeta)`` after a step,
+``|G| = K M(w/wr, zeta)``, the phase ``P(w/wr, zeta)``):
 
-1. *Modal enclosure*: ``K`` and ``wr`` are bounded over the whole box by the bound
-   engine (:func:`robustpiezo.bounds.bound`, ratio ~1.001).
-2. *Reduced outer bound*: the response is a function of ``(K, wr, zeta, t)`` (or of
-   ``w``) only, and for every real parameter point ``(K(p), wr(p))`` lies in the product
-   of the two enclosures: so bounding the response over the reduced box
-   ``[K] x [wr] x [zeta] x cell`` (one :func:`bound_many` problem per cell, four
-   variables) encloses the real tube. Decoupling ``K`` and ``wr`` can only widen it;
-   the same is done with ``(K wr^a, wr)`` for ``a = 1, 2`` (:data:`REDUCTION_POWERS`,
-   ``K = g/wr^a``), each again a valid outer bound, and the bounds are intersected.
-3. *Attained values from real points*: an extremal point of a reduced box need not be
-   attained by a real parameter point (``K`` and ``wr`` share the thicknesses and
-   ``L``). So a zooming float grid of the reduced box finds each cell's candidate
-   ``(wr, zeta, t)``; real points of a fixed sample of the box (corner-biased, plus the
-   extremal points of ``K`` and ``wr``) nearest in ``wr``, and the best sample there,
-   are tried; the best is improved by coordinate descent in the real parameters
-   (floats choose points only, every point stays inside the box). The chosen points
-   are re-evaluated in interval arithmetic (the exact value lies in that point
-   enclosure; a maximum keeps its lower end, a minimum its upper end). The response is
-   continuous on the connected box x cell, so every value between the two is attained.
-   A vectorised projected-gradient ascent in every real parameter polishes the points.
-4. *Full-box refinement*: cells whose ratio stays above :data:`REFINE_ABOVE` are
-   re-bounded by :func:`bound_many` on the full box (every real parameter, ``zeta``,
-   the drive and the cell: no decoupling), loosest first within :data:`REFINE_TIME`
-   seconds; outer bounds intersected, attained ranges joined (:func:`_refine_full`).
+1. *Pieces*: the box is cut into pieces along the parameters both ``K`` and ``wr``
+   read (:data:`SPLITS` per parameter: 64 pieces on the defaults); on each piece the
+   bound engine encloses ``wr`` and ``K wr^a`` for ``a = 0, 1, 2`` (:data:`GAIN_POWERS`).
+   A piece keeps the correlation of ``K`` and ``wr`` that one box for the whole tolerance
+   set forgets (``K ~ L^2``, ``wr ~ 1/L^2``, and both read the thicknesses).
+2. *Profile tables* (:mod:`robustpiezo.profiles`): guaranteed enclosures of the
+   normalised response over bins of ``theta`` (``wr t`` or ``w/wr``) times the damping
+   box, built once per tube with the engine's monotonicity and centred-form steps, and
+   of ``psi theta^-b`` for the powers used. Per piece, cell and ``a``, the response
+   ``(K wr^a) x^b psi_b(theta)`` (``x`` = ``t`` or ``w``, ``b = +-a``) over the piece's
+   ``wr`` and the cell is then bounded by two table look-ups, with no dependency lost
+   between ``x`` and ``theta = x wr^+-1`` (:func:`_form_range`). Sound: every real
+   parameter point lies in some piece, where its ``K wr^a`` and ``wr`` lie in the
+   piece's enclosures; the bounds for the three ``a`` are all valid and intersected,
+   and the hull over the pieces encloses the tube.
+3. *Attained values from real points*: real points of the box (corner-biased samples,
+   every vertex of the varying modal parameters and points along every edge from each
+   vertex) are reduced to the ``(K, wr)`` frontier (the largest and least ``K`` per
+   ``wr`` bin); per cell the best of them on a coarse ``(zeta, x)`` grid are zoomed in
+   ``(zeta, x)``, and the chosen points re-evaluated in interval arithmetic at the
+   real parameter point (a maximum keeps the lower end of that point enclosure, a
+   minimum its upper end). The response is continuous on the connected box x cell, so
+   every value between the two is attained. Floats only choose points.
+4. *Adaptive pieces*: cells looser than :data:`REFINE_ABOVE` have the pieces that hold
+   their guaranteed ends beyond the attained ones cut in two (:data:`REFINE_ROUNDS`
+   rounds of at most :data:`SPLITS_PER_ROUND`); the new bounds, over subsets, are
+   intersected with the old ones on those cells.
+5. *Full-box refinement* (step tube): the loosest cells still above
+   :data:`FULL_BOX_ABOVE` (at most :data:`FULL_BOX_CELLS`, :data:`FULL_BOX_TIME` s) are
+   re-bounded by :func:`bound_many` on the full box (every real parameter, ``zeta``, the
+   drive and the cell); outer bounds intersected, attained ranges joined.
 
 Quantities that depend on more than ``(K, wr)`` (the amplifier output ``uo`` and the
 observer error under the Sec. 4.2 drive) use the bound engine on the full box with
