@@ -112,6 +112,9 @@ def test_grids_and_inputs_are_refused_before_the_work(box):
         D.time_cells(1.0, 0)
     with pytest.raises(InputError, match=r"zeta = .*must be > 0"):
         D.modal_enclosure(box | {"zeta": Interval(-0.01, 0.03)})
+    for bad in (0, 9, 2.0, True):
+        with pytest.raises(InputError, match=r"splits = .* pieces per parameter: must be a whole number in \[1, 8\]"):
+            D.modal_enclosure(box, splits=bad)
 
 
 def test_time_cells_are_cut_at_breakpoints():
