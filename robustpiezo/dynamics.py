@@ -40,7 +40,7 @@ responses of two variables: ``y = K U sigma(wr t, zeta)`` after a step,
    rounds of at most :data:`SPLITS_PER_ROUND`); the new bounds, over subsets, are
    intersected with the old ones on those cells.
 5. *Full-box refinement* (step tube): the loosest cells still above
-   :data:`FULL_BOX_ABOVE` (at most :data:`FULL_BOX_CELLS`, :data:`FULL_BOX_TIME` s) are
+   :data:`FULL_BOX_ABOVE` (at most :data:`FULL_BOX_CELLS`, :data:`FULL_BOX_ITERATIONS` batches) are
    re-bounded by :func:`bound_many` on the full box (every real parameter, ``zeta``, the
    drive and the cell); outer bounds intersected, attained ranges joined.
 
@@ -839,10 +839,11 @@ def _assemble(
 
 #: Cells still looser than this after the pieces are re-bounded by the bound engine on
 #: the full box (every real parameter, ``zeta``, the drive and the cell), loosest first,
-#: at most :data:`FULL_BOX_CELLS` cells within :data:`FULL_BOX_TIME` seconds.
+#: at most :data:`FULL_BOX_CELLS` cells in :data:`FULL_BOX_ITERATIONS` engine batches
+#: (an iteration budget, no clock: the tube does not depend on the machine's speed).
 FULL_BOX_ABOVE = 1.015
 FULL_BOX_CELLS = 32
-FULL_BOX_TIME = 2.0
+FULL_BOX_ITERATIONS = 20
 
 
 def _refine_full(
@@ -866,8 +867,7 @@ def _refine_full(
         model.QUANTITIES[full].func,
         [{**me.box, **dict(fixed), cell_name: cells[int(k)]} for k in loose],
         ratio_goal=1.01,
-        max_iter=20,
-        max_time=FULL_BOX_TIME,
+        max_iter=FULL_BOX_ITERATIONS,
         samples=32,
         batch=16,
         local=False,
