@@ -169,6 +169,10 @@ class Tube:
     codomain: Interval
     attained: Interval
     elapsed: float
+    #: a wider enclosure per cell that ``robustpiezo verify`` re-proves from the whole-box
+    #: enclosures of ``K``, ``omega_r``, ``K omega_r``, ``K omega_r^2`` (what the JSON
+    #: result claims; None: the codomain itself)
+    provable: Interval | None = None
 
     def __len__(self) -> int:
         return int(self.domain.lo.size)
@@ -228,6 +232,8 @@ class ModalEnclosure:
     weights: tuple[float, ...] = ()
     #: the pieces themselves (sub-boxes of the modal box)
     piece_boxes: tuple[dict[str, Interval], ...] = ()
+    #: ``a -> enclosure of K wr^a`` over the whole box (the JSON result's given enclosures)
+    whole_gains: dict[int, Interval] = field(default_factory=dict)
 
 
 #: The forms ``y = (K wr^a) * (response / wr^a)`` bounded per piece, intersected: ``a = 0``
@@ -327,7 +333,12 @@ def modal_enclosure(
         for arg in (e.argmin, e.argmax):
             for n in names:
                 pts[n] = np.append(pts[n], np.clip(arg.get(n, pts[n][0]), *ends[n]))
-    me = ModalEnclosure(K_enc, wr_enc, b, pts, np.zeros(0), np.zeros(0), gains, wr_iv, coupled, weights, tuple(pieces))
+    whole = {
+        a: bound(model.QUANTITIES[q].func, modal).outer for a, q in ((0, "K"), (1, "K_omega_r"), (2, "K_omega_r2"))
+    }
+    me = ModalEnclosure(
+        K_enc, wr_enc, b, pts, np.zeros(0), np.zeros(0), gains, wr_iv, coupled, weights, tuple(pieces), whole
+    )
     K_pts, wr_pts = _modal_floats(me, pts)
     return dataclasses.replace(me, K_points=K_pts, wr_points=wr_pts)
 
@@ -887,6 +898,39 @@ def _refine_full(
     )
 
 
+#: Margin of the JSON's re-provable enclosure beyond the whole-box reduced bound, as a
+#: share of the cell's attained width (``robustpiezo verify`` bisects towards that bound
+#: and needs room to finish).
+PROVABLE_MARGIN = 0.02
+
+
+def _provable(
+    me: ModalEnclosure,
+    forms: _Forms,
+    cells: Interval,
+    scale: Interval | None,
+    powers: Sequence[int],
+    tube: Tube,
+    transform: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
+) -> Tube:
+    """``tube`` with :attr:`Tube.provable`: the bound of :func:`_piece_bounds` with one
+    piece, the whole box, and its whole-box enclosures (the reduced boxes that ``verify``
+    is given), widened by :data:`PROVABLE_MARGIN` of the attained width and joined to the
+    codomain (a wider enclosure of the same set is an enclosure)."""
+    whole = dataclasses.replace(
+        me,
+        piece_wr=Interval(np.array([float(me.omega_r.outer.lo)]), np.array([float(me.omega_r.outer.hi)])),
+        piece_gains={a: Interval(np.array([float(g.lo)]), np.array([float(g.hi)])) for a, g in me.whole_gains.items()},
+    )
+    lo, hi = _piece_bounds(whole, forms, cells, scale, powers)
+    if transform is not None:
+        lo, hi = transform(lo, hi)
+    w = PROVABLE_MARGIN * (tube.attained.hi - tube.attained.lo)
+    lo = np.minimum(tube.codomain.lo, lo[0] - w)
+    hi = np.maximum(tube.codomain.hi, hi[0] + w)
+    return dataclasses.replace(tube, provable=Interval(lo, hi))
+
+
 def _step_shape(q: Mapping[str, Any]) -> Any:
     return dynamics.step_response(q["K"], q["wr"], q["zeta"], q["u"], q["t"])
 
@@ -907,12 +951,14 @@ def step_tube(
     me = modal if modal is not None else modal_enclosure(box)
     u = amplitude if isinstance(amplitude, Interval) else interval(amplitude)
     assert me.piece_wr is not None
-    theta_max = float(_hi(_times(np.array(float(t.hi[-1])), np.array(float(np.max(_hi(me.piece_wr))))))) * (1 + 1e-6)
+    # every piece's wr enclosure lies in the whole box's (they are intersected with it)
+    theta_max = float(_hi(_times(np.array(float(t.hi[-1])), np.array(float(me.omega_r.outer.hi))))) * (1 + 1e-6)
     forms = _step_forms(theta_max, me.box["zeta"])
     inner = _attained(_step_shape, me, "t", t, {"u": u})
     outer, _ = _outer_tube(me, forms, t, u, GAIN_POWERS, inner, rounds=refine_rounds)
     tube = _assemble("y_step", "m", t, outer, inner, start)
-    return _refine_full("y_step", me, "t", t, {"u": u}, tube) if refine_rounds else tube
+    tube = _refine_full("y_step", me, "t", t, {"u": u}, tube) if refine_rounds else tube
+    return _provable(me, forms, t, u, GAIN_POWERS, tube)
 
 
 def _gain_db_shape(q: Mapping[str, Any]) -> Any:
@@ -955,7 +1001,9 @@ def frequency_envelope(
     gain_forms = _frequency_forms(_magnitude, th_lo, th_hi, me.box["zeta"], [-a for a in GAIN_POWERS])
     inner = _attained(_gain_db_shape, me, "f", f, {})
     outer, _ = _outer_tube(me, gain_forms, w_cells, interval("1"), GAIN_POWERS, inner, _to_db, refine_rounds)
-    gain = _assemble("G_db", "dB", f, outer, inner, start)
+    gain = _provable(
+        me, gain_forms, w_cells, interval("1"), GAIN_POWERS, _assemble("G_db", "dB", f, outer, inner, start), _to_db
+    )
     start = time.perf_counter()
     phase_forms = _frequency_forms(_phase_profile, th_lo, th_hi, me.box["zeta"], [0])
     inner = _attained(_phase_shape, me, "f", f, {})
@@ -1149,6 +1197,12 @@ def _tube_fixed(name: str, settings: DynamicsSettings) -> dict[str, Any]:
     return {}
 
 
+def _claimed(tube: Tube) -> Interval:
+    """What the JSON result claims for each cell: :attr:`Tube.provable` when the tube has
+    one (an enclosure ``verify`` re-proves), else the codomain."""
+    return tube.provable if tube.provable is not None else tube.codomain
+
+
 def result(report: DynamicsReport, box: Mapping[str, Any], uncertain: Sequence[str]) -> dict:
     """The re-checkable JSON envelope (:mod:`robustpiezo.results`): the payload holds the
     modal enclosures, the enclosures of ``K``, ``omega_r``, ``K omega_r``, ``K omega_r^2``
@@ -1166,7 +1220,7 @@ def result(report: DynamicsReport, box: Mapping[str, Any], uncertain: Sequence[s
             "unit": tube.unit,
             "coordinate": "f" if tube.quantity.startswith("G_") else "t",
             "cells": np.column_stack([tube.domain.lo, tube.domain.hi]),
-            "outer": np.column_stack([tube.codomain.lo, tube.codomain.hi]),
+            "outer": np.column_stack([_claimed(tube).lo, _claimed(tube).hi]),
             "inner": np.column_stack([tube.attained.lo, tube.attained.hi]),
             "elapsed_s": tube.elapsed,
         }
