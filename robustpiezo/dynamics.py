@@ -858,7 +858,13 @@ FULL_BOX_ITERATIONS = 20
 
 
 def _refine_full(
-    full: str, me: ModalEnclosure, cell_name: str, cells: Interval, fixed: Mapping[str, Any], tube: Tube
+    full: str,
+    me: ModalEnclosure,
+    cell_name: str,
+    cells: Interval,
+    fixed: Mapping[str, Any],
+    tube: Tube,
+    above: float = FULL_BOX_ABOVE,
 ) -> Tube:
     """Method step 5: the loosest cells re-bounded by :func:`bound_many` over the full
     box, where ``K`` and ``wr`` keep their shared dependence on ``L`` and the thicknesses
@@ -869,7 +875,7 @@ def _refine_full(
     points (re-evaluated in interval arithmetic by the engine) and the quantity is
     continuous on the connected box x cell, so the hull of two attained ranges is attained."""
     r = tube.ratios
-    loose = np.flatnonzero(r > FULL_BOX_ABOVE)
+    loose = np.flatnonzero(r > above)
     if loose.size == 0:
         return tube
     loose = loose[np.argsort(r[loose])[::-1]][:FULL_BOX_CELLS]
@@ -942,10 +948,13 @@ def step_tube(
     amplitude: str | float = "100",
     modal: ModalEnclosure | None = None,
     refine_rounds: int = REFINE_ROUNDS,
+    refine_above: float = FULL_BOX_ABOVE,
 ) -> Tube:
     """Tube of the tip deflection ``y(t)`` (m) after a step of ``amplitude`` V at ``t = 0``,
     over ``[0, duration]`` (s) in ``cells`` equal time cells and the whole ``box``
-    (``refine_rounds``: rounds of adaptive pieces, method step 4; 0 keeps the first pieces)."""
+    (``refine_rounds``: rounds of adaptive pieces, method step 4, 0 keeps the first
+    pieces; cells looser than ``refine_above`` are re-bounded on the full box, step 5,
+    ``math.inf``: none)."""
     start = time.perf_counter()
     t = time_cells(duration, cells)
     me = modal if modal is not None else modal_enclosure(box)
@@ -957,7 +966,7 @@ def step_tube(
     inner = _attained(_step_shape, me, "t", t, {"u": u})
     outer, _ = _outer_tube(me, forms, t, u, GAIN_POWERS, inner, rounds=refine_rounds)
     tube = _assemble("y_step", "m", t, outer, inner, start)
-    tube = _refine_full("y_step", me, "t", t, {"u": u}, tube) if refine_rounds else tube
+    tube = _refine_full("y_step", me, "t", t, {"u": u}, tube, refine_above)
     return _provable(me, forms, t, u, GAIN_POWERS, tube)
 
 
@@ -986,9 +995,12 @@ def frequency_envelope(
     cells: int = 500,
     modal: ModalEnclosure | None = None,
     refine_rounds: int = REFINE_ROUNDS,
+    refine_above: float = math.inf,
 ) -> tuple[Tube, Tube]:
     """Envelopes of ``|G(j 2 pi f)|`` (dB re 1 um/V) and of its phase (rad) over
-    ``[f_lo, f_hi]`` (Hz) in ``cells`` log-equal frequency cells and the whole ``box``."""
+    ``[f_lo, f_hi]`` (Hz) in ``cells`` log-equal frequency cells and the whole ``box``.
+    ``refine_rounds`` as in :func:`step_tube`; ``|G|`` cells looser than ``refine_above``
+    are re-bounded on the full box (default ``math.inf``: none; the pieces meet the goal)."""
     start = time.perf_counter()
     f = frequency_cells(f_lo, f_hi, cells)
     me = modal if modal is not None else modal_enclosure(box)
@@ -1001,9 +1013,10 @@ def frequency_envelope(
     gain_forms = _frequency_forms(_magnitude, th_lo, th_hi, me.box["zeta"], [-a for a in GAIN_POWERS])
     inner = _attained(_gain_db_shape, me, "f", f, {})
     outer, _ = _outer_tube(me, gain_forms, w_cells, interval("1"), GAIN_POWERS, inner, _to_db, refine_rounds)
-    gain = _provable(
-        me, gain_forms, w_cells, interval("1"), GAIN_POWERS, _assemble("G_db", "dB", f, outer, inner, start), _to_db
-    )
+    gain = _assemble("G_db", "dB", f, outer, inner, start)
+    gain = _refine_full("G_db", me, "f", f, {}, gain, refine_above)
+    gain = _provable(me, gain_forms, w_cells, interval("1"), GAIN_POWERS, gain, _to_db)
+
     start = time.perf_counter()
     phase_forms = _frequency_forms(_phase_profile, th_lo, th_hi, me.box["zeta"], [0])
     inner = _attained(_phase_shape, me, "f", f, {})

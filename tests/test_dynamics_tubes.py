@@ -201,8 +201,8 @@ def test_adaptive_pieces_narrow_the_loose_cells_and_stay_sound(box, modal):
     # tube lies inside the plain one, is narrower where it was loose, and its loosest
     # cells still hold real trajectories, checked at 50 digits.
     T = 2 * math.pi / float(modal.omega_r.outer.mid())
-    plain = D.step_tube(box, T, 20, modal=modal, refine_rounds=0)
-    refined = D.step_tube(box, T, 20, modal=modal)
+    plain = D.step_tube(box, T, 20, modal=modal, refine_rounds=0, refine_above=math.inf)
+    refined = D.step_tube(box, T, 20, modal=modal, refine_above=math.inf)
     assert np.all(refined.codomain.lo >= plain.codomain.lo) and np.all(refined.codomain.hi <= plain.codomain.hi)
     assert np.max(plain.ratios) > 1.02 and np.max(refined.ratios) < np.max(plain.ratios)
     assert np.all(refined.attained.lo >= refined.codomain.lo) and np.all(refined.attained.hi <= refined.codomain.hi)
