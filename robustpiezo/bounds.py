@@ -60,7 +60,7 @@ from typing import Any
 
 import numpy as np
 
-from .autodiff import value_and_gradient
+from .autodiff import mean_value_form, value_and_gradient
 from .intervals import Interval, interval
 
 __all__ = [
@@ -310,13 +310,10 @@ def centred_form_centres(lo: np.ndarray, hi: np.ndarray, g_lo: np.ndarray, g_hi:
 def centred_lower(
     fc: Interval, g_lo: np.ndarray, g_hi: np.ndarray, lo: np.ndarray, hi: np.ndarray, c: np.ndarray
 ) -> np.ndarray:
-    """Lower end of ``f(c) + sum_j G_j (X_j - c_j)`` (all rounded outward by the kernel)."""
-    if lo.shape[1] == 0:
-        return fc.lo
-    g = Interval._make(g_lo, g_hi)
-    d = Interval._make(lo, hi) - c  # X - c, outward
-    terms = g * d
-    return (fc + np.sum(terms, axis=1)).lo
+    """Lower end of the mean-value form ``f(c) + sum_j G_j (X_j - c_j)``: the lower
+    end of :func:`robustpiezo.autodiff.mean_value_form`, the project's one centred form
+    (its docstring gives the soundness argument; the kernel rounds every step outward)."""
+    return mean_value_form(fc, g_lo, g_hi, lo, hi, c).lo
 
 
 @dataclass
