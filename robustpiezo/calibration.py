@@ -57,6 +57,7 @@ from typing import Any
 
 import numpy as np
 
+from . import inputs
 from .bounds import Enclosure, bound
 from .errors import InputError
 from .formatting import format_enclosure, format_lower, format_number, format_upper
@@ -146,6 +147,9 @@ class Calibration:
                 raise InputError(f"calibration.{key}", float(v), _unit_text(unit), "an error bound must be >= 0")
             if role == "switch" and v < 0:
                 raise InputError(f"calibration.{key}", float(v), _unit_text(unit), "must be >= 0 (0: step not done)")
+            # the field's own plausible range, named by the field (not by the model parameter)
+            param = FIELDS[key][0]
+            inputs.plausible(param, -v if role == "bound" else v, v, f"calibration.{key}", float(v))
         if self.ref_error >= self.stroke:
             raise InputError(
                 "calibration.ref_error",

@@ -76,6 +76,8 @@ from .intervals import Interval, atan2, interval
 from .uncertainty import ToleranceSet
 
 __all__ = [
+    "MAX_GAIN_FACTOR",
+    "MAX_PARTS",
     "ControlExtraMissing",
     "Controller",
     "DownwardGainMargin",
@@ -184,6 +186,31 @@ def _gain(value: Any, name: str, unit: str) -> float:
     if not math.isfinite(v):
         raise InputError(name, value, unit, "must be finite")
     return v
+
+
+#: Most parts drawn (``samples``, ``corner_limit``, ``n``): each is a parameter mapping
+#: screened in floats; 65536 take about 8 s to build here, more only delays the verdict.
+MAX_PARTS = 65536
+#: Largest gain factor ``k_max`` searched (180 dB): the doubling takes at most 30 proofs.
+MAX_GAIN_FACTOR = 1e9
+
+
+def _count(value: Any, name: str, lo: int, hi: int, unit: str) -> int:
+    """``value`` if it is a whole number (not a boolean) in ``[lo, hi]``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+        raise InputError(name, value, unit, f"must be a whole number in [{lo}, {hi}]")
+    return int(value)
+
+
+def _check_budget(max_pieces: Any, max_seconds: Any, corner_limit: Any, samples: Any, seed: Any) -> None:
+    """Refuse a proof budget or a sampling argument that is not a finite count or time."""
+    _count(max_pieces, "max_pieces", 1, 10**9, "pieces")
+    seconds = _gain(max_seconds, "max_seconds", "s")
+    if not seconds > 0:
+        raise InputError("max_seconds", max_seconds, "s", "must be > 0")
+    _count(corner_limit, "corner_limit", 0, MAX_PARTS, "corners")
+    _count(samples, "samples", 0, MAX_PARTS, "parts")
+    _count(seed, "seed", 0, 2**63 - 1, "")
 
 
 def pid(kp: float, ki: float = 0.0, kd: float = 0.0, tau: float | None = None) -> Controller:
@@ -722,6 +749,17 @@ class IntervalPlant:
         one float inside the real box): all ``2^n`` if ``limit`` is None or larger, else
         ``limit`` of them drawn at random (seeded, deterministic)."""
         names = self.tolerances.uncertain_names()
+        if limit is None:
+            if 2 ** len(names) > MAX_PARTS:
+                raise InputError(
+                    "limit",
+                    None,
+                    "corners",
+                    f"all 2^{len(names)} corners of {len(names)} uncertain parameters are more than "
+                    f"{MAX_PARTS}: give a limit",
+                )
+        else:
+            limit = _count(limit, "limit", 0, MAX_PARTS, "corners")
         if limit is None or 2 ** len(names) <= limit:
             choices: Any = itertools.product((0, 1), repeat=len(names))
         else:
@@ -757,8 +795,8 @@ class IntervalPlant:
 
     def sample_points(self, n: int, seed: int = 0) -> list[dict[str, float]]:
         """``n`` parameter sets drawn uniformly in the tolerance box (seeded)."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise InputError("n", n, "plants", "must be an integer >= 0")
+        n = _count(n, "n", 0, MAX_PARTS, "plants")
+        _count(seed, "seed", 0, 2**63 - 1, "")
         rng = np.random.default_rng(seed)
         names = self.tolerances.uncertain_names()
         base = self.tolerances.nominal()
@@ -806,7 +844,9 @@ class IntervalPlant:
         """Guaranteed verdict on the unity negative-feedback loop of ``controller`` (a
         python-control SISO system, a :class:`Controller` or ``pid(...)``) with this plant
         over the whole box. ``max_pieces`` (pieces examined) and ``max_seconds`` bound the
-        proof; when they run out the verdict is ``UNDECIDED``."""
+        proof; when they run out the verdict is ``UNDECIDED``. ``corner_limit`` corners and
+        ``samples`` random parts (each at most :data:`MAX_PARTS`) are tried as counterexamples."""
+        _check_budget(max_pieces, max_seconds, corner_limit, samples, seed)
         return self._decide(
             controller_from(controller), (1.0, 1.0), max_pieces, max_seconds, corner_limit, samples, seed
         )
@@ -943,9 +983,13 @@ class IntervalPlant:
         Each step proves robust stability over the box times ``[1, k]``; each proof gets
         ``max_pieces`` and ``max_seconds``."""
         ctrl = controller_from(controller)
+        _check_budget(max_pieces, max_seconds, 0, samples, seed)
         k_max = _gain(k_max, "k_max", "")
-        if not k_max > 1:
-            raise InputError("k_max", k_max, "", "must be > 1 (a gain factor)")
+        if not 1 < k_max <= MAX_GAIN_FACTOR:
+            raise InputError("k_max", k_max, "", f"must be > 1 and <= {MAX_GAIN_FACTOR:g} (a gain factor)")
+        rel_tol = _gain(rel_tol, "rel_tol", "")
+        if not 0 < rel_tol < 1:
+            raise InputError("rel_tol", rel_tol, "", "must be in (0, 1) (a relative gap)")
         start = time.perf_counter()
         proved, failed, witness, base = self._margin_search(
             ctrl, k_max, _positive(rel_tol, "rel_tol", ""), max_pieces, max_seconds, samples, seed

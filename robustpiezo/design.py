@@ -341,7 +341,6 @@ class DesignSpec:
             from .uncertainty import ToleranceSet
 
             uncertain = set(ToleranceSet.defaults(observer=False).uncertain_names())
-        pieces = 1
         for k, n in self.param_splits.items():
             if k not in (uncertain - seen) | over:
                 raise SpecError(
@@ -352,12 +351,29 @@ class DesignSpec:
                 raise SpecError(
                     f"{src}: paving.param_splits.{k} = {n!r}: must be an integer in [1, {MAX_PARAMETER_PIECES}]"
                 )
-            pieces *= n
-        if pieces > MAX_PARAMETER_PIECES:
-            raise SpecError(
-                f"{src}: paving.param_splits = {dict(self.param_splits)}: {pieces} sub-boxes of the uncertain box, "
-                f"more than {MAX_PARAMETER_PIECES} (each is evaluated for every box: the memory and time scale with it)"
+        self._check_split_memory(uncertain - seen)
+        self._values_plausible()
+
+    def _check_split_memory(self, uncertain: set[str]) -> None:
+        """Refuse ``param_splits`` whose estimated memory (:func:`robustpiezo.paving.execution.split_memory`:
+        sub-boxes x derivative columns, for each constraint) exceeds :func:`robustpiezo.inputs.memory_budget`."""
+        from .paving.execution import SPLIT_BYTES_PER_COLUMN, split_memory
+
+        if not self.param_splits:
+            return
+        for i, r in enumerate(self.requirements):
+            names = uncertain | set(r.over)
+            pieces = math.prod(n for k, n in self.param_splits.items() if k in names)
+            columns = 1 + len(self.variables) + len(names)
+            inputs.check_memory(
+                f"{self.source}: paving.param_splits",
+                dict(self.param_splits),
+                "sub-boxes",
+                split_memory(pieces, len(self.variables), len(names)),
+                f"constraints[{i}] ({r.quantity}) is evaluated on {pieces} sub-boxes x {columns} derivative "
+                f"columns x ~{SPLIT_BYTES_PER_COLUMN // 1024} KiB; split fewer parameters or into fewer pieces",
             )
+
         self._values_plausible()
 
     def _variable(self, v: VariableSpec) -> paving.Variable:
@@ -456,9 +472,11 @@ _TOP_KEYS = ("name", "variables", "constraints", "parameters", "paving", "calibr
 _VARIABLE_KEYS = ("range", "eps", "choices", "display", "sets")
 _CONSTRAINT_KEYS = ("quantity", "at_least", "at_most", "within", "abs", "inputs", "over")
 _PAVING_KEYS = ("param_splits",)
-#: Most sub-boxes of the uncertain box (product of the ``param_splits``): each one is
-#: evaluated for every box of every batch, so the work and the memory scale with it.
-MAX_PARAMETER_PIECES = 4096
+#: Most pieces of one parameter in ``param_splits`` (a sanity bound on the integer). The
+#: product over the parameters (the sub-boxes of the uncertain box, each evaluated for
+#: every box of every batch) is refused by its memory estimate, not by a fixed cap
+#: (``DesignSpec._check_split_memory``).
+MAX_PARAMETER_PIECES = 2**20
 #: Most choices of a discrete variable, and most variables, constraints and inputs.
 MAX_ITEMS = 64
 
@@ -1331,6 +1349,10 @@ def _check_arguments(args: argparse.Namespace, spec: DesignSpec) -> float | None
         max_seconds = inputs.finite_float(args.max_seconds, "--max-seconds", "s", positive=True)
     if not 0 <= args.workers <= max_workers():
         raise InputError("--workers", args.workers, "", f"must be in [0, {max_workers()}] (0: every core)")
+    if getattr(args, "scheduler", None) is not None:
+        from .paving.executors import check_address
+
+        check_address(args.scheduler)  # the syntax now; whether it answers, when the paving starts
     if args.axes is not None:
         if args.plot is None:
             raise InputError("--axes", args.axes, "", "needs --plot (the axes of the plot)")

@@ -57,6 +57,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -82,7 +83,8 @@ __all__ = [
     "time_cells",
 ]
 
-#: Refuse a grid whose evaluation would need more than this (bytes), before any work.
+#: Refuse a grid whose evaluation would need more than this (bytes), before any work
+#: (:data:`robustpiezo.inputs.MEMORY_BUDGET_BYTES`; less on a machine with less memory free).
 MEMORY_LIMIT_BYTES = 2 * 1024**3
 
 #: Parameters the first mode does not read (circuit, inputs): not sampled for K, wr.
@@ -91,17 +93,19 @@ _NOT_MODAL = ("zeta", "u", "t", "f", "F", "y", "C", "Cp", "Rp", "ibias", "rail",
 
 # --------------------------------------------------------------------------- cells
 def _check_grid(name: str, n: int, per_cell_bytes: int, unit: str) -> None:
+    """Refuse ``n`` cells unless whole, >= 1 and within the memory estimate
+    (``n * per_cell_bytes`` against :func:`robustpiezo.inputs.memory_budget`)."""
+    from robustpiezo import inputs
+
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise InputError(name, n, unit, "must be a whole number >= 1")
-    need = int(n) * per_cell_bytes
-    if need > MEMORY_LIMIT_BYTES:
-        raise InputError(
-            name,
-            int(n),
-            unit,
-            f"evaluating that grid needs about {need / 1024**3:.3g} GiB, over the "
-            f"{MEMORY_LIMIT_BYTES / 1024**3:.3g} GiB limit: use fewer cells",
-        )
+    inputs.check_memory(
+        name,
+        int(n),
+        unit,
+        int(n) * per_cell_bytes,
+        f"{int(n)} cells x ~{per_cell_bytes // 1024} KiB each (the bisection of each cell); use fewer cells",
+    )
 
 
 #: Estimated peak bytes per cell of a tube: 2 tasks (min, max) x up to 8 boxes bisected
@@ -1085,26 +1089,60 @@ class DynamicsSettings:
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> DynamicsSettings:
+        """Read the ``[dynamics]`` table (numbers or decimal strings; V, s, counts), every
+        field checked before any work: the amplitude in the drive's plausible range, the
+        spans finite and > 0 within :data:`SETTING_LIMITS`, every grid whole, >= 1 (0 for
+        ``sine_cells``: not computed) and within the memory estimate (:func:`_check_grid`)."""
+        from robustpiezo import inputs
+
         known = {"amplitude", "periods", "time_cells", "decades", "frequency_cells", "sine_duration", "sine_cells"}
         extra = set(data) - known
         if extra:
             raise InputError("dynamics", sorted(extra), "", f"unknown key(s); known: {sorted(known)}")
-        s = cls(**{k: data[k] for k in known if k in data})
-        for name, unit in (("periods", "periods of the first mode"), ("decades", "decades"), ("sine_duration", "s")):
-            v = getattr(s, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
-                raise InputError(f"dynamics.{name}", v, unit, "must be a finite number > 0")
-        if isinstance(s.sine_cells, bool) or not isinstance(s.sine_cells, int) or s.sine_cells < 0:
-            raise InputError("dynamics.sine_cells", s.sine_cells, "time cells", "must be a whole number >= 0")
+        d = cls()
+        amplitude = data.get("amplitude", d.amplitude)
+        a = inputs.exact_number(amplitude, "dynamics.amplitude", "step amplitude", "V")
+        inputs.plausible("u", a, a, "dynamics.amplitude", inputs.shown(amplitude))
+        if a == 0:
+            raise InputError("dynamics.amplitude", inputs.shown(amplitude), "V", "a 0 V step has no response to bound")
+        spans = {}
+        for name, unit in SETTING_UNITS.items():
+            x = inputs.exact_number(data.get(name, getattr(d, name)), f"dynamics.{name}", unit=unit)
+            top = SETTING_LIMITS[name]
+            if not 0 < x <= top:
+                raise InputError(f"dynamics.{name}", float(x), unit, f"must be > 0 and <= {top:g}")
+            spans[name] = float(x)
+        # the sine drive's times are model inputs (time since the integrator reset)
+        inputs.plausible("t", Fraction(0), Fraction(spans["sine_duration"]), "dynamics.sine_duration")
+        cells = {}
+        for name, least, unit in (
+            ("time_cells", 1, "time cells"),
+            ("frequency_cells", 1, "frequency cells"),
+            ("sine_cells", 0, "time cells"),
+        ):
+            n = inputs.integer(data.get(name, getattr(d, name)), f"dynamics.{name}", least, 10**9, unit)
+            if n:
+                _check_grid(f"dynamics.{name}", n, _BYTES_PER_CELL, unit)
+            cells[name] = n
+        text_ = amplitude.strip() if isinstance(amplitude, str) else str(amplitude)
         return cls(
-            str(s.amplitude),
-            float(s.periods),
-            s.time_cells,
-            float(s.decades),
-            s.frequency_cells,
-            float(s.sine_duration),
-            s.sine_cells,
+            text_,
+            spans["periods"],
+            cells["time_cells"],
+            spans["decades"],
+            cells["frequency_cells"],
+            spans["sine_duration"],
+            cells["sine_cells"],
         )
+
+
+#: Units of the ``[dynamics]`` spans.
+SETTING_UNITS = {"periods": "periods of the first mode", "decades": "decades", "sine_duration": "s"}
+#: Largest accepted ``[dynamics]`` spans: a step tube over a million periods, an envelope
+#: six decades each side of the resonance (the single-mode model says nothing that far
+#: away; further, the frequencies leave the range the kernel evaluates sensibly), a sine
+#: drive up to the plausible range of ``t`` (1e7 s).
+SETTING_LIMITS = {"periods": 1e6, "decades": 6.0, "sine_duration": 1e7}
 
 
 @dataclass(frozen=True)

@@ -46,12 +46,27 @@ class SensorInsensitive(RobustPiezoError, ValueError):  # noqa: N818 - a typed o
         self.dp = dp
         self.stack = stack
         self.params = params
-        msg = f"sensor insensitive: dp contains 0 (dp = {dp!r} C/m)"
+        msg = f"sensor insensitive: dp contains 0 (dp = {_hull_text(dp)} C/m)"
         if detail:
             msg += f"; {detail}"
         if stack is not None:
             msg += f"; stack: {stack}"
         super().__init__(msg)
+
+
+def _hull_text(value: Any) -> str:
+    """``value`` for a one-line message: an interval (or dual, or array of them) as the hull
+    ``[lo, hi]`` of its value, each end rounded outward; anything else as its repr, cut."""
+    v = getattr(value, "value", value)  # an AD dual: its value part
+    lo, hi = getattr(v, "lo", None), getattr(v, "hi", None)
+    if lo is None or hi is None:
+        text = repr(value)
+        return text if len(text) <= 120 else text[:120] + "..."
+    import numpy as np
+
+    from .formatting import format_lower, format_upper
+
+    return f"[{format_lower(float(np.min(lo)), digits=6)}, {format_upper(float(np.max(hi)), digits=6)}]"
 
 
 class RobustPiezoWarning(UserWarning):

@@ -32,11 +32,14 @@ __all__ = [
     "MAX_FILE_BYTES",
     "MAX_NUMBER_TEXT",
     "MAX_TEXT",
+    "MEMORY_BUDGET_BYTES",
     "boolean",
+    "check_memory",
     "exact_number",
     "exact_range",
     "finite_float",
     "integer",
+    "memory_budget",
     "no_unknown_keys",
     "parse_toml",
     "plausible",
@@ -56,12 +59,19 @@ MAX_EXPONENT = 400
 MAX_TEXT = 200
 #: Largest configuration, spec or result file read (bytes).
 MAX_FILE_BYTES = 4 * 1024 * 1024
+#: Most memory (bytes) one analysis process may be estimated to need; a grid-size input
+#: (``param_splits``, dynamics cell counts) whose estimate exceeds it is refused before
+#: any work. Fixed, so that the same input is accepted or refused on every machine;
+#: :func:`memory_budget` lowers it on a machine with less memory available.
+MEMORY_BUDGET_BYTES = 2 * 1024**3
 
 _FLOAT_MAX = Fraction(sys.float_info.max)
 
 
 def shown(value: Any, limit: int = 60) -> Any:
     """``value`` for a message: a string or sequence longer than ``limit`` is cut (with its length)."""
+    if isinstance(value, Decimal):  # a TOML float: its text, not Decimal('1E+6')
+        return str(value)
     if isinstance(value, str) and len(value) > limit:
         return f"{value[:limit]}... ({len(value)} characters)"
     if isinstance(value, (list, tuple)) and len(value) > 8:
@@ -159,6 +169,39 @@ def plausible(param: str, lo: Fraction, hi: Fraction, name: str, value: Any = No
             spec.unit,
             f"outside the plausible range [{float(plo):g}, {float(phi):g}] {spec.unit} of {spec.description} "
             "(values are in SI units: 150 um is 150e-6)",
+        )
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available now (``MemAvailable`` of /proc/meminfo), or None if unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def memory_budget() -> int:
+    """The memory (bytes) a grid-size input may be estimated to need: :data:`MEMORY_BUDGET_BYTES`,
+    or half the memory available now when that is less (a small or loaded machine)."""
+    available = _available_memory()
+    return MEMORY_BUDGET_BYTES if available is None else min(MEMORY_BUDGET_BYTES, available // 2)
+
+
+def check_memory(name: str, value: Any, unit: str, need: float, advice: str) -> None:
+    """Refuse ``value`` of field ``name`` when its estimated memory ``need`` (bytes) exceeds
+    :func:`memory_budget`; the message gives the estimate, the budget and ``advice``."""
+    budget = memory_budget()
+    if need > budget:
+        raise InputError(
+            name,
+            shown(value),
+            unit,
+            f"needs about {need / 1024**3:.3g} GiB of memory (estimated before any work), more than the "
+            f"{budget / 1024**3:.3g} GiB allowed: {advice}",
         )
 
 

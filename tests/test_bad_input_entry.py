@@ -224,10 +224,10 @@ SPEC_REFUSED = {
     "param-splits-unknown": (("param_splits = { s11a = 2 }", "param_splits = { nope = 2 }"), ["param_splits", "nope"]),
     "param-splits-bool": (("param_splits = { s11a = 2 }", "param_splits = { s11a = true }"), ["param_splits.s11a"]),
     "param-splits-not-uncertain": (("param_splits = { s11a = 2 }", "param_splits = { w = 2 }"), ["param_splits.w"]),
-    "param-splits-huge": (("param_splits = { s11a = 2 }", "param_splits = { s11a = 1000000000 }"), ["s11a", "4096"]),
+    "param-splits-huge": (("param_splits = { s11a = 2 }", "param_splits = { s11a = 1000000000 }"), ["s11a", "1048576"]),
     "param-splits-product": (
         ("param_splits = { s11a = 2 }", "param_splits = { s11a = 1000, d31a = 1000 }"),
-        ["param_splits", "sub-boxes"],
+        ["param_splits", "1000000 sub-boxes", "GiB of memory", "allowed"],
     ),
     "name-1MB": (('name = "t"', 'name = "' + "x" * 1_000_000 + '"'), ["name", "characters"]),
     "top-level-unknown": (('name = "t"', 'name = "t"\nnmae = "u"'), ["nmae"]),

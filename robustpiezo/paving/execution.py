@@ -20,7 +20,17 @@ from .classify import _classify, _prepare, _Prepared, _State
 from .problem import BOUNDARY, INSIDE, OUTSIDE, Problem, Variable
 from .result import Paving
 
-__all__ = ["SubPaving", "Task", "TaskOptions", "available_memory", "estimate_boxes", "pave", "subpave"]
+__all__ = [
+    "SPLIT_BYTES_PER_COLUMN",
+    "SubPaving",
+    "Task",
+    "TaskOptions",
+    "available_memory",
+    "estimate_boxes",
+    "pave",
+    "split_memory",
+    "subpave",
+]
 
 
 # ---------------------------------------------------------------------- memory checks
@@ -53,12 +63,38 @@ def estimate_boxes(variables: Sequence[Variable], n_constraints: int = 1) -> flo
     return 4.0 * max(1, n_constraints) * surface * combos
 
 
+#: Peak bytes per sub-box of the uncertain box (``param_splits``) and per derivative
+#: column (the value, each variable, each uncertain parameter or forall input) while a
+#: constraint is classified: every box of a batch is evaluated on every sub-box, in
+#: interval AD. Measured as peak RSS of one process on the default design spec: 1.5 GB
+#: for 4096 sub-boxes x 5 columns, 4.4 GB for 4096 x 14, 5.9 GB for 16384 x 5, i.e.
+#: 72-78 KiB; rounded up to 80 KiB.
+SPLIT_BYTES_PER_COLUMN = 80 * 1024
+
+
+def split_memory(n_pieces: int, n_variables: int, n_uncertain: int) -> int:
+    """Estimated peak bytes (see :data:`SPLIT_BYTES_PER_COLUMN`) of classifying one constraint
+    whose uncertain box (``n_uncertain`` parameters and forall inputs) is cut into
+    ``n_pieces`` sub-boxes, with ``n_variables`` design variables."""
+    return int(n_pieces) * (1 + int(n_variables) + int(n_uncertain)) * SPLIT_BYTES_PER_COLUMN
+
+
 def _check_memory(problem: Problem, chunk: int, max_memory: int | None) -> float:
+    budget = max_memory if max_memory is not None else available_memory() // 2
+    for c in problem.constraints:
+        unc = [u.name for u in problem.uncertain] + [u.name for u in c.forall.values()]
+        pieces = math.prod(int(problem.param_splits.get(n, 1)) for n in unc)
+        need = split_memory(pieces, len(problem.variables), len(unc))
+        if need > budget:
+            raise MemoryError(
+                f"{problem.name}: param_splits = {dict(problem.param_splits)}: {pieces} sub-boxes of the uncertain "
+                f"box need ~{need / 2**30:.2f} GB for constraint {c.name}, more than the {budget / 2**30:.2f} GB "
+                "allowed; split fewer parameters or into fewer pieces"
+            )
     est = estimate_boxes(problem.variables, len(problem.constraints))
     d = len(problem.variables)
     # frontier (lo, hi) + its children + streamed decided boxes: ~ 6 * 16 d bytes per box
     per_box = 6 * 16 * d + 16
-    budget = max_memory if max_memory is not None else available_memory() // 2
     need = est * per_box
     if need > budget:
         worst = max((v for v in problem.variables if not v.discrete), key=lambda v: (v.hi - v.lo) / v.eps)

@@ -42,7 +42,15 @@ from typing import Any
 from ..errors import RobustPiezoError
 from .problem import Problem
 
-__all__ = ["Cluster", "ClusterError", "InProcess", "LocalProcesses", "available_cores", "check_serialisable"]
+__all__ = [
+    "Cluster",
+    "ClusterError",
+    "InProcess",
+    "LocalProcesses",
+    "available_cores",
+    "check_address",
+    "check_serialisable",
+]
 
 
 class ClusterError(RobustPiezoError):
@@ -233,7 +241,18 @@ class LocalProcesses:
 
 # ------------------------------------------------------------------------ dask cluster
 #: a scheduler address: PROTOCOL://HOST:PORT, HOST a name, an IPv4 or a [bracketed] IPv6
-_ADDRESS = re.compile(r"(tcp|tls|ws|wss|ucx)://(\[[0-9A-Fa-f:.]+\]|[^\s/:\[\]]+):\d{1,5}/?")
+_ADDRESS = re.compile(r"(tcp|tls|ws|wss|ucx)://(\[[0-9A-Fa-f:.]+\]|[^\s/:\[\]]+):(\d{1,5})/?")
+
+
+def check_address(scheduler: Any) -> tuple[str, int]:
+    """``(host, port)`` of a scheduler address ``PROTOCOL://HOST:PORT`` (port 1-65535), or
+    :class:`ClusterError` naming it (checked before anything is imported or connected)."""
+    m = _ADDRESS.fullmatch(scheduler) if isinstance(scheduler, str) and len(scheduler) <= 300 else None
+    if m is None or not 1 <= int(m.group(3)) <= 65535:
+        shown = scheduler if not isinstance(scheduler, str) or len(scheduler) <= 60 else scheduler[:60] + "..."
+        raise ClusterError(f"--scheduler = {shown!r}: not an address of the form tcp://HOST:PORT (PORT in 1-65535)")
+    return m.group(2).strip("[]"), int(m.group(3))
+
 
 
 def connect(scheduler: str, timeout: float = 5.0) -> Any:
@@ -248,16 +267,51 @@ def connect(scheduler: str, timeout: float = 5.0) -> Any:
         raise ClusterError(
             f"scheduler {scheduler}: dask.distributed is not installed (pip install 'robustpiezo[distributed]')"
         ) from None
-    # a malformed address is refused here: dask's Client raises for it only after
-    # half-building itself, and that half-built client then blocks the exit for 10 s
-    if not isinstance(scheduler, str) or not _ADDRESS.fullmatch(scheduler):
-        raise ClusterError(f"scheduler {scheduler!r}: not an address of the form tcp://HOST:PORT")
+    # a malformed or unreachable address is refused here: dask's Client raises for it only
+    # after half-building itself, and that half-built client then blocks the exit for 10 s
+    # (and prints a traceback from its __del__) while it gives up on the connection
+    host, port = check_address(scheduler)
+    import socket
+
     try:
-        return Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as exc:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or type(exc).__name__)
         raise ClusterError(
-            f"scheduler {scheduler}: no dask scheduler answered within {timeout:g} s ({type(exc).__name__}: {exc})"
+            f"--scheduler = {scheduler}: nothing listens there ({reason}, waited at most {timeout:g} s)"
         ) from None
+    made: list[Any] = []
+
+    class _Client(Client):  # type: ignore[misc]
+        """Client that can be dropped at once when its constructor fails (see _abandon)."""
+
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            made.append(self)
+            super().__init__(*args, **kwargs)
+
+    try:
+        return _Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
+    except Exception as exc:  # whatever the peer sent (garbage can end in a MemoryError): no scheduler
+        for client in made:
+            _abandon(client)
+        detail = " ".join(str(exc).split())[:160]
+        raise ClusterError(
+            f"--scheduler = {scheduler}: no dask scheduler answered within {timeout:g} s "
+            f"({type(exc).__name__}: {detail})"
+        ) from None
+
+
+def _abandon(client: Any) -> None:
+    """Drop a Client whose constructor failed: something accepted the connection but no
+    scheduler answered. Left alone, its ``__del__`` waits 10 s at exit for the dead
+    connection and then prints a traceback; here it is closed with a short timeout and
+    marked closed, so that ``__del__`` has nothing left to do."""
+    with contextlib.suppress(Exception):
+        client.close(timeout=0.5)
+    with contextlib.suppress(Exception):
+        client.status = "closed"
+    with contextlib.suppress(Exception):
+        client._loop_runner.stop()
 
 
 class Cluster:
