@@ -1,18 +1,37 @@
-"""A short bounded run of the entry-point fuzzer (tests/fuzz_entry_points.py; the long run is by hand)."""
+"""A short fixed run of the entry-point fuzzer (tests/fuzz_entry_points.py; the long run is by hand)."""
 
 from __future__ import annotations
 
+import itertools
+
 import fuzz_entry_points as fuzz
+
+#: The suite's run: the first CASES cases of seed 12's stream (the same cases on every
+#: machine; about 20-30 s here, plus about 10 s once per source version for the real results verify cases corrupt, each case a subprocess).
+CASES = 18
 
 
 def test_fuzz_entry_points_finds_nothing_in_a_short_run(capsys):
-    # about 20 s of hostile specs, configs, arguments and output paths, each in its own
-    # subprocess: no traceback, hang, accepted bad value, damaged output or leftover process
-    # (a refusal may take 30 s here: the suite shares a loaded machine; by hand the limit is 8 s)
-    status = fuzz.main(["--seconds", "20", "--seed", "12", "--refuse-seconds", "30"])
+    # hostile specs, configs, calibration and dynamics files, arguments, result files and
+    # output paths, each in its own subprocess: no traceback, hang, accepted bad value,
+    # damaged output or leftover process (a refusal may take 30 s here: the suite shares a
+    # loaded machine; by hand the limit is 8 s)
+    status = fuzz.main(["--cases", str(CASES), "--seed", "12", "--kinds", KINDS, "--refuse-seconds", "30"])
     out = capsys.readouterr().out
-    assert "runs" in out
+    assert f"runs {CASES}" in out
     assert status == 0, out
+
+
+def test_the_case_stream_is_fixed_by_its_seed():
+    # the same seed gives the same cases (what makes a case count mean the same on every
+    # machine); another seed gives others; every entry point is drawn in a long enough stream
+    def first(seed, n=60):
+        return [(c.kind, c.argv, c.files, c.note) for c in itertools.islice(fuzz.case_stream(seed), n)]
+
+    assert first(12) == first(12)
+    assert first(12) != first(13)
+    kinds = {k for k, *_ in first(12, 300)}
+    assert {"spec", "observer", "calibration", "dynamics", "verify", "verify-calibrated", "scheduler"} <= kinds
 
 
 def test_fuzzer_flags_a_bad_outcome():
