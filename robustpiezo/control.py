@@ -195,7 +195,7 @@ MAX_PARTS = 65536
 MAX_GAIN_FACTOR = 1e9
 
 
-def _count(value: Any, name: str, lo: int, hi: int, unit: str) -> int:
+def _whole(value: Any, name: str, lo: int, hi: int, unit: str) -> int:
     """``value`` if it is a whole number (not a boolean) in ``[lo, hi]``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
         raise InputError(name, value, unit, f"must be a whole number in [{lo}, {hi}]")
@@ -204,13 +204,13 @@ def _count(value: Any, name: str, lo: int, hi: int, unit: str) -> int:
 
 def _check_budget(max_pieces: Any, max_seconds: Any, corner_limit: Any, samples: Any, seed: Any) -> None:
     """Refuse a proof budget or a sampling argument that is not a finite count or time."""
-    _count(max_pieces, "max_pieces", 1, 10**9, "pieces")
+    _whole(max_pieces, "max_pieces", 1, 10**9, "pieces")
     seconds = _gain(max_seconds, "max_seconds", "s")
     if not seconds > 0:
         raise InputError("max_seconds", max_seconds, "s", "must be > 0")
-    _count(corner_limit, "corner_limit", 0, MAX_PARTS, "corners")
-    _count(samples, "samples", 0, MAX_PARTS, "parts")
-    _count(seed, "seed", 0, 2**63 - 1, "")
+    _whole(corner_limit, "corner_limit", 0, MAX_PARTS, "corners")
+    _whole(samples, "samples", 0, MAX_PARTS, "parts")
+    _whole(seed, "seed", 0, 2**63 - 1, "")
 
 
 def pid(kp: float, ki: float = 0.0, kd: float = 0.0, tau: float | None = None) -> Controller:
@@ -759,7 +759,7 @@ class IntervalPlant:
                     f"{MAX_PARTS}: give a limit",
                 )
         else:
-            limit = _count(limit, "limit", 0, MAX_PARTS, "corners")
+            limit = _whole(limit, "limit", 0, MAX_PARTS, "corners")
         if limit is None or 2 ** len(names) <= limit:
             choices: Any = itertools.product((0, 1), repeat=len(names))
         else:
@@ -795,8 +795,8 @@ class IntervalPlant:
 
     def sample_points(self, n: int, seed: int = 0) -> list[dict[str, float]]:
         """``n`` parameter sets drawn uniformly in the tolerance box (seeded)."""
-        n = _count(n, "n", 0, MAX_PARTS, "plants")
-        _count(seed, "seed", 0, 2**63 - 1, "")
+        n = _whole(n, "n", 0, MAX_PARTS, "plants")
+        _whole(seed, "seed", 0, 2**63 - 1, "")
         rng = np.random.default_rng(seed)
         names = self.tolerances.uncertain_names()
         base = self.tolerances.nominal()

@@ -6,9 +6,13 @@ import itertools
 
 import fuzz_entry_points as fuzz
 
-#: The suite's run: the first CASES cases of seed 12's stream (the same cases on every
-#: machine; about 20-30 s here, plus about 10 s once per source version for the real results verify cases corrupt, each case a subprocess).
+#: The suite's run: the first CASES cases of seed 12's stream over KINDS (the same cases on
+#: every machine; about 20-30 s here, each case a subprocess, plus a few seconds once per
+#: source version for the real result the verify cases corrupt). ``verify-dynamics`` is
+#: left out: verify re-proves a whole dynamics result (35-50 s a case); the long run by
+#: hand includes it.
 CASES = 18
+KINDS = "spec,observer,calibration,dynamics,cli,verify"
 
 
 def test_fuzz_entry_points_finds_nothing_in_a_short_run(capsys):

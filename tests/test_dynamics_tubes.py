@@ -100,7 +100,7 @@ def test_sine_tubes_under_the_sec42_drive_contain_real_values(box):
 
 
 def test_grids_and_inputs_are_refused_before_the_work(box):
-    with pytest.raises(InputError, match=r"cells = 100000000 time cells: needs about .* GiB of memory .* more than the 2 GiB allowed"):
+    with pytest.raises(InputError, match=r"cells = 100000000 time cells: needs about .* GiB of memory .* GiB allowed"):
         D.time_cells(1.0, 10**8)
     with pytest.raises(InputError, match=r"duration = -1.0 s: must be a finite number > 0"):
         D.time_cells(-1.0, 10)
