@@ -261,16 +261,16 @@ def connect(scheduler: str, timeout: float = 5.0) -> Any:
     Raises :class:`ClusterError` naming the extra when ``distributed`` is not
     installed, and naming the address when no scheduler answers within ``timeout`` s.
     """
+    # a malformed or unreachable address is refused here: dask's Client raises for it only
+    # after half-building itself, and that half-built client then blocks the exit for 10 s
+    # (and prints a traceback from its __del__) while it gives up on the connection
+    host, port = check_address(scheduler)  # before the (slow) import of distributed
     try:
         from distributed import Client
     except ImportError:
         raise ClusterError(
             f"scheduler {scheduler}: dask.distributed is not installed (pip install 'robustpiezo[distributed]')"
         ) from None
-    # a malformed or unreachable address is refused here: dask's Client raises for it only
-    # after half-building itself, and that half-built client then blocks the exit for 10 s
-    # (and prints a traceback from its __del__) while it gives up on the connection
-    host, port = check_address(scheduler)
     import socket
 
     try:
