@@ -374,8 +374,6 @@ class DesignSpec:
                 f"columns x ~{SPLIT_BYTES_PER_COLUMN // 1024} KiB; split fewer parameters or into fewer pieces",
             )
 
-        self._values_plausible()
-
     def _variable(self, v: VariableSpec) -> paving.Variable:
         unit = PARAMETERS[v.targets()[0]].unit
         scale = DISPLAY_UNITS.get(v.display or unit, 1.0)
