@@ -546,30 +546,38 @@ class ResultEdit:
     value: str  # JSON text of the new value ("field")
     rehash: bool  # recompute the content hash after the edit
 
-    def apply(self) -> str:
+    def apply(self) -> tuple[str, bool]:
+        """The corrupted result's text, and whether verify must refuse it: always, unless
+        the hash was recomputed over a value JSON can hold (then a type-correct value may
+        be a legitimate result: only tracebacks, hangs and damage count) or nothing changed."""
         text = base_result(self.kind)
         data = json.loads(text)
         if self.how == "truncate":
-            return text[: max(1, (self.pick % 97) * len(text) // 100)]
+            return text[: max(1, (self.pick % 97) * len(text) // 100)], True
         if self.how == "hash":
             h = data["sha256"]
             data["sha256"] = ("0" if h[0] != "0" else "1") + h[1:]
-            return json.dumps(data)
+            return json.dumps(data), True
         paths = _leaf_paths(data)
         path = paths[self.pick % len(paths)]
         parent = data
         for k in path[:-1]:
             parent = parent[k]
+        before = copy.deepcopy(data)
+        finite = self.value not in ("NaN", "Infinity", "1e400")  # JSON (and a result) holds no others
         marker = "__RP_FUZZ_MARKER__"
         if self.how == "delete" and isinstance(parent, dict):
             del parent[path[-1]]
         else:
-            parent[path[-1]] = marker
-        if self.rehash:
+            parent[path[-1]] = json.loads(self.value) if finite else marker
+        if data == before:
+            return text, False
+        if self.rehash and finite:
             from robustpiezo.results import content_hash
 
-            data["sha256"] = content_hash(data)  # the marker is a plain string: hashable
-        return json.dumps(data).replace(json.dumps(marker), self.value)
+            data["sha256"] = content_hash(data)  # a consistent forgery: verify re-checks the claims
+            return json.dumps(data), False
+        return json.dumps(data).replace(json.dumps(marker), self.value), True
 
 
 def _leaf_paths(data: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
@@ -594,8 +602,10 @@ VERIFY_DYNAMICS_SECONDS = 150.0
 def verify_cases(draw: Any, result: str = "calibrated") -> Case:
     """``robustpiezo verify FILE``: malformed texts (``calibrated`` only), or a real
     ``result`` (``"calibrated"`` or ``"dynamics"``) with a corrupted hash, field (a hostile
-    JSON value; the hash recomputed or not), a deleted key or a cut text. Every one must
-    be refused (exit 1 or 2); ``--max-evaluations`` bounds the re-proof."""
+    JSON value; the hash recomputed or not), a deleted key or a cut text. Each must be
+    refused (exit 1 or 2) unless it is a consistent forgery of a JSON-valid value (the
+    hash recomputed: then only tracebacks, hangs and damage count, see
+    :meth:`ResultEdit.apply`); ``--max-evaluations`` bounds the re-proof."""
     if result == "calibrated" and draw(st.integers(0, 3)) == 0:
         t = draw(st.sampled_from(VERIFY_TEXTS))
         return Case(["verify", "r.json"], {"r.json": t}, True, "verify", t[:40])
@@ -680,7 +690,8 @@ def _prepare(work: Path, case: Case) -> None:
     for name, text in case.files.items():
         (work / name).write_text(text, encoding="utf-8")
     if case.edit is not None:
-        (work / "r.json").write_text(case.edit.apply(), encoding="utf-8")
+        text, case.must_refuse = case.edit.apply()
+        (work / "r.json").write_text(text, encoding="utf-8")
     (work / "out.json").write_text("GOOD")
     (work / "regular_file").write_text("GOOD")
     (work / "existing_dir").mkdir()
