@@ -10,7 +10,9 @@ Cost is bounded before anything is converted: a number's text is at most
 ``+-``:data:`MAX_EXPONENT` (``Fraction("1e999999999")`` would build a billion-digit
 integer and hang), an exact value beyond the float range is refused (it would become
 ``inf`` in the first float operation), and a file is read only when it is a regular file
-of at most :data:`MAX_FILE_BYTES` bytes (``/dev/zero`` or a fifo never ends).
+of at most :data:`MAX_FILE_BYTES` bytes (``/dev/zero`` or a fifo never ends). A grid-size
+input (``param_splits``, cell counts) is refused when its memory estimate exceeds
+:func:`memory_budget` (:func:`check_memory`).
 """
 
 from __future__ import annotations
