@@ -23,7 +23,8 @@ Each case is drawn with hypothesis strategies, one per entry point (``--kinds`` 
 - ``verify``, ``verify-dynamics``: malformed result files, and real calibrated-observer
   and dynamics results (made once per source version, cached) with a corrupted hash,
   field or text (``verify-dynamics`` is slow: verify re-proves all of a dynamics result);
-- ``levers``: HOOK for the tolerance-synthesis spec table (see :func:`levers_cases`).
+- ``levers``: a tolerance-synthesis spec (``design`` with a ``[synthesis]`` table) with
+  one field or option made bad.
 
 It runs ``robustpiezo`` in a subprocess (its own process group) with a timeout, and
 reports, by kind:
@@ -480,14 +481,77 @@ def scheduler_cases(draw: Any) -> Case:
     return Case(argv, kind="scheduler", note=addr[:60])
 
 
-def levers_cases() -> st.SearchStrategy[Case] | None:
-    """HOOK: the tolerance-synthesis spec table (the "levers" work of session 5).
+#: A valid tolerance-synthesis spec (`robustpiezo design` with a [synthesis] table: the
+#: analytic tau_p front of tests/test_tolerances.py); each levers case makes one part bad.
+SYNTHESIS_BASE = {
+    "name": "tau_p tolerances",
+    "synthesis": {
+        "Rp": {"rel": ["0", "0.5"], "eps": "0.02"},
+        "Cp": {"rel": ["0", "0.5"], "eps": "0.02"},
+    },
+    "constraints": [{"quantity": "tau_p", "at_most": "4335.914"}],
+    "parameters": {"defaults": False},
+}
 
-    It had not landed on main when this fuzzer was extended (12:00 UTC, session 5): when
-    it does, return a strategy here that writes that table with one field made bad (as
-    :func:`calibration_cases` does) and runs its command; :func:`strategies` picks it up.
-    """
-    return None
+
+@st.composite
+def levers_cases(draw: Any) -> Case:
+    """``robustpiezo design SPEC`` with a ``[synthesis]`` table (tolerance variables, the
+    "levers" work of session 5): one field of a valid spec, or one option, made bad."""
+    spec: dict[str, Any] = copy.deepcopy(SYNTHESIS_BASE)
+    entry = spec["synthesis"]["Rp"]
+    what = draw(
+        st.sampled_from(
+            ["range", "eps", "entry-key", "entry-kind", "name", "table", "paving", "clash", "over", "option"]
+        )
+    )
+    note, extra = what, []
+    if what == "range":
+        v = _pick(draw, [*BAD_NUMBERS, "-0.1", "1", "1.5"])
+        if draw(st.booleans()):
+            entry["rel"] = [v, "0.5"] if v not in ("1", "1.5") else ["0.5", "0.1"]
+        else:
+            entry["rel"] = ["0", v]
+        note = f"rel={entry['rel']!r}"
+    elif what == "eps":
+        entry["eps"] = v = _pick(draw, [*BAD_NUMBERS, "0", "-0.02"])
+        note = f"eps={v!r}"
+    elif what == "entry-key":
+        entry["width"] = 1
+    elif what == "entry-kind":
+        choice = draw(st.sampled_from(["none", "both", "not-table"]))
+        if choice == "none":
+            del entry["rel"]
+        elif choice == "both":
+            entry["abs"] = ["0", "1e9"]
+        else:
+            spec["synthesis"]["Rp"] = _pick(draw, BAD_TABLES)
+        note = choice
+    elif what == "name":
+        spec["synthesis"][draw(st.sampled_from(["Cx", "", "x" * 300]))] = {"rel": ["0", "0.5"], "eps": "0.02"}
+    elif what == "table":
+        spec["synthesis"] = _pick(draw, BAD_TABLES)
+    elif what == "paving":
+        spec["paving"] = {"param_splits": {"Rp": 2}}
+    elif what == "clash":
+        spec["parameters"]["Rp"] = "400e9"
+    elif what == "over":
+        spec["constraints"][0]["over"] = {"Cp": ["7e-9", "9e-9"]}
+    else:
+        extra = draw(
+            st.sampled_from(
+                [
+                    ["--npz", "x.npz"],
+                    ["--workers", "2"],
+                    ["--json-boxes", "side"],
+                    ["--axes", "Rp,Cp"],
+                    ["--eps", "Rp=-1"],
+                ]
+            )
+        )
+        spec["synthesis"]["Rp"]["eps"] = "1e999999999" if draw(st.booleans()) else "0.02"  # bad, or only the option
+        note = " ".join(extra)
+    return Case(["design", "syn.toml", *extra], {"syn.toml": to_toml(spec)}, True, "levers", note[:80])
 
 
 VERIFY_TEXTS = [
@@ -634,9 +698,7 @@ def strategies(kinds: list[str] | None = None) -> dict[str, st.SearchStrategy[Ca
         "verify": verify_cases(),
         "verify-dynamics": verify_cases("dynamics"),
     }
-    levers = levers_cases()
-    if levers is not None:
-        every["levers"] = levers
+    every["levers"] = levers_cases()
     unknown = sorted(set(kinds or ()) - set(every))
     if unknown:
         raise SystemExit(f"fuzz: unknown kind(s) {unknown}; known: {sorted(every)}")

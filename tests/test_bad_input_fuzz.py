@@ -11,8 +11,8 @@ import fuzz_entry_points as fuzz
 #: source version for the real result the verify cases corrupt). ``verify-dynamics`` is
 #: left out: verify re-proves a whole dynamics result (35-50 s a case); the long run by
 #: hand includes it.
-CASES = 18
-KINDS = "spec,observer,calibration,dynamics,cli,verify"
+CASES = 21
+KINDS = "spec,observer,calibration,dynamics,cli,verify,levers"
 
 
 def test_fuzz_entry_points_finds_nothing_in_a_short_run(capsys):
@@ -35,7 +35,8 @@ def test_the_case_stream_is_fixed_by_its_seed():
     assert first(12) == first(12)
     assert first(12) != first(13)
     kinds = {k for k, *_ in first(12, 300)}
-    assert {"spec", "observer", "calibration", "dynamics", "verify", "verify-calibrated", "scheduler"} <= kinds
+    every = {"spec", "observer", "calibration", "dynamics", "verify", "verify-calibrated", "scheduler", "levers"}
+    assert every <= kinds
 
 
 def test_fuzzer_flags_a_bad_outcome():
