@@ -1218,6 +1218,16 @@ def summary_lines(report: DynamicsReport) -> list[str]:
             f"  widest cell {format_enclosure(tube.domain[w], cell_unit, kind='outer', with_unit=True)}: "
             f"{format_enclosure(tube.codomain[w], unit, kind='outer', with_unit=True)}",
         ]
+        if tube.provable is not None:
+            # the JSON claims the looser tube verify can re-prove: say how much looser
+            p = tube.provable
+            pr = (p.hi - p.lo) / (tube.attained.hi - tube.attained.lo)
+            hull = Interval(float(np.min(p.lo)), float(np.max(p.hi)))
+            lines.append(
+                f"  the JSON claims the tube verify re-proves: guaranteed "
+                f"{format_enclosure(hull, unit, kind='outer', with_unit=True)}; "
+                f"ratio worst {pr.max():.4f}, median {np.median(pr):.4f}"
+            )
     worst = float(np.max(report.gain.codomain.hi))
     lines.append(f"  worst-case gain over the band <= {format_upper(worst, 'dB', digits=6)} dB re 1 µm/V")
     for tube, unit in zip(report.sine, ("V", "µm"), strict=False):

@@ -156,6 +156,12 @@ def test_cli_runs_on_a_small_config_and_writes_plot_and_json(tmp_path):
         outer = line.split("[")[2].split("]")[0].split(",")
         lo, hi = (Fraction(x.strip()) / scale[unit] for x in outer)
         assert lo <= Fraction(c["within"][0]) and Fraction(c["within"][1]) <= hi, (line, c["within"])
+    # the printed hull of the JSON's (re-provable) tube contains every cell the JSON holds
+    claimed = [ln for ln in out.stdout.splitlines() if "the JSON claims the tube verify re-proves" in ln]
+    for line, name, to_si in zip(claimed, ("y_step", "G_db"), (Fraction(1, 10**6), Fraction(1)), strict=True):
+        lo, hi = (Fraction(x.strip().split()[0]) * to_si for x in line.split("[")[1].split("]")[0].split(","))
+        cells = res["payload"]["tubes"][name]["outer"]
+        assert lo <= min(Fraction(c[0]) for c in cells) and max(Fraction(c[1]) for c in cells) <= hi, line
     # verify re-proves every claim: the modal enclosures and every cell of every tube
     from robustpiezo import results
 
