@@ -40,3 +40,17 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
     for _, text in sorted(texts):
         for line in text.splitlines():
             terminalreporter.write_line(line)
+
+
+_ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _nothing_written_into_the_repository():
+    """The suite writes only into temporary directories: a file left in the
+    repository's root (a figure drawn under its default name into the working
+    directory, say) fails the run."""
+    before = {p.name for p in _ROOT.iterdir()}
+    yield
+    new = sorted({p.name for p in _ROOT.iterdir()} - before - {".pytest_cache", ".hypothesis"})
+    assert not new, f"the test suite wrote into the repository root: {new}"
