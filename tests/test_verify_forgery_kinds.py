@@ -1,0 +1,207 @@
+"""``robustpiezo verify`` against forgeries of this session's result kinds (issue 11).
+
+Each forgery keeps the documented content hash valid (a forger recomputes it) and
+states something the result does not prove: the stored parameters or the units of a
+dynamics result edited, its settings changed so that they no longer describe the tubes,
+a calibrated result naming another observer or an unknown calibration field, an
+attained range outside its guaranteed one, a side file declaring a huge array. Each
+must be REJECTED (a coverage problem) or refused as malformed, never accepted; true
+results (a TOML config with decimal settings) must verify.
+
+The dynamics result is the real writer's on a tiny grid (4 step cells over one period,
+3 Bode cells over half a decade each side), without the full-box refinement.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import math
+import tracemalloc
+import zipfile
+
+import numpy as np
+import pytest
+
+from robustpiezo import calibration, cli, dynamics, model, results
+from robustpiezo.bounds import bound
+from robustpiezo.paving import storage
+from robustpiezo.uncertainty import ToleranceSet
+
+pytestmark = pytest.mark.filterwarnings("ignore::robustpiezo.errors.DepolarizationWarning")
+
+
+@pytest.fixture(scope="module")
+def dyn_result():
+    ts = ToleranceSet.defaults()
+    b = ts.to_box()
+    settings = dynamics.DynamicsSettings(periods=1.0, time_cells=4, frequency_cells=3, decades=0.5, sine_cells=0)
+    me = dynamics.modal_enclosure(b)
+    modal = {
+        name: bound(model.QUANTITIES[name].func, {k: v for k, v in b.items() if k in dynamics._reads(name)})
+        for name, _ in dynamics.MODAL_TABLE
+    }
+    wr = float(me.omega_r.outer.mid())
+    f_r = wr / (2 * math.pi)
+    step = dynamics.step_tube(b, 2 * math.pi / wr, 4, "100", modal=me, refine_above=math.inf)
+    gain, phase = dynamics.frequency_envelope(b, f_r / 10**0.5, f_r * 10**0.5, 3, modal=me, refine_above=math.inf)
+    report = dynamics.DynamicsReport(modal, step, gain, phase, settings)
+    return dynamics.result(report, b, ts.uncertain_names())
+
+
+@pytest.fixture(scope="module")
+def cal_result(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cal")
+    cfg = d / "obs.toml"
+    cfg.write_text('[observer]\nymax = "100e-6"\nT = 1\nspec = "5e-6"\nhorizon_max = 100\nt_tol = 1\n')
+    path = d / "cal.json"
+    assert cli.main(["observer", "--config", str(cfg), "--calibration", "default", "--json", str(path)]) == 0
+    return results.load_result(path)
+
+
+def _rehashed(r):
+    r = copy.deepcopy(r)
+    r["sha256"] = results.content_hash(r)
+    return r
+
+
+def _rejected(r, fragment):
+    report = results.verify(_rehashed(r))
+    assert not report.ok
+    assert any(fragment in p for p in report.problems), report.problems
+
+
+def test_the_real_results_verify(dyn_result, cal_result):
+    for r in (dyn_result, cal_result):
+        report = results.verify(r)
+        assert report.ok, (report.problems, [v for v in report.verdicts if v.status != "holds"])
+
+
+# ------------------------------------------------------------------ dynamics
+def test_dynamics_stored_parameter_other_than_the_proved_box_is_rejected(dyn_result):
+    # the claims are proved at the shared box's rho_a = 7800; the envelope says 5000
+    r = copy.deepcopy(dyn_result)
+    r["parameters"]["rho_a"] = 5000.0
+    _rejected(r, "box.rho_a is not the stored value")
+    # and a fixed input of the shared box moved away from its stored value
+    r = copy.deepcopy(dyn_result)
+    r["box"]["u"] = [0.0, 0.0]
+    _rejected(r, "box.u is not the stored value")
+
+
+@pytest.mark.parametrize(
+    ("where", "edit"),
+    [
+        ("tubes.y_step", lambda p: p["tubes"]["y_step"].__setitem__("unit", "µm")),
+        ("tubes.G_db", lambda p: p["tubes"]["G_db"].__setitem__("unit", "m")),
+        ("modal.K", lambda p: p["modal"]["K"].__setitem__("unit", "µm/V")),
+    ],
+)
+def test_dynamics_unit_other_than_the_quantity_s_is_rejected(dyn_result, where, edit):
+    # the numbers are SI; a unit field that is not the quantity's would misread them by 1e6
+    r = copy.deepcopy(dyn_result)
+    edit(r["payload"])
+    _rejected(r, f"payload.{where}.unit")
+
+
+def test_dynamics_coordinate_other_than_the_quantity_s_is_rejected(dyn_result):
+    r = copy.deepcopy(dyn_result)
+    r["payload"]["tubes"]["G_phase"]["coordinate"] = "t"
+    r["claims"] = dynamics.dynamics_claims(r["payload"])
+    _rejected(r, "payload.tubes.G_phase.coordinate")
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "fragment"),
+    [
+        ("periods", 20.0, "payload.tubes.y_step: the cells end at"),
+        ("decades", 3.0, "payload.tubes.G_db: the cells span"),
+        ("decades", 0.25, "payload.tubes.G_phase: the cells span"),
+    ],
+)
+def test_dynamics_settings_that_do_not_describe_the_tubes_are_rejected(dyn_result, key, value, fragment):
+    # the payload says "20 periods" (or 3 decades each side) over tubes of one period
+    # (half a decade): every cell holds, the settings state what no claim proves
+    r = copy.deepcopy(dyn_result)
+    r["payload"]["settings"][key] = value
+    r["claims"] = dynamics.dynamics_claims(r["payload"])
+    _rejected(r, fragment)
+
+
+def test_dynamics_toml_settings_with_decimal_points_are_read(tmp_path):
+    # TOML floats are read as exact Decimals: periods = 1.0 and decades = 0.5 are valid
+    cfg = tmp_path / "d.toml"
+    cfg.write_text("[dynamics]\nperiods = 1.0\ndecades = 0.5\nsine_duration = 0.25\ntime_cells = 3\n")
+    _, settings = dynamics.load_config(str(cfg))
+    assert (settings.periods, settings.decades, settings.sine_duration) == (1.0, 0.5, 0.25)
+    assert all(type(v) is float for v in (settings.periods, settings.decades, settings.sine_duration))
+    # what the writer stores reads back the same (the coverage compares them)
+    assert dynamics.DynamicsSettings.from_mapping(dict(settings.__dict__)) == settings
+
+
+# ------------------------------------------------------------------ calibrated observer
+def test_calibrated_unknown_calibration_field_is_rejected(cal_result):
+    r = copy.deepcopy(cal_result)
+    r["resolution"]["calibration"]["drift_error"] = "0"  # claims nothing was proved about
+    _rejected(r, "resolution.calibration: unknown field(s) ['drift_error']")
+
+
+@pytest.mark.parametrize("path", [("observer",), ("reset_period", "observer")])
+def test_calibrated_result_naming_another_observer_is_rejected(cal_result, path):
+    # the claims are about yhat_error_calibrated: a payload that says the nominal
+    # observer meets the spec for T* states what no claim proves
+    r = copy.deepcopy(cal_result)
+    node = r["payload"]
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = "nominal"
+    _rejected(r, f"payload.{'.'.join(path)}")
+
+
+@pytest.mark.parametrize(
+    "path",
+    [("yhat_error_m",), ("calibrated", "s0"), ("calibrated", "g0")],
+)
+def test_attained_range_outside_the_guaranteed_one_is_rejected(cal_result, path):
+    # an attained (inner) range is a set of values the model takes: it must lie in the
+    # proved outer enclosure, or the payload contradicts its own claim
+    r = copy.deepcopy(cal_result)
+    node = r["payload"]
+    for key in path:
+        node = node[key]
+    lo, hi = node["outer"]
+    node["inner"] = [lo - abs(lo) - 1.0, hi]
+    _rejected(r, f"payload.{'.'.join(path)}: the attained range")
+
+
+# ------------------------------------------------------------------ compact paving side file
+def test_side_file_declaring_a_huge_array_is_refused_before_allocating_it(tmp_path):
+    # a member whose .npy header declares 2**23 boxes (256 MB) but holds 64 bytes: the
+    # declared member size is checked against the shape before any buffer is allocated
+    arrays = {"inside": np.array([[[0.0, 1.0]]])}
+    side = storage.write_side_file(tmp_path / "r.boxes.npz", arrays)
+    refs = storage.side_references(arrays, side.name)
+    big = (1 << 23, 1, 2)
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": "<f8", "fortran_order": False, "shape": big})
+    with zipfile.ZipFile(side) as zf:
+        members = {n: zf.read(n) for n in zf.namelist()}
+    members["inside.npy"] = header.getvalue() + b"\0" * 64
+    with zipfile.ZipFile(side, "w") as zf:
+        for name, data in members.items():
+            zf.writestr(name, data)
+    refs["inside"]["shape"] = list(big)
+    result = {"payload": refs}
+    tracemalloc.start()
+    try:
+        with pytest.raises(storage.SideFileError, match="truncated"):
+            storage.read_side_file(result, tmp_path / "r.json")
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 16 * 2**20, peak  # far below the 256 MB the header declares
+
+
+def test_calibrated_claims_still_cover_every_payload_number(cal_result):
+    # the real result: the claims derived from its payload are the stored ones
+    assert calibration.calibrated_claims(cal_result["resolution"], cal_result["payload"]) == cal_result["claims"]
