@@ -592,6 +592,14 @@ def calibrated_coverage(env: Any) -> Any:
             cov.problems.append(f"the tolerance of {name} does not hold the calibration's +-{key} = +-{v}")
         elif role in ("value", "switch") and (name in tols or not holds(name, v, v)):
             cov.problems.append(f"parameter {name} is not the calibration's {key} = {v}")
+    unknown = sorted(set(cal) - set(FIELDS))
+    if unknown:
+        # a calibration value no claim or tolerance reflects: not silently carried along
+        cov.problems.append(f"resolution.calibration: unknown field(s) {unknown}; known {sorted(FIELDS)}")
+    for path, name in (("observer", p.get("observer")), ("reset_period.observer", period.get("observer"))):
+        if name != "calibrated":
+            # the claims are about yhat_error_calibrated: the payload may not name another observer
+            cov.problems.append(f"payload.{path} = {name!r}: the claims are about the calibrated observer")
     for k, pair in budget.items():
         if k not in box or [float(box[k].lo), float(box[k].hi)] != [float(x) for x in pair]:
             cov.problems.append(f"payload.budget: the box of {k} is not the shared box's")

@@ -1405,6 +1405,7 @@ def dynamics_coverage(env: Any) -> Any:
             cov.problems.append(f"payload.tubes.{name}: the cells end at {cells[-1, 1]!r} s, not the sine_duration")
         if ((inner[:, 0] < outer[:, 0]) | (inner[:, 1] > outer[:, 1]) | (inner[:, 0] > inner[:, 1])).any():
             cov.problems.append(f"payload.tubes.{name}: an attained range is not inside the cell's guaranteed one")
+    _check_described(env, settings, modal, tubes, arrays, cov.problems)
     tube_text = ", ".join(
         f"{name} over {len(a['cells'])} cells of [{float(a['cells'][0, 0])!r}, {float(a['cells'][-1, 1])!r}] "
         f"{'Hz' if tubes[name]['coordinate'] == 'f' else 's'}"
@@ -1413,6 +1414,71 @@ def dynamics_coverage(env: Any) -> Any:
     cov.statement.append(f"modal enclosures {', '.join(sorted(modal))}; the outer bound of every cell: {tube_text}")
     cov.informative.append("attained (inner) ranges of the modal quantities and of every cell; run times")
     return cov
+
+
+#: Relative slack of the settings' range check: the writer's range comes from the mid of
+#: another enclosure of omega_r than the payload's (both hold its true range), in floats.
+_RANGE_SLACK = 1e-6
+
+
+def _check_described(
+    env: Any,
+    settings: DynamicsSettings,
+    modal: Mapping[str, Any],
+    tubes: Mapping[str, Any],
+    arrays: Mapping[str, Mapping[str, np.ndarray]],
+    problems: list[str],
+) -> None:
+    """What a dynamics payload says about its numbers besides the claims, checked for
+    :func:`dynamics_coverage`: the shared box holds, for every parameter that is not a
+    declared tolerance, its stored value (the claims are proved on the box, the reader
+    reads ``parameters``); each unit is the quantity's (the numbers are SI); each tube's
+    coordinate is the one its quantity reads; the step tube spans ``periods`` periods of
+    the first mode and the Bode cells ``decades`` each side of ``f_r`` (the settings
+    describe the tubes: ``2 pi / omega_r`` and ``f_r`` taken over the proved enclosure
+    ``given.omega_r``)."""
+    from fractions import Fraction
+
+    from .results import decode_interval
+
+    for k, v in env.data.get("box", {}).items():
+        if k in env.tolerances:
+            continue
+        iv = decode_interval(v, f"{env.where}.box.{k}")
+        lo, hi = float(iv.lo), float(iv.hi)
+        x = env.parameters.get(k)
+        thin = hi - lo <= 4 * float(np.spacing(max(abs(lo), abs(hi))))
+        if x is None or not thin or not Fraction(lo) <= x <= Fraction(hi):
+            problems.append(f"box.{k} is not the stored value of {k} (a parameter that is not a declared tolerance)")
+    for part, entries in (("modal", modal), ("tubes", tubes)):
+        for name, e in entries.items():
+            unit = model.QUANTITIES[name].unit if name in model.QUANTITIES else None
+            if unit is not None and e.get("unit") != unit:
+                problems.append(f"payload.{part}.{name}.unit = {e.get('unit')!r}: {name} is in {unit}")
+    for name, tube in tubes.items():
+        coordinate = "f" if name.startswith("G_") else "t"
+        if tube.get("coordinate") != coordinate:
+            problems.append(f"payload.tubes.{name}.coordinate = {tube.get('coordinate')!r}: {name} reads {coordinate}")
+    wr = decode_interval(env.payload["given"]["omega_r"], f"{env.where}.payload.given.omega_r")
+    wr_lo, wr_hi = float(wr.lo) * (1 - _RANGE_SLACK), float(wr.hi) * (1 + _RANGE_SLACK)
+    if "y_step" in arrays and arrays["y_step"]["cells"].shape[0]:
+        end = float(arrays["y_step"]["cells"][-1, 1])
+        if not settings.periods * 2 * math.pi / wr_hi <= end <= settings.periods * 2 * math.pi / wr_lo:
+            problems.append(
+                f"payload.tubes.y_step: the cells end at {end!r} s, not after settings.periods = "
+                f"{settings.periods!r} periods of the first mode (2 pi / omega_r, omega_r in {wr})"
+            )
+    span2 = 10.0 ** (2 * settings.decades)
+    for name in ("G_db", "G_phase"):
+        if name not in arrays or not arrays[name]["cells"].shape[0]:
+            continue
+        f_lo, f_hi = float(arrays[name]["cells"][0, 0]), float(arrays[name]["cells"][-1, 1])
+        centre = 2 * math.pi * math.sqrt(f_lo) * math.sqrt(f_hi)
+        if not (abs(f_hi / f_lo / span2 - 1) <= _RANGE_SLACK and wr_lo <= centre <= wr_hi):
+            problems.append(
+                f"payload.tubes.{name}: the cells span [{f_lo!r}, {f_hi!r}] Hz, not settings.decades = "
+                f"{settings.decades!r} decade(s) each side of f_r (omega_r in {wr})"
+            )
 
 
 def plot(report: DynamicsReport, path: str) -> Any:

@@ -1728,6 +1728,7 @@ def verify(
                 coverage.problems.append(f"box.{k} is narrower than the declared tolerance of {k}")
     if not KINDS[data["kind"]].shared_box and data.get("box"):  # derived kinds build every box
         coverage.problems.append(f"box = {_short(data['box'])}: a {data['kind']} result has no shared box")
+    coverage.problems += _attained_outside(env.payload, KINDS[data["kind"]].is_array_field)
     stored = {_dumps(c.raw) for c in env.claims}
     for c in coverage.required:
         if _dumps(c) not in stored:
@@ -1756,6 +1757,36 @@ def verify(
         report.verdicts.append(ClaimVerdict(claim.index, claim.label, claim.quantity, status, detail, n))
     _check_given(env.claims, report.verdicts)
     return report
+
+
+def _number_pair(v: Any) -> tuple[float, float] | None:
+    """``(lo, hi)`` of a stored ``[lo, hi]`` of plain numbers (or infinities), else None."""
+    if not (isinstance(v, list) and len(v) == 2):
+        return None
+    ok = all((isinstance(x, (int, float)) and not isinstance(x, bool)) or x in ("inf", "-inf", "+inf") for x in v)
+    if not ok:
+        return None
+    lo, hi = float(v[0]), float(v[1])
+    return (lo, hi) if lo <= hi else None
+
+
+def _attained_outside(payload: Mapping[str, Any], is_array: Callable[[str], bool]) -> list[str]:
+    """Every ``{"outer": [lo, hi], "inner": [lo, hi]}`` of the payload (box arrays skipped)
+    whose attained (inner) range is not inside its guaranteed (outer) one: values the
+    model takes lie in the proved enclosure, so such a payload contradicts its own claim
+    (the inner ranges are informative, but never inconsistent with what is proved)."""
+    out = []
+    stack: list[tuple[Any, str]] = [(payload, "payload")]
+    while stack:
+        node, path = stack.pop()
+        if isinstance(node, dict):
+            outer, inner = _number_pair(node.get("outer")), _number_pair(node.get("inner"))
+            if outer and inner and not outer[0] <= inner[0] <= inner[1] <= outer[1]:
+                out.append(f"{path}: the attained range {list(inner)} is not inside the guaranteed {list(outer)}")
+            stack.extend((v, f"{path}.{k}") for k, v in node.items() if not is_array(f"{path}.{k}"))
+        elif isinstance(node, list):
+            stack.extend((v, f"{path}[{i}]") for i, v in enumerate(node) if isinstance(v, (dict, list)))
+    return sorted(out)
 
 
 _FORMAT1_CLAIM_KEYS = {"label", "quantity", "box", "within", "abs", "tie"}

@@ -239,7 +239,7 @@ def read_side_file(
         with zipfile.ZipFile(path) as zf:
             _check_marker(zf, shown)
             for key, ref in refs.items():
-                a, digest = _read_array(zf, key, ref, shown)
+                a, digest = _read_array(zf, key, ref, shown, st.st_size)
                 _check_values(a, key, shown)
                 arrays[key] = a
                 if digest != ref["sha256"]:
@@ -269,8 +269,20 @@ def _check_marker(zf: zipfile.ZipFile, shown: str) -> None:
         raise SideFileError(f"{shown}: {_MARKER}: format_version = {version!r}; this robustpiezo reads {SIDE_VERSION}")
 
 
-def _read_array(zf: zipfile.ZipFile, key: str, ref: Mapping[str, Any], shown: str) -> tuple[np.ndarray, str]:
-    """The member ``key.npy``, its header checked against ``ref`` before any data is read."""
+#: Deflate's largest compression ratio (a run of equal bytes: 258 bytes per 2-bit code
+#: pair, about 1032:1); a member whose compressed size times this cannot hold its data is short
+_DEFLATE_MAX_RATIO = 1032
+
+
+def _read_array(
+    zf: zipfile.ZipFile, key: str, ref: Mapping[str, Any], shown: str, disk_bytes: int
+) -> tuple[np.ndarray, str]:
+    """The member ``key.npy``, its header checked against ``ref`` before any data is read.
+
+    The data buffer is allocated only once the member's sizes can hold it: its declared
+    size covers the shape, and its compressed size (at most the file's ``disk_bytes``)
+    can expand to it. So a small file whose header declares a huge shape is refused
+    before any memory is taken (memory stays within ~1032 times the file's size)."""
     field = f"{shown}: array {key!r}"
     try:
         info = zf.getinfo(key + ".npy")
@@ -297,6 +309,14 @@ def _read_array(zf: zipfile.ZipFile, key: str, ref: Mapping[str, Any], shown: st
             raise SideFileError(f"{field}: shape {list(hshape)}, the envelope records {list(shape)}")
         if fortran and len(shape) > 1:
             raise SideFileError(f"{field}: Fortran order; a side file holds C-order arrays")
+        can_hold = min(info.compress_size, disk_bytes) * (
+            1 if info.compress_type == zipfile.ZIP_STORED else _DEFLATE_MAX_RATIO
+        )
+        if info.file_size < nbytes or can_hold < nbytes:
+            raise SideFileError(
+                f"{field}: truncated: the member holds {min(info.file_size, can_hold)} bytes at most,"
+                f" an array of shape {list(shape)} needs {nbytes}"
+            )
         h = hashlib.sha256()
         buf = bytearray(nbytes)
         view = memoryview(buf)
