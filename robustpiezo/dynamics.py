@@ -1461,23 +1461,27 @@ def _check_described(
             problems.append(f"payload.tubes.{name}.coordinate = {tube.get('coordinate')!r}: {name} reads {coordinate}")
     wr = decode_interval(env.payload["given"]["omega_r"], f"{env.where}.payload.given.omega_r")
     wr_lo, wr_hi = float(wr.lo) * (1 - _RANGE_SLACK), float(wr.hi) * (1 + _RANGE_SLACK)
+    wr_text = f"[{float(wr.lo)!r}, {float(wr.hi)!r}]"
     if "y_step" in arrays and arrays["y_step"]["cells"].shape[0]:
         end = float(arrays["y_step"]["cells"][-1, 1])
-        if not settings.periods * 2 * math.pi / wr_hi <= end <= settings.periods * 2 * math.pi / wr_lo:
+        longest = settings.periods * 2 * math.pi / wr_lo if wr_lo > 0 else math.inf
+        if not settings.periods * 2 * math.pi / wr_hi <= end <= longest:
             problems.append(
                 f"payload.tubes.y_step: the cells end at {end!r} s, not after settings.periods = "
-                f"{settings.periods!r} periods of the first mode (2 pi / omega_r, omega_r in {wr})"
+                f"{settings.periods!r} periods of the first mode (2 pi / omega_r, omega_r in {wr_text} rad/s)"
             )
-    span2 = 10.0 ** (2 * settings.decades)
+    span2 = 10.0 ** min(2 * settings.decades, 300.0)  # (no float band spans 300 decades)
     for name in ("G_db", "G_phase"):
         if name not in arrays or not arrays[name]["cells"].shape[0]:
             continue
         f_lo, f_hi = float(arrays[name]["cells"][0, 0]), float(arrays[name]["cells"][-1, 1])
+        if not 0 < f_lo < f_hi:
+            continue  # not a band: reported as cells that do not tile a range
         centre = 2 * math.pi * math.sqrt(f_lo) * math.sqrt(f_hi)
         if not (abs(f_hi / f_lo / span2 - 1) <= _RANGE_SLACK and wr_lo <= centre <= wr_hi):
             problems.append(
                 f"payload.tubes.{name}: the cells span [{f_lo!r}, {f_hi!r}] Hz, not settings.decades = "
-                f"{settings.decades!r} decade(s) each side of f_r (omega_r in {wr})"
+                f"{settings.decades!r} decade(s) each side of f_r (omega_r in {wr_text} rad/s)"
             )
 
 
