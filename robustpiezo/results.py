@@ -602,6 +602,8 @@ def check_envelope(data: Any, where: str = "result") -> None:
     for key in ("kind", "robustpiezo_version", "sha256"):
         if not isinstance(data[key], str) or not data[key]:
             raise ResultError(f"{where}: {key} = {_short(data[key])}: must be a non-empty string")
+    if "created" in data and not isinstance(data["created"], str):
+        raise ResultError(f"{where}: created = {_short(data['created'])}: must be a string")
     if fv in LEGACY_VERSIONS:
         for key in ("parameters", "tolerances", "box", "payload"):
             if not isinstance(data.get(key, {}), dict):
@@ -612,8 +614,6 @@ def check_envelope(data: Any, where: str = "result") -> None:
         return  # the payload of a format-1 result is not read (see verify_format1)
     if data["kind"] not in KINDS:
         raise ResultError(f"{where}: kind = {_short(data['kind'])}: known kinds {sorted(KINDS)}")
-    if "created" in data and not isinstance(data["created"], str):
-        raise ResultError(f"{where}: created = {_short(data['created'])}: must be a string")
     for key in ("parameters", "tolerances", "box", "payload"):
         if not isinstance(data.get(key, {}), dict):
             raise ResultError(f"{where}: {key} = {_short(data[key])}: must be an object")

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import io
+import json
 import math
 import tracemalloc
 import zipfile
@@ -205,3 +206,27 @@ def test_side_file_declaring_a_huge_array_is_refused_before_allocating_it(tmp_pa
 def test_calibrated_claims_still_cover_every_payload_number(cal_result):
     # the real result: the claims derived from its payload are the stored ones
     assert calibration.calibrated_claims(cal_result["resolution"], cal_result["payload"]) == cal_result["claims"]
+
+
+# ------------------------------------------------------------------ format 1
+def test_format1_field_of_the_wrong_type_is_malformed(tmp_path, capsys):
+    # every envelope field is type-checked in format 1 too (exit 2, one line naming it)
+    data = {
+        "format": results.FORMAT,
+        "format_version": 1,
+        "kind": "paving",
+        "robustpiezo_version": "0.1.0",
+        "created": 5,
+        "parameters": {},
+        "tolerances": {},
+        "resolution": None,
+        "claims": [],
+        "payload": {},
+    }
+    data["sha256"] = results.content_hash(data)
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(data))
+    capsys.readouterr()
+    assert cli.main(["verify", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "created = 5" in err and str(path) in err, err
