@@ -1035,6 +1035,44 @@ def front_result(spec: ToleranceSpec, front: Front) -> dict[str, Any]:
     )
 
 
+def _check_requirements(record: Mapping[str, Any], env: Any, cov: Any) -> None:
+    """The requirements of a front's spec record, as the spec loader admits them: at least
+    one; ``abs`` true or false; no fixed input or ``over`` range on a tolerance variable
+    (a corner's claim would then not vary that parameter over its tolerance: the front
+    would state tolerances no claim exercises). Each requirement is added to the statement
+    (its thresholds, fixed inputs and ``over`` ranges, exact: what every corner holds)."""
+    from .results import encode_exact, exact_value
+
+    names = {v["name"] for v in record["variables"]}
+    requirements = record["requirements"]
+    if not isinstance(requirements, list) or not requirements:
+        cov.problems.append("payload.spec.requirements: a front needs at least one requirement (it holds vacuously)")
+        return
+    for i, r in enumerate(requirements):
+        w = f"payload.spec.requirements[{i}]"
+        if not isinstance(r["abs"], bool):
+            cov.problems.append(f"{w}.abs = {r['abs']!r}: must be true or false")
+        for part in ("inputs", "over"):
+            for n in sorted(set(r[part]) & names):
+                cov.problems.append(
+                    f"{w}.{part}.{n}: {n} is a tolerance variable (its values come from each corner's tolerance)"
+                )
+        q = f"|{r['quantity']}|" if r["abs"] else r["quantity"]
+        lo, hi = (
+            None if r[k] is None else encode_exact(exact_value(r[k], f"{w}.{k}")) for k in ("at_least", "at_most")
+        )
+        fixed = ", ".join(f"{k} = {encode_exact(exact_value(x, f'{w}.inputs.{k}'))}" for k, x in r["inputs"].items())
+        over = ", ".join(
+            f"{k} in [{encode_exact(exact_value(a, f'{w}.over.{k}'))}, {encode_exact(exact_value(b, f'{w}.over.{k}'))}]"
+            for k, (a, b) in r["over"].items()
+        )
+        cov.statement.append(
+            f"requirement {i}: {q} in [{lo or '-inf'}, {hi or 'inf'}] (SI)"
+            + (f", {fixed}" if fixed else "")
+            + (f", for every {over}" if over else "")
+        )
+
+
 def front_coverage(env: Any) -> Any:
     """What a ``tolerance_front`` payload asserts, for ``verify``: the claims of
     :func:`front_claims` (one per front corner and requirement) and of
@@ -1065,6 +1103,7 @@ def front_coverage(env: Any) -> Any:
             cov.problems.append(
                 f"payload.spec.variables[{j}].nominal ({n} = {v['nominal']}) is not the declared parameter value"
             )
+    _check_requirements(record, env, cov)
     corners = [[exact_value(x, f"front[{k}]") for x in c] for k, c in enumerate(front)]
     for a, ca in enumerate(corners):
         for b, cb in enumerate(corners):
@@ -1092,9 +1131,10 @@ def front_coverage(env: Any) -> Any:
             if not lo <= value <= hi:
                 cov.problems.append(f"{w}.point.{n} = {x}: outside its range [{lo}, {hi}] (not a part within it)")
     names = ", ".join(f"{v['name']} ({v['kind']})" for v in record["variables"])
-    cov.statement.append(
+    cov.statement.insert(
+        0,
         f"tolerance front over {names}: {len(front)} corners; for each, every requirement holds for every part "
-        "within those tolerances"
+        "within those tolerances",
     )
     if counter:
         cov.statement.append(

@@ -230,3 +230,75 @@ def test_format1_field_of_the_wrong_type_is_malformed(tmp_path, capsys):
     assert cli.main(["verify", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "created = 5" in err and str(path) in err, err
+
+
+# ------------------------------------------------------------------ tolerance front
+_FRONT_SPEC = """name = "tiny front"
+[synthesis]
+L = { rel = ["0", "0.5"], eps = "0.05" }
+hs = { abs = ["0", "20e-6"], eps = "5e-6" }
+[[constraints]]
+quantity = "y"
+abs = true
+at_least = "1e-4"
+inputs = { u = "100" }
+[[constraints]]
+quantity = "f_r"
+at_least = "440"
+[parameters]
+defaults = true
+"""
+
+
+@pytest.fixture(scope="module")
+def front_result(tmp_path_factory):
+    d = tmp_path_factory.mktemp("front")
+    (d / "f.toml").write_text(_FRONT_SPEC)
+    assert cli.main(["design", str(d / "f.toml"), "--json", str(d / "f.json")]) == 0
+    return results.load_result(d / "f.json")
+
+
+def _front_forged(r, edit):
+    from robustpiezo import tolerances
+
+    r = copy.deepcopy(r)
+    p = r["payload"]
+    edit(p)
+    p["counterexamples"] = []  # (they would have to move with the spec; weaker without them)
+    r["claims"] = tolerances.front_claims(p["spec"], p["front"]) + tolerances.counterexample_claims(p["spec"], [])
+    return r
+
+
+def test_the_real_front_verifies_and_states_its_requirements(front_result):
+    report = results.verify(front_result)
+    assert report.ok, (report.problems, [v for v in report.verdicts if v.status != "holds"])
+    assert any(line.startswith("requirement 0: |y| in [1e-4, inf] (SI), u = 1e2") for line in report.statement)
+
+
+@pytest.mark.parametrize("part", ["inputs", "over"])
+def test_front_whose_requirement_fixes_a_tolerance_variable_is_rejected(front_result, part):
+    # L and hs fixed at their nominal values in every requirement: each corner's claim no
+    # longer varies them, so a front of L +- 50 %, hs +- 20 um "holds" for every part
+    def edit(p):
+        p["front"] = [["0.5", "2e-5"]]
+        for r in p["spec"]["requirements"]:
+            r[part].update({"L": "2e-2", "hs": "5e-5"} if part == "inputs" else {"L": ["2e-2"] * 2, "hs": ["5e-5"] * 2})
+
+    r = _front_forged(front_result, edit)
+    assert all(v.status == "holds" for v in results.verify(_rehashed(r)).verdicts)  # each claim is true...
+    _rejected(r, f"payload.spec.requirements[0].{part}.L: L is a tolerance variable")  # ...the front is not
+
+
+def test_front_without_requirements_is_rejected(front_result):
+    def edit(p):
+        p["front"] = [["0.5", "2e-5"]]
+        p["spec"]["requirements"] = []
+
+    _rejected(_front_forged(front_result, edit), "a front needs at least one requirement")
+
+
+def test_front_requirement_abs_of_the_wrong_type_is_rejected(front_result):
+    _rejected(
+        _front_forged(front_result, lambda p: p["spec"]["requirements"][0].__setitem__("abs", "yes")),
+        "requirements[0].abs = 'yes': must be true or false",
+    )
