@@ -1039,11 +1039,24 @@ def _check_requirements(record: Mapping[str, Any], env: Any, cov: Any) -> None:
     """The requirements of a front's spec record, as the spec loader admits them: at least
     one; ``abs`` true or false; no fixed input or ``over`` range on a tolerance variable
     (a corner's claim would then not vary that parameter over its tolerance: the front
-    would state tolerances no claim exercises). Each requirement is added to the statement
+    would state tolerances no claim exercises); the observer's design values, when an
+    ``observer_error`` requirement needs them, the declared ones. Each requirement is added to the statement
     (its thresholds, fixed inputs and ``over`` ranges, exact: what every corner holds)."""
     from .results import encode_exact, exact_value
 
     names = {v["name"] for v in record["variables"]}
+    designed_on = record["observer_nominal"]
+    if designed_on is not None:
+        # the observer_error claims design the observer on these values: the stored exact
+        # parameters' nearest floats, and a point of each declared tolerance
+        bad = sorted(k for k, x in env.parameters.items() if designed_on.get(k) != float(x))
+        bad += sorted(
+            k
+            for k, (lo, hi) in env.tolerances.items()
+            if not isinstance(designed_on.get(k), float) or not lo <= Fraction(designed_on[k]) <= hi
+        )
+        if bad:
+            cov.problems.append(f"payload.spec.observer_nominal differs from the declared values for {bad}")
     requirements = record["requirements"]
     if not isinstance(requirements, list) or not requirements:
         cov.problems.append("payload.spec.requirements: a front needs at least one requirement (it holds vacuously)")

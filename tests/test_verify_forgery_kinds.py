@@ -302,3 +302,19 @@ def test_front_requirement_abs_of_the_wrong_type_is_rejected(front_result):
         _front_forged(front_result, lambda p: p["spec"]["requirements"][0].__setitem__("abs", "yes")),
         "requirements[0].abs = 'yes': must be true or false",
     )
+
+
+def test_front_observer_designed_on_other_values_is_rejected(front_result):
+    # the observer_error claims design the observer on payload.spec.observer_nominal: it
+    # must be the declared values (rho_a = 7800 stored; 5000 claims another observer)
+    def edit(p):
+        p["spec"]["observer_nominal"] = {
+            **{k: float(results.exact_value(x, k)) for k, x in front_result["parameters"].items()},
+            **{
+                k: float((results.exact_value(lo, k) + results.exact_value(hi, k)) / 2)
+                for k, (lo, hi) in front_result["tolerances"].items()
+            },
+            "rho_a": 5000.0,
+        }
+
+    _rejected(_front_forged(front_result, edit), "observer_nominal differs from the declared values for ['rho_a']")
