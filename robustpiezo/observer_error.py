@@ -617,6 +617,12 @@ def observer_coverage(env: Any) -> Any:
         or envelope[-1][1] != float(settings["T"])
     ):
         cov.problems.append("payload.envelope: the slabs do not tile [0, T] s")
+    n = res.get("slabs")
+    if envelope and not isinstance(n, bool) and isinstance(n, int) and n > 0:
+        # the envelope is the settings' n equal slabs of [0, T] (ObserverAnalysis.envelope)
+        cuts = [float(settings["T"] * i / n) for i in range(n + 1)]
+        if envelope != [(cuts[i], cuts[i + 1]) for i in range(n)]:
+            cov.problems.append(f"payload.envelope: {len(envelope)} slabs, not the settings' {n} equal slabs of [0, T]")
     cov.informative.append("inner (attained) ranges, ratios, drivers, argmin/argmax, natural, run statistics")
     cov.informative.append("envelope inner lines; tolerances (text); horizon.searched_up_to_s")
     return cov

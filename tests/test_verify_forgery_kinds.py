@@ -56,7 +56,8 @@ def cal_result(tmp_path_factory):
     cfg = d / "obs.toml"
     cfg.write_text('[observer]\nymax = "100e-6"\nT = 1\nspec = "5e-6"\nhorizon_max = 100\nt_tol = 1\n')
     path = d / "cal.json"
-    assert cli.main(["observer", "--config", str(cfg), "--calibration", "default", "--json", str(path)]) == 0
+    argv = ["observer", "--config", str(cfg), "--calibration", "default", "--no-plot", "--json", str(path)]
+    assert cli.main(argv) == 0  # (--no-plot: no figure left in the working directory)
     return results.load_result(path)
 
 
@@ -318,3 +319,33 @@ def test_front_observer_designed_on_other_values_is_rejected(front_result):
         }
 
     _rejected(_front_forged(front_result, edit), "observer_nominal differs from the declared values for ['rho_a']")
+
+
+# ------------------------------------------------------------------ observer error
+@pytest.fixture(scope="module")
+def obs_result(tmp_path_factory):
+    d = tmp_path_factory.mktemp("obs")
+    (d / "c.toml").write_text("[observer]\nT = 2\nhorizon_max = 40\nslabs = 4\n")
+    path = d / "obs.json"
+    argv = ["observer", "--config", str(d / "c.toml"), "--plot", str(d / "e.png"), "--json", str(path)]
+    assert cli.main(argv) == 0
+    return results.load_result(path)
+
+
+def test_observer_envelope_other_than_the_settings_slabs_is_rejected(obs_result):
+    from robustpiezo.observer_error import observer_claims
+
+    r = copy.deepcopy(obs_result)
+    assert len(r["payload"]["envelope"]) == 4 and results.verify(r).ok
+    # two slabs merged into one (their hull): true, but not the settings' 4 slabs
+    e = r["payload"]["envelope"]
+    a, b = e[0], e[1]
+    e[0:2] = [
+        {
+            "t": [a["t"][0], b["t"][1]],
+            "outer": [min(a["outer"][0], b["outer"][0]), max(a["outer"][1], b["outer"][1])],
+            "inner": a["inner"],
+        }
+    ]
+    r["claims"] = observer_claims(r["parameters"], r["resolution"], r["payload"])
+    _rejected(r, "payload.envelope: 3 slabs, not the settings' 4 equal slabs")
