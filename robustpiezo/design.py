@@ -907,11 +907,13 @@ def _spec_record(spec: DesignSpec, tol: Any, uncertain: list[str]) -> dict[str, 
                 "at_least": ex(r.at_least),
                 "at_most": ex(r.at_most),
                 "inputs": {k: ex(x) for k, x in r.inputs.items()},
-                "over": {k: [ex(a), ex(b)] for k, (a, b) in r.over.items()},
+                "over": {k: [ex(a), ex(b)] for k, (a, b) in sorted(r.over.items())},
             }
             for r in spec.requirements
         ],
-        "nominal": {k: encode_exact(tol[k].nominal) for k in uncertain},
+        # in sorted key order, as the JSON stores every object: the outside proofs' point
+        # columns follow this order (_point_columns), so the writer and verify agree on it
+        "nominal": {k: encode_exact(tol[k].nominal) for k in sorted(uncertain)},
         "observer_nominal": tol.nominal() if any(r.quantity == "observer_error" for r in spec.requirements) else None,
     }
 
@@ -1183,6 +1185,13 @@ def paving_coverage(env: Any) -> Any:
     total = volume(arrays["inside"]) + volume(arrays["boundary"]) + volume(arrays["outside"])
     if total > design * (1 + 1e-9):
         cov.problems.append(f"the boxes' volumes add up to {total!r}, more than the design box's {design!r} (overlaps)")
+    if p.get("complete") is True and total < design * (1 - 1e-9):
+        # a complete paving classifies every design: boxes dropped from it (e.g. the inside
+        # ones, which leaves a true but hollow paving) would leave part of the box unsaid
+        cov.problems.append(
+            f"payload.complete is true but the boxes' volumes add up to {total!r}, less than the design box's"
+            f" {design!r} (a gap)"
+        )
     best = p.get("best_inside_box")
     if (best is None) != (counts["inside"] == 0):
         cov.problems.append("payload.best_inside_box is missing or names a box while there is none inside")

@@ -349,3 +349,28 @@ def test_observer_envelope_other_than_the_settings_slabs_is_rejected(obs_result)
     ]
     r["claims"] = observer_claims(r["parameters"], r["resolution"], r["payload"])
     _rejected(r, "payload.envelope: 3 slabs, not the settings' 4 equal slabs")
+
+
+# ------------------------------------------------------------------ a true paving verify refused
+def test_paving_with_outside_proofs_over_the_default_tolerances_verifies(tmp_path, capsys):
+    # the default box's uncertain parameters are not in alphabetical order; the JSON
+    # stores objects sorted: the outside proofs' point columns must follow one order
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        'name = "f_r only"\n[variables]\nL = { range = ["10e-3", "30e-3"], eps = "1e-3" }\n'
+        'hs = { choices = ["9e-6", "28e-6", "52e-6"] }\n[[constraints]]\nquantity = "f_r"\nat_least = "400"\n'
+        "[parameters]\ndefaults = true\n"
+    )
+    path = tmp_path / "p.json"
+    assert cli.main(["design", str(spec), "--workers", "1", "--json", str(path)]) == 0
+    r = results.load_result(path)
+    nominal = list(r["payload"]["spec"]["nominal"])
+    assert len(nominal) > 2 and len(r["payload"]["outside_proof_0"]) > 0
+    capsys.readouterr()
+    assert cli.main(["verify", str(path)]) == 0, capsys.readouterr().out
+    # its inside boxes dropped (counts, volume, best box updated): every statement left is
+    # true, but the paving says it is complete while part of the design box is unclassified
+    assert r["payload"]["complete"] is True and r["payload"]["counts"]["inside"] > 0
+    r["payload"].update(inside=[], inside_margin=[], inside_volume=0.0, best_inside_box=None)
+    r["payload"]["counts"]["inside"] = 0
+    _rejected(r, "payload.complete is true but the boxes' volumes add up to")
