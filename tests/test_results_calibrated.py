@@ -18,7 +18,8 @@ def cal_result(tmp_path_factory):
     cfg = d / "obs.toml"
     cfg.write_text('[observer]\nymax = "100e-6"\nT = 1\nspec = "5e-6"\nhorizon_max = 100\nt_tol = 1\n')
     path = d / "cal.json"
-    assert cli.main(["observer", "--config", str(cfg), "--calibration", "default", "--no-plot", "--json", str(path)]) == 0
+    argv = ["observer", "--config", str(cfg), "--calibration", "default", "--no-plot", "--json", str(path)]
+    assert cli.main(argv) == 0
     return results.load_result(path)
 
 
