@@ -130,6 +130,7 @@ covered, a wrong hash); 2 on unreadable or malformed input.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import hashlib
 import importlib
@@ -1740,21 +1741,33 @@ def verify(
     funcs: dict[str, Any] = {}
     prepared = [_prepare(claim, env, funcs) for claim in env.claims]
     engines = _engine_batches(env.claims, prepared)
+    # A claim is a function of its stored form and of the envelope only, so claims that
+    # differ in their label alone get one proof (a file repeating one costly claim a
+    # thousand times must not cost a thousand proofs).
+    proved: dict[str, ClaimVerdict] = {}
     for claim, prep in zip(env.claims, prepared, strict=True):
         if isinstance(prep, ClaimVerdict):
             report.verdicts.append(prep)
             continue
+        same = _dumps({k: v for k, v in claim.raw.items() if k != "label"})
+        if same in proved:
+            first = proved[same]
+            detail = f"the statement of claim #{first.index} (proved once): {first.detail}"
+            report.verdicts.append(dataclasses.replace(first, index=claim.index, label=claim.label, detail=detail))
+            continue
         func, box = prep
         if claim.row_targets is not None:
-            report.verdicts.append(_verify_cells(func, claim, box, env))
-            continue
-        if claim.rows is not None:
-            report.verdicts.append(_verify_rows(func, claim, box, _rows_array(env, claim), max_evaluations))
-            continue
-        status, detail, n = verify_claim(
-            func, box, claim.target, max_evaluations, mode=claim.mode, tie=claim.tie, engine=engines.get(claim.index)
-        )
-        report.verdicts.append(ClaimVerdict(claim.index, claim.label, claim.quantity, status, detail, n))
+            verdict = _verify_cells(func, claim, box, env)
+        elif claim.rows is not None:
+            verdict = _verify_rows(func, claim, box, _rows_array(env, claim), max_evaluations)
+        else:
+            engine = engines.get(claim.index)
+            status, detail, n = verify_claim(
+                func, box, claim.target, max_evaluations, mode=claim.mode, tie=claim.tie, engine=engine
+            )
+            verdict = ClaimVerdict(claim.index, claim.label, claim.quantity, status, detail, n)
+        proved[same] = verdict
+        report.verdicts.append(verdict)
     _check_given(env.claims, report.verdicts)
     return report
 

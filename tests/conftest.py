@@ -10,9 +10,17 @@ in a section of its own after the run.
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Callable
 
 import pytest
+
+# A suite started in the background by a non-interactive shell inherits SIGINT ignored
+# (POSIX shells do that to background jobs when job control is off), and so would every
+# interpreter it starts; the Ctrl-C tests need Python's usual KeyboardInterrupt, here
+# and in their subprocesses (an exec resets a handler, never an ignored signal).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 REPORT_KEY = "robustpiezo_report"
 
@@ -52,5 +60,6 @@ def _nothing_written_into_the_repository():
     directory, say) fails the run."""
     before = {p.name for p in _ROOT.iterdir()}
     yield
-    new = sorted({p.name for p in _ROOT.iterdir()} - before - {".pytest_cache", ".hypothesis"})
+    caches = {".pytest_cache", ".hypothesis", ".ruff_cache", "__pycache__"}
+    new = sorted({p.name for p in _ROOT.iterdir()} - before - caches)
     assert not new, f"the test suite wrote into the repository root: {new}"

@@ -447,3 +447,23 @@ def test_observer_force_bias_and_leakage_gap_are_reproved_claims(observer_result
     r["claims"] = [c for c in r["claims"] if c["quantity"] != "leakage_gap"]
     status, out, _ = _verify(r, tmp_path, capsys)
     assert status == 1 and "no claim covers: leakage_gap enclosure" in out, out
+
+
+def test_a_claim_repeated_under_other_labels_is_proved_once(observer_result, monkeypatch):
+    # 50 copies of one claim (labels differ) cost one proof, and each copy gets its
+    # verdict; a copy whose statement differs is proved on its own
+    r = copy.deepcopy(observer_result)
+    first = next(c for c in r["claims"] if "rows" not in c and c.get("mode", "within") == "within")
+    copies = [{**first, "label": f"copy {k}"} for k in range(50)]
+    changed = {**first, "label": "changed", "within": [first["within"][0], str(float(first["within"][1]) * 2)]}
+    r["claims"] = r["claims"] + copies + [changed]
+    calls = []
+    real = results.verify_claim
+    monkeypatch.setattr(results, "verify_claim", lambda *a, **k: calls.append(1) or real(*a, **k))
+    report = results.verify(r)
+    n_plain = sum(1 for c in observer_result["claims"] if "rows" not in c and "row_targets" not in c)
+    assert len(report.verdicts) == len(r["claims"])
+    by_label = {v.label: v for v in report.verdicts}
+    assert all(by_label[f"copy {k}"].status == by_label[first.get("label", "")].status for k in range(50))
+    assert by_label["changed"].status == "holds"
+    assert len(calls) <= n_plain + 1  # the copies added no proof, the changed claim one
