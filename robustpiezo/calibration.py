@@ -46,9 +46,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import math
-import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from fractions import Fraction
@@ -63,7 +61,7 @@ from .errors import InputError
 from .formatting import format_enclosure, format_lower, format_number, format_upper
 from .inputs import read_toml_file
 from .intervals import Interval, interval
-from .observer_error import Horizon, ObserverAnalysis, ObserverSettings
+from .observer_error import Horizon, ObserverAnalysis, ObserverSettings, print_outputs
 from .parameters import PARAMETERS
 from .uncertainty import ToleranceSet, Uncertain, exact_number
 
@@ -696,13 +694,6 @@ def run_calibrated(args: argparse.Namespace, tolerances: ToleranceSet, settings:
             result = calibrated_result(analysis, budget, period, values)
             if args.json != "-":
                 write_result(args.json, result)
-    out = sys.stderr if args.json == "-" else sys.stdout
-    print(calibrated_text(analysis, budget, period, values), file=out)
-    if written:
-        print(f"\nenvelope e(t) of the calibrated observer written to {written}", file=out)
-    if args.json:
-        if args.json == "-":
-            print(json.dumps(result, indent=1, sort_keys=True, allow_nan=False))
-        else:
-            print(f"result written to {args.json} (check it with: robustpiezo verify {args.json})", file=out)
+    text = calibrated_text(analysis, budget, period, values)
+    print_outputs(text, args.json, result if args.json else None, written, "envelope e(t) of the calibrated observer")
     return 0

@@ -880,13 +880,19 @@ def run(args: argparse.Namespace) -> int:
             result = analysis.result(report)
             if args.json != "-":
                 write_result(args.json, result)
-    out = sys.stderr if args.json == "-" else sys.stdout  # the table never mixes into JSON on stdout
-    print(report.table(), file=out)
-    if written:
-        print(f"\nenvelope e(t) written to {written}", file=out)
-    if args.json:
-        if args.json == "-":
-            print(json.dumps(result, indent=1, sort_keys=True, allow_nan=False))
-        else:
-            print(f"result written to {args.json} (check it with: robustpiezo verify {args.json})", file=out)
+    print_outputs(report.table(), args.json, result if args.json else None, written, "envelope e(t)")
     return 0
+
+
+def print_outputs(text: str, json_path: str | None, result: Mapping | None, figure: str | None, what: str) -> None:
+    """The end of an observer command: ``text`` and where each file went, on stdout, or
+    on stderr when the JSON ``result`` goes to stdout (``json_path == "-"``), so that the
+    table never mixes into the JSON."""
+    out = sys.stderr if json_path == "-" else sys.stdout
+    print(text, file=out)
+    if figure:
+        print(f"\n{what} written to {figure}", file=out)
+    if json_path == "-":
+        print(json.dumps(result, indent=1, sort_keys=True, allow_nan=False))
+    elif json_path:
+        print(f"result written to {json_path} (check it with: robustpiezo verify {json_path})", file=out)
