@@ -14,15 +14,15 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from fractions import Fraction
 
 import numpy as np
 import pytest
+from guards import forbid, never_opened, no_huge_expansion
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from robustpiezo import design, files, inputs, model, parameters
+from robustpiezo import design, files, inputs, model, parameters, uncertainty
 from robustpiezo.bounds import bound
 from robustpiezo.errors import InputError, RobustPiezoError
 from robustpiezo.intervals import Interval
@@ -30,7 +30,9 @@ from robustpiezo.observer_error import ObserverAnalysis, ObserverSettings, load_
 from robustpiezo.uncertainty import ToleranceSet
 
 
-def _cli(*argv, cwd=None, timeout=60):
+def _cli(*argv, cwd=None, timeout=120):
+    # timeout: a hang guard only (an open of a fifo with no reader never returns); these
+    # commands end in seconds, and the start-up alone can take several at load 10
     proc = subprocess.run(
         [sys.executable, "-m", "robustpiezo.cli", *argv],
         capture_output=True,
@@ -83,11 +85,13 @@ def _one_line_error(status, err, *words):
         "bigint",
     ],
 )
-def test_exact_number_refuses_fast(value, words):
-    t0 = time.perf_counter()
+def test_exact_number_refuses_fast(value, words, monkeypatch):
+    # "fast" as a property: the refusal comes before any exact expansion of the number
+    # (Fraction("1e999999999") builds a billion-digit integer: the hang is the bug)
+    expanded = no_huge_expansion(monkeypatch, inputs)
     with pytest.raises(InputError) as err:
         inputs.exact_number(value, "field", "value", "m")
-    assert time.perf_counter() - t0 < 1.0  # a hang (Fraction of 10**999999999) is the bug; not a timing test of speed
+    assert expanded == []
     for w in ["field", *words]:
         assert w in str(err.value), str(err.value)
     assert len(str(err.value)) < 400  # a 1 MB value is shortened in the message
@@ -111,15 +115,17 @@ def test_exact_range_refused(value, words):
         assert w in str(err.value)
 
 
-def test_bounded_read_refuses_special_files(tmp_path):
-    t0 = time.perf_counter()
-    with pytest.raises(InputError, match="not a regular file"):
-        inputs.read_bytes_bounded("/dev/zero", "config")
-    assert time.perf_counter() - t0 < 1.0
+def test_bounded_read_refuses_special_files(tmp_path, monkeypatch):
+    # a read of /dev/zero never ends, an open of a fifo waits for a writer: both are
+    # refused from their stat, never opened
     fifo = tmp_path / "fifo"
     os.mkfifo(fifo)
+    opened = never_opened(monkeypatch, "/dev/zero", fifo)
+    with pytest.raises(InputError, match="not a regular file"):
+        inputs.read_bytes_bounded("/dev/zero", "config")
     with pytest.raises(InputError, match="not a regular file"):
         inputs.read_bytes_bounded(fifo, "config")
+    assert opened == []
     with pytest.raises(InputError, match="directory"):
         inputs.read_bytes_bounded(tmp_path, "config")
     with pytest.raises(InputError, match="empty path"):
@@ -235,15 +241,18 @@ SPEC_REFUSED = {
 
 
 @pytest.mark.parametrize("row", sorted(SPEC_REFUSED))
-def test_spec_field_refused_naming_file_and_key(tmp_path, row):
+def test_spec_field_refused_naming_file_and_key(tmp_path, row, monkeypatch):
     (old, new), words = SPEC_REFUSED[row]
     assert old in GOOD, row
     path = tmp_path / "spec.toml"
     path.write_text(GOOD.replace(old, new, 1))
-    t0 = time.perf_counter()
+    # refused before any work: no huge exact expansion (the hang of "1e999999999"), and
+    # loading never builds the paving problem (the sub-boxes of param_splits)
+    expanded = no_huge_expansion(monkeypatch, inputs, design, uncertainty)
+    problems = forbid(monkeypatch, design.DesignSpec, "problem")
     with pytest.raises(design.SpecError) as err:
         design.load(path)
-    assert time.perf_counter() - t0 < 5.0  # refused before any work (a hang is the bug)
+    assert expanded == [] and problems == []
     msg = str(err.value)
     assert str(path) in msg, msg
     for w in words:
@@ -259,11 +268,11 @@ def test_good_spec_still_loads(tmp_path):
     assert spec.requirements[0].inputs == {"u": 100}
 
 
-def test_spec_from_dev_zero_refused_fast():
-    t0 = time.perf_counter()
+def test_spec_from_dev_zero_refused_fast(monkeypatch):
+    opened = never_opened(monkeypatch, "/dev/zero")  # its read never ends
     with pytest.raises(design.SpecError, match="not a regular file"):
         design.load("/dev/zero")
-    assert time.perf_counter() - t0 < 1.0
+    assert opened == []
 
 
 # ------------------------------------------------------------------ observer config
@@ -341,9 +350,24 @@ def test_observer_settings_python_refused():
     ],
     ids=lambda v: " ".join(v) if isinstance(v, list) and v and v[0] in ("design", "observer", "paper") else "",
 )
-def test_cli_refuses_before_work_in_one_line(tmp_path, argv, words):
-    status, _, err = _cli(*argv, cwd=tmp_path, timeout=30)
-    _one_line_error(status, err, *words)
+def test_cli_refuses_before_work_in_one_line(tmp_path, argv, words, monkeypatch, capsys):
+    # in this process, so that "before work" is a property: the paving, the observer
+    # analysis and the paper's figures are never started (each would take seconds to
+    # minutes), and nothing is written
+    from robustpiezo import cli, observer_error, reproduce
+
+    started = [
+        forbid(monkeypatch, design, "solve"),
+        forbid(monkeypatch, observer_error, "ObserverAnalysis"),
+        forbid(monkeypatch, reproduce, "main"),
+    ]
+    monkeypatch.chdir(tmp_path)
+    try:
+        status = cli.main(argv)
+    except SystemExit as exc:  # argparse's one-line error (cli._Parser) exits 2
+        status = exc.code
+    _one_line_error(status, capsys.readouterr().err, *words)
+    assert all(calls == [] for calls in started)
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing written
 
 
@@ -359,7 +383,7 @@ def test_eps_of_a_discrete_variable_refused(tmp_path):
 def test_fifo_output_refused_and_kept(tmp_path):
     fifo = tmp_path / "out.json"
     os.mkfifo(fifo)
-    status, _, err = _cli("design", "--json", str(fifo), cwd=tmp_path, timeout=30)
+    status, _, err = _cli("design", "--json", str(fifo), cwd=tmp_path)
     _one_line_error(status, err, "--json", "special file")
     assert fifo.is_fifo()
 

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from guards import forbid
 
 from robustpiezo import dynamics as D  # noqa: N812 - short name for the module under test
 from robustpiezo import interval, model
@@ -127,8 +128,13 @@ def _cli(*args, cwd):
     import subprocess
     import sys
 
+    # timeout: a hang guard only, far above the small configurations' run time
     return subprocess.run(
-        [sys.executable, "-m", "robustpiezo.cli", "dynamics", *args], capture_output=True, text=True, cwd=cwd
+        [sys.executable, "-m", "robustpiezo.cli", "dynamics", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
     )
 
 
@@ -180,11 +186,12 @@ def test_cli_refuses_a_grid_too_large_before_the_work(tmp_path):
     assert "GiB" in out.stderr and "Traceback" not in out.stderr
 
 
-def test_cli_refuses_bad_outputs_before_the_work(tmp_path):
-    import time
-    from pathlib import Path
+def test_cli_refuses_bad_outputs_before_the_work(tmp_path, monkeypatch, capsys):
+    # before the work: the analysis is never started (it would take tens of seconds),
+    # and nothing is written
+    from robustpiezo import cli
 
-    root = Path(__file__).resolve().parents[1]
+    started = forbid(monkeypatch, D, "analyse")
     cases = (
         (("--plot", str(tmp_path / "tube.nosuchformat")), "unknown figure format"),
         (("--json", "/dev/full"), "special file"),
@@ -192,12 +199,12 @@ def test_cli_refuses_bad_outputs_before_the_work(tmp_path):
         (("--plot", str(tmp_path / "same.png"), "--json", str(tmp_path / "same.png")), "also the --plot path"),
     )
     for args, reason in cases:
-        t = time.perf_counter()
-        out = _cli(*args, cwd=root)
-        # refused in well under the analysis' own time (tens of seconds), nothing written
-        assert out.returncode == 2 and reason in out.stderr and "Traceback" not in out.stderr, (args, out.stderr)
-        assert time.perf_counter() - t < 20
-        assert out.stderr.count("\n") == 1
+        capsys.readouterr()
+        status = cli.main(["dynamics", *args])
+        err = capsys.readouterr().err
+        assert status == 2 and reason in err and "Traceback" not in err, (args, err)
+        assert err.count("\n") == 1
+    assert started == []
     assert list(tmp_path.iterdir()) == []
 
 

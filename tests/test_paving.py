@@ -13,6 +13,7 @@ import warnings
 
 import numpy as np
 import pytest
+from guards import FakeClock
 from paving_checks import assert_same_paving, in_boxes, xy
 
 from robustpiezo.intervals import Interval, interval
@@ -464,11 +465,12 @@ def test_time_limit_in_refinement_of_a_costly_constraint_is_kept(monkeypatch):
     # a constraint that is cheap on the levels but costs 1 ms per row in the final
     # refinement: the refinement chunks are sized to the time limit, so the run stops
     # near the limit (chunks of about 1 s of work) instead of after one chunk of up to
-    # 32768 boxes (~9 s here: all of the finals), and every box is kept
-    import time as _time
-
+    # 32768 boxes (~9 s here: all of the finals), and every box is kept. The seconds are
+    # simulated (tests/guards.FakeClock): the budget holds at any load of the machine.
     import robustpiezo.paving.execution as paving_module
 
+    clock = FakeClock()
+    monkeypatch.setattr(paving_module, "time", clock)
     refining = []
     original = paving_module._refine
 
@@ -481,13 +483,13 @@ def test_time_limit_in_refinement_of_a_costly_constraint_is_kept(monkeypatch):
     def costly(p):
         if refining:
             x = p["x"]
-            _time.sleep(1e-3 * getattr(x, "value", x).lo.size)  # AD numbers carry the interval
+            clock.advance(1e-3 * getattr(x, "value", x).lo.size)  # AD numbers carry the interval
         return p["x"] ** 2 + p["y"] ** 2
 
     c = Constraint("r2", costly, hi=1.0)
-    t = _time.perf_counter()
+    t = clock.perf_counter()
     pv = pave(Problem(_xy(eps=0.01), (c,)), nominal=False, workers=1, max_seconds=1.0)
-    assert _time.perf_counter() - t < 1.0 + 2.5
+    assert clock.perf_counter() - t < 1.0 + 1.5  # the limit and one chunk of about 1 s (1.39 s here; 6.5 s unsized)
     assert "final refinement cut short" in pv.stop_reason
     assert pv.total_volume == pytest.approx(16.0, rel=1e-12)
     assert np.all((_corners(pv.inside) ** 2).sum(-1) <= 1.0)

@@ -209,19 +209,28 @@ def test_malformed_scheduler_address_is_refused_at_once(address, monkeypatch):
         executors.connect(address, timeout=1.0)
 
 
-def test_scheduler_that_does_not_answer_is_named(tmp_path):
-    pytest.importorskip("distributed")
+def test_scheduler_that_does_not_answer_is_named(tmp_path, monkeypatch):
+    # named at once: the socket probe fails, so no dask Client is built (its connection
+    # attempts would wait out the timeout and then block the exit for 10 s)
+    distributed = pytest.importorskip("distributed")
     address = f"tcp://127.0.0.1:{_free_port()}"
-    t = time.perf_counter()
+    built = []
+
+    class NoClient:
+        def __init__(self, *args, **kwargs):
+            built.append(args)
+            raise AssertionError(f"a Client was built for {address}, where nothing listens")
+
+    monkeypatch.setattr(distributed, "Client", NoClient)
     with pytest.raises(ClusterError, match=address):
         executors.connect(address, timeout=1.0)
-    assert time.perf_counter() - t < 10
+    assert built == []
     r = subprocess.run(
         [sys.executable, "-m", "robustpiezo.cli", "design", "--scheduler", address, "--json", str(tmp_path / "o.json")],
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=120,  # a hang guard only: a refusal takes the interpreter's start-up
     )
     assert r.returncode == 2 and address in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
@@ -368,16 +377,18 @@ def test_no_worker_outlives_a_killed_driver(sig):
     )
     try:
         workers: list[int] = []
+        # the waits below are hang guards, generous for a machine at load 10: only a
+        # driver that never starts its workers, never ends, or leaves one behind fails
         t = time.perf_counter()
-        while time.perf_counter() - t < 60 and len(workers) < 2 and driver.poll() is None:
+        while time.perf_counter() - t < 120 and len(workers) < 2 and driver.poll() is None:
             time.sleep(0.05)
             workers = _children(driver.pid)
         assert workers, "the driver started no worker process"
         time.sleep(0.5)  # the workers at work (a Ctrl-C during the fork is held until after it)
         driver.send_signal(sig)
-        driver.wait(timeout=20)  # SIGINT: the partial result is printed, no nominal paving
+        driver.wait(timeout=120)  # SIGINT: the partial result is printed, no nominal paving
         t = time.perf_counter()
-        while time.perf_counter() - t < 5 and any(_alive(w) for w in workers):
+        while time.perf_counter() - t < 60 and any(_alive(w) for w in workers):
             time.sleep(0.05)
         assert not any(_alive(w) for w in workers), "a worker outlived its driver"
     finally:

@@ -229,8 +229,8 @@ MALFORMED = {
 
 
 @pytest.mark.parametrize("case", sorted(MALFORMED))
-def test_malformed_dynamics_results_exit_2_naming_the_field(case, dyn_result, tmp_path, capsys):
-    import time
+def test_malformed_dynamics_results_exit_2_naming_the_field(case, dyn_result, tmp_path, capsys, monkeypatch):
+    from guards import forbid_proofs
 
     from robustpiezo import cli
 
@@ -240,9 +240,8 @@ def test_malformed_dynamics_results_exit_2_naming_the_field(case, dyn_result, tm
     path = tmp_path / "bad.json"
     results.write_result(path, r)
     capsys.readouterr()
-    start = time.perf_counter()
+    proofs = forbid_proofs(monkeypatch)  # refused before any claim is proved
     status = cli.main(["verify", str(path)])
-    elapsed = time.perf_counter() - start
     err = capsys.readouterr().err
     assert status == 2 and err.count("\n") == 1 and fragment in err and str(path) in err, err
-    assert elapsed < 5  # refused before any claim is proved
+    assert proofs == []

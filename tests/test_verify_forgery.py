@@ -15,10 +15,10 @@ import math
 import re
 import subprocess
 import sys
-import time
 from fractions import Fraction
 
 import pytest
+from guards import forbid_proofs
 
 from robustpiezo import cli, results
 
@@ -293,36 +293,35 @@ TEXT_EDITS = {
 }
 
 
-def _check_malformed(path, fragment, capsys):
+def _check_malformed(path, fragment, capsys, monkeypatch):
+    proofs = forbid_proofs(monkeypatch)  # refused before any claim is re-proved
     capsys.readouterr()
-    start = time.perf_counter()
     status = cli.main(["verify", str(path)])
-    elapsed = time.perf_counter() - start
     err = capsys.readouterr().err
     assert status == 2, err
     assert err.count("\n") == 1 and str(path) in err and fragment in err, err
-    assert elapsed < 10, elapsed  # a hang check, not a performance test: these take milliseconds
+    assert proofs == []
 
 
 @pytest.mark.parametrize("case", sorted(MALFORMED))
-def test_malformed_result_exits_2_naming_the_field(case, paving_result, tmp_path, capsys):
+def test_malformed_result_exits_2_naming_the_field(case, paving_result, tmp_path, capsys, monkeypatch):
     edit, fragment = MALFORMED[case]
     r = copy.deepcopy(paving_result)
     edit(r)
     path = tmp_path / f"{case}.json"
     path.write_text(json.dumps(r))  # hash left stale: the format check comes first
-    _check_malformed(path, fragment, capsys)
+    _check_malformed(path, fragment, capsys, monkeypatch)
 
 
 @pytest.mark.parametrize("case", sorted(TEXT_EDITS))
-def test_malformed_text_exits_2(case, paving_result, tmp_path, capsys):
+def test_malformed_text_exits_2(case, paving_result, tmp_path, capsys, monkeypatch):
     edit, fragment = TEXT_EDITS[case]
     text = json.dumps(paving_result, indent=1, sort_keys=True)
     edited = edit(text)
     assert edited != text
     path = tmp_path / f"{case}.json"
     path.write_text(edited)
-    _check_malformed(path, fragment, capsys)
+    _check_malformed(path, fragment, capsys, monkeypatch)
 
 
 def test_oversized_file_is_refused(paving_result, tmp_path, capsys):
@@ -336,12 +335,11 @@ def test_oversized_file_is_refused(paving_result, tmp_path, capsys):
 def test_malformed_subprocess_one_line_no_traceback(tmp_path):
     path = tmp_path / "r.json"
     path.write_text('{"format": "robustpiezo-result", "format_version": ' + "9" * 5000 + "}")
-    start = time.perf_counter()
+    # timeout: a hang guard only (this takes a second); at load 10 a start-up takes several
     r = subprocess.run(
-        [sys.executable, "-m", "robustpiezo.cli", "verify", str(path)], capture_output=True, text=True, timeout=60
+        [sys.executable, "-m", "robustpiezo.cli", "verify", str(path)], capture_output=True, text=True, timeout=120
     )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
-    assert time.perf_counter() - start < 30  # loose: the real check is that it does not hang
 
 
 # ------------------------------------------------------------------ the streamed hash
