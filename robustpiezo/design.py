@@ -232,6 +232,20 @@ class Requirement:
     inputs: Mapping[str, float] = field(default_factory=dict)
     over: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
+    def record(self) -> dict[str, Any]:
+        """The requirement as JSON data (exact decimal strings, SI; null for a threshold
+        not given), as the design and tolerance-front results store it."""
+        from .results import encode_optional as ex
+
+        return {
+            "quantity": self.quantity,
+            "abs": bool(self.abs),
+            "at_least": ex(self.at_least),
+            "at_most": ex(self.at_most),
+            "inputs": {k: ex(x) for k, x in self.inputs.items()},
+            "over": {k: [ex(a), ex(b)] for k, (a, b) in sorted(self.over.items())},
+        }
+
 
 @dataclass(frozen=True)
 class DesignSpec:
@@ -885,9 +899,6 @@ def _spec_record(spec: DesignSpec, tol: Any, uncertain: list[str]) -> dict[str, 
     requirement designs its observer on (floats, as :meth:`DesignSpec.problem` does)."""
     from .results import encode_exact
 
-    def ex(x: Any) -> str | None:
-        return None if x is None else encode_exact(Fraction(x))
-
     return {
         "name": spec.name,
         "variables": [
@@ -900,17 +911,7 @@ def _spec_record(spec: DesignSpec, tol: Any, uncertain: list[str]) -> dict[str, 
             }
             for v in spec.variables
         ],
-        "requirements": [
-            {
-                "quantity": r.quantity,
-                "abs": bool(r.abs),
-                "at_least": ex(r.at_least),
-                "at_most": ex(r.at_most),
-                "inputs": {k: ex(x) for k, x in r.inputs.items()},
-                "over": {k: [ex(a), ex(b)] for k, (a, b) in sorted(r.over.items())},
-            }
-            for r in spec.requirements
-        ],
+        "requirements": [r.record() for r in spec.requirements],
         # in sorted key order, as the JSON stores every object: the outside proofs' point
         # columns follow this order (_point_columns), so the writer and verify agree on it
         "nominal": {k: encode_exact(tol[k].nominal) for k in sorted(uncertain)},
@@ -1537,13 +1538,15 @@ def run(args: argparse.Namespace) -> int:
         if args.json == "-":
             notes.append((json.dumps(paving_result(spec, pv), sort_keys=True, allow_nan=False), sys.stdout))
         elif args.json:
+            from .results import verify_hint
+
             boxes = "inline" if _side_path(args) is None else (getattr(args, "json_boxes", None) or "auto")
             written = write_paving_result(spec, pv, args.json, boxes=boxes, progress=show_progress)
             if len(written) > 1:
                 notes.append((f"  result: {args.json} with its box arrays in {written[1]}", out))
-                notes.append((f"  (check it with: robustpiezo verify {args.json})", out))
+                notes.append((f"  {verify_hint(args.json)}", out))
             else:
-                notes.append((f"  result: {args.json} (check it with: robustpiezo verify {args.json})", out))
+                notes.append((f"  result: {args.json} {verify_hint(args.json)}", out))
         if args.npz:
             pv.save_npz(args.npz)
         if args.plot:

@@ -1582,5 +1582,7 @@ def run(args: Any) -> int:
     if written:
         print(f"\nfigure written to {written}")
     if args.json:
-        print(f"result written to {args.json} (check it with: robustpiezo verify {args.json})")
+        from .results import verify_hint
+
+        print(f"result written to {args.json} {verify_hint(args.json)}")
     return 0

@@ -895,4 +895,6 @@ def print_outputs(text: str, json_path: str | None, result: Mapping | None, figu
     if json_path == "-":
         print(json.dumps(result, indent=1, sort_keys=True, allow_nan=False))
     elif json_path:
-        print(f"result written to {json_path} (check it with: robustpiezo verify {json_path})", file=out)
+        from .results import verify_hint
+
+        print(f"result written to {json_path} {verify_hint(json_path)}", file=out)

@@ -171,6 +171,7 @@ __all__ = [
     "encode_claim",
     "encode_exact",
     "encode_interval",
+    "encode_optional",
     "exact_value",
     "jsonable",
     "load_result",
@@ -185,6 +186,7 @@ __all__ = [
     "verify",
     "verify_claim",
     "verify_format1",
+    "verify_hint",
     "write_result",
 ]
 
@@ -327,6 +329,18 @@ def encode_exact(x: Fraction | int | float | str) -> str:
         ctx.prec = 1200  # enough for the exact expansion of any binary64 value
         dec = decimal.Decimal(q.numerator) / decimal.Decimal(q.denominator)
     return format(dec.normalize(), "E").replace("E+0", "").replace("E+", "e").replace("E", "e")
+
+
+def encode_optional(x: Fraction | int | float | str | None) -> str | None:
+    """:func:`encode_exact` of ``x``, or None (JSON null) for an absent value (a threshold
+    not given)."""
+    return None if x is None else encode_exact(Fraction(x))
+
+
+def verify_hint(path: str | os.PathLike[str]) -> str:
+    """``(check it with: robustpiezo verify PATH)``: what a command prints after the result
+    file it wrote (the one wording, for every command)."""
+    return f"(check it with: robustpiezo verify {os.fspath(path)})"
 
 
 def _num(x: float, where: str) -> float | str:

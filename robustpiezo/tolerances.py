@@ -646,10 +646,7 @@ class ToleranceSpec:
 
     def record(self) -> dict[str, Any]:
         """The query as JSON data (exact decimal strings): what :func:`front_claims` derives the claims from."""
-        from .results import encode_exact
-
-        def ex(x: Any) -> str | None:
-            return None if x is None else encode_exact(Fraction(x))
+        from .results import encode_optional as ex
 
         return {
             "name": self.name,
@@ -664,17 +661,9 @@ class ToleranceSpec:
                 }
                 for v in self.variables
             ],
-            "requirements": [
-                {
-                    "quantity": r.quantity,
-                    "abs": bool(r.abs),
-                    "at_least": ex(r.at_least),
-                    "at_most": ex(r.at_most),
-                    "inputs": {k: ex(x) for k, x in r.inputs.items()},
-                    "over": {k: [ex(a), ex(b)] for k, (a, b) in r.over.items()},
-                }
-                for r in self.constraints
-            ],
+            # the JSON stores every object in sorted key order: "over" sorted (as the
+            # design record has it) changes no byte written
+            "requirements": [r.record() for r in self.constraints],
             "observer_nominal": self.tolerances.nominal()
             if any(r.quantity == "observer_error" for r in self.constraints)
             else None,
@@ -1306,14 +1295,14 @@ def run_spec(args: Any, spec: ToleranceSpec) -> int:
     notes: list[tuple[str, Any]] = []
     with transaction():  # every file or none
         if args.json:
-            from .results import write_result
+            from .results import verify_hint, write_result
 
             result = front_result(spec, outcome)
             if args.json == "-":
                 notes.append((json.dumps(result, sort_keys=True, allow_nan=False), sys.stdout))
             else:
                 write_result(args.json, result)
-                notes.append((f"  result: {args.json} (check it with: robustpiezo verify {args.json})", out))
+                notes.append((f"  result: {args.json} {verify_hint(args.json)}", out))
         if args.plot:
             outcome.plot(args.plot, axes[0], axes[1])
             notes.append((f"  plot: {args.plot} (front of {axes[0]} and {axes[1]})", out))

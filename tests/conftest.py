@@ -63,3 +63,19 @@ def _nothing_written_into_the_repository():
     caches = {".pytest_cache", ".hypothesis", ".ruff_cache", "__pycache__"}
     new = sorted({p.name for p in _ROOT.iterdir()} - before - caches)
     assert not new, f"the test suite wrote into the repository root: {new}"
+
+
+@pytest.fixture(scope="session")
+def cal_result(tmp_path_factory):
+    """A calibrated-observer result written by ``observer --calibration default --json``
+    (T = 1 s, |y| <= 100 µm, spec 5 µm), loaded; shared by the verify tests (read only:
+    a test that edits it edits a deep copy)."""
+    from robustpiezo import cli, results
+
+    d = tmp_path_factory.mktemp("cal")
+    cfg = d / "obs.toml"
+    cfg.write_text('[observer]\nymax = "100e-6"\nT = 1\nspec = "5e-6"\nhorizon_max = 100\nt_tol = 1\n')
+    path = d / "cal.json"
+    argv = ["observer", "--config", str(cfg), "--calibration", "default", "--no-plot", "--json", str(path)]
+    assert cli.main(argv) == 0  # (--no-plot: no figure left in the working directory)
+    return results.load_result(path)

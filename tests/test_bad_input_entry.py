@@ -19,6 +19,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 from guards import forbid, never_opened, no_huge_expansion
+from helpers import SMALL_SPEC, one_line_error, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -29,28 +30,7 @@ from robustpiezo.intervals import Interval
 from robustpiezo.observer_error import ObserverAnalysis, ObserverSettings, load_config
 from robustpiezo.uncertainty import ToleranceSet
 
-
-def _cli(*argv, cwd=None, timeout=120):
-    # timeout: a hang guard only (an open of a fifo with no reader never returns); these
-    # commands end in seconds, and the start-up alone can take several at load 10
-    proc = subprocess.run(
-        [sys.executable, "-m", "robustpiezo.cli", *argv],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=cwd,
-        env={**os.environ, "PYTHONPATH": os.getcwd()},
-    )
-    return proc.returncode, proc.stdout, proc.stderr
-
-
-def _one_line_error(status, err, *words):
-    assert status == 2, err
-    assert "Traceback" not in err, err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    for w in words:
-        assert w in err, (w, err)
+_cli, _one_line_error = run_cli, one_line_error  # tests/helpers.py (timeout: a hang guard only)
 
 
 # ------------------------------------------------------------------ shared parsing
@@ -152,26 +132,13 @@ def test_non_utf8_config_names_the_file(tmp_path):
 
 # ------------------------------------------------------------------ design specs
 
-GOOD = """
-name = "t"
-[variables]
-L = { range = ["5e-3", "30e-3"], eps = "1e-3", display = "mm" }
-h = { range = ["50e-6", "300e-6"], eps = "10e-6", display = "um", sets = ["hah", "hal"] }
-[[constraints]]
-quantity = "y"
-abs = true
-at_least = "100e-6"
-inputs = { u = "100" }
-[[constraints]]
-quantity = "f_r"
-at_least = "400"
-[parameters]
-defaults = false
-d31a = { rel = "0.10" }
-s11a = { rel = "0.05" }
+GOOD = (
+    SMALL_SPEC  # tests/helpers.py; [parameters] is its last table
+    + """s11a = { rel = "0.05" }
 [paving]
 param_splits = { s11a = 2 }
 """
+)
 
 SPEC_REFUSED = {
     # id: ((old, new) edit of GOOD, words the message must contain besides the file name)

@@ -6,14 +6,12 @@ docs/bad-input.md, section "Grid sizes, dynamics, calibration, control, schedule
 
 from __future__ import annotations
 
-import os
 import socket
-import subprocess
-import sys
 import threading
 from decimal import Decimal
 
 import pytest
+from helpers import one_line_error, run_cli
 
 from robustpiezo import design, inputs, paving
 from robustpiezo.calibration import Calibration
@@ -28,25 +26,7 @@ GIB = 1024**3
 KIB = 1024
 
 
-def _cli(*argv, cwd, timeout=120):
-    proc = subprocess.run(
-        [sys.executable, "-m", "robustpiezo.cli", *argv],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        cwd=cwd,
-        env={**os.environ, "PYTHONPATH": os.getcwd(), "MPLBACKEND": "Agg"},
-    )
-    return proc.returncode, proc.stdout, proc.stderr
-
-
-def _one_line(status, err, *words):
-    assert status == 2, err
-    assert "Traceback" not in err, err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert len(lines) == 1, err
-    for w in words:
-        assert w in lines[0], (w, lines[0])
+_cli, _one_line = run_cli, one_line_error  # tests/helpers.py
 
 
 # ------------------------------------------------------------------ memory budget
@@ -263,7 +243,7 @@ def test_scheduler_that_is_not_dask_is_refused_in_one_line(tmp_path):
 
     threading.Thread(target=serve, daemon=True).start()
     try:
-        status, _, err = _cli("design", "--scheduler", f"tcp://127.0.0.1:{port}", cwd=tmp_path, timeout=60)
+        status, _, err = _cli("design", "--scheduler", f"tcp://127.0.0.1:{port}", cwd=tmp_path)
     finally:
         server.close()
     _one_line(status, err, f"--scheduler = tcp://127.0.0.1:{port}", "no dask scheduler answered")

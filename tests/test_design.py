@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import SMALL_SPEC
 
 from robustpiezo import design
 from robustpiezo.design import DesignSpec, Requirement, SpecError, VariableSpec
@@ -15,23 +16,7 @@ def _write(tmp_path, text):
     return p
 
 
-GOOD = """
-name = "t"
-[variables]
-L = { range = ["5e-3", "30e-3"], eps = "1e-3", display = "mm" }
-h = { range = ["50e-6", "300e-6"], eps = "10e-6", display = "um", sets = ["hah", "hal"] }
-[[constraints]]
-quantity = "y"
-abs = true
-at_least = "100e-6"
-inputs = { u = "100" }
-[[constraints]]
-quantity = "f_r"
-at_least = "400"
-[parameters]
-defaults = false
-d31a = { rel = "0.10" }
-"""
+GOOD = SMALL_SPEC  # tests/helpers.py
 
 
 def test_default_spec_loads_and_validates():

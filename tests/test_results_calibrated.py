@@ -8,25 +8,12 @@ from __future__ import annotations
 import copy
 
 import pytest
+from helpers import rehashed
 
-from robustpiezo import calibration, cli, results
+from robustpiezo import calibration, results
 
-
-@pytest.fixture(scope="module")
-def cal_result(tmp_path_factory):
-    d = tmp_path_factory.mktemp("cal")
-    cfg = d / "obs.toml"
-    cfg.write_text('[observer]\nymax = "100e-6"\nT = 1\nspec = "5e-6"\nhorizon_max = 100\nt_tol = 1\n')
-    path = d / "cal.json"
-    argv = ["observer", "--config", str(cfg), "--calibration", "default", "--no-plot", "--json", str(path)]
-    assert cli.main(argv) == 0
-    return results.load_result(path)
-
-
-def _rehashed(r):
-    r = copy.deepcopy(r)
-    r["sha256"] = results.content_hash(r)
-    return r
+# cal_result: the session fixture of tests/conftest.py
+_rehashed = rehashed  # tests/helpers.py
 
 
 def _forged(r, edit):

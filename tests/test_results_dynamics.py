@@ -9,39 +9,21 @@ without the full-box refinement to keep the fixture short.
 from __future__ import annotations
 
 import copy
-import math
 
 import numpy as np
 import pytest
+from helpers import rehashed, tiny_dynamics_result
 
 from robustpiezo import dynamics, model, results
-from robustpiezo.bounds import bound
 from robustpiezo.intervals import Interval
-from robustpiezo.uncertainty import ToleranceSet
 
 
 @pytest.fixture(scope="module")
 def dyn_result():
-    ts = ToleranceSet.defaults()
-    b = ts.to_box()
-    settings = dynamics.DynamicsSettings(periods=1.0, time_cells=12, frequency_cells=10, decades=0.5, sine_cells=0)
-    me = dynamics.modal_enclosure(b)
-    modal = {
-        name: bound(model.QUANTITIES[name].func, {k: v for k, v in b.items() if k in dynamics._reads(name)})
-        for name, _ in dynamics.MODAL_TABLE
-    }
-    wr = float(me.omega_r.outer.mid())
-    f_r = wr / (2 * math.pi)
-    step = dynamics.step_tube(b, 2 * math.pi / wr, 12, "100", modal=me, refine_above=math.inf)
-    gain, phase = dynamics.frequency_envelope(b, f_r / 10**0.5, f_r * 10**0.5, 10, modal=me, refine_above=math.inf)
-    report = dynamics.DynamicsReport(modal, step, gain, phase, settings)
-    return dynamics.result(report, b, ts.uncertain_names())
+    return tiny_dynamics_result(time_cells=12, frequency_cells=10)
 
 
-def _rehashed(r):
-    r = copy.deepcopy(r)
-    r["sha256"] = results.content_hash(r)
-    return r
+_rehashed = rehashed  # tests/helpers.py
 
 
 def _forged(r, edit):

@@ -17,54 +17,26 @@ from __future__ import annotations
 import copy
 import io
 import json
-import math
 import tracemalloc
 import zipfile
 
 import numpy as np
 import pytest
+from helpers import rehashed, tiny_dynamics_result
 
-from robustpiezo import calibration, cli, dynamics, model, results
-from robustpiezo.bounds import bound
+from robustpiezo import calibration, cli, dynamics, results
 from robustpiezo.paving import storage
-from robustpiezo.uncertainty import ToleranceSet
 
 pytestmark = pytest.mark.filterwarnings("ignore::robustpiezo.errors.DepolarizationWarning")
 
 
 @pytest.fixture(scope="module")
 def dyn_result():
-    ts = ToleranceSet.defaults()
-    b = ts.to_box()
-    settings = dynamics.DynamicsSettings(periods=1.0, time_cells=4, frequency_cells=3, decades=0.5, sine_cells=0)
-    me = dynamics.modal_enclosure(b)
-    modal = {
-        name: bound(model.QUANTITIES[name].func, {k: v for k, v in b.items() if k in dynamics._reads(name)})
-        for name, _ in dynamics.MODAL_TABLE
-    }
-    wr = float(me.omega_r.outer.mid())
-    f_r = wr / (2 * math.pi)
-    step = dynamics.step_tube(b, 2 * math.pi / wr, 4, "100", modal=me, refine_above=math.inf)
-    gain, phase = dynamics.frequency_envelope(b, f_r / 10**0.5, f_r * 10**0.5, 3, modal=me, refine_above=math.inf)
-    report = dynamics.DynamicsReport(modal, step, gain, phase, settings)
-    return dynamics.result(report, b, ts.uncertain_names())
+    return tiny_dynamics_result(time_cells=4, frequency_cells=3)
 
 
-@pytest.fixture(scope="module")
-def cal_result(tmp_path_factory):
-    d = tmp_path_factory.mktemp("cal")
-    cfg = d / "obs.toml"
-    cfg.write_text('[observer]\nymax = "100e-6"\nT = 1\nspec = "5e-6"\nhorizon_max = 100\nt_tol = 1\n')
-    path = d / "cal.json"
-    argv = ["observer", "--config", str(cfg), "--calibration", "default", "--no-plot", "--json", str(path)]
-    assert cli.main(argv) == 0  # (--no-plot: no figure left in the working directory)
-    return results.load_result(path)
-
-
-def _rehashed(r):
-    r = copy.deepcopy(r)
-    r["sha256"] = results.content_hash(r)
-    return r
+# cal_result: the session fixture of tests/conftest.py
+_rehashed = rehashed  # tests/helpers.py
 
 
 def _rejected(r, fragment):
