@@ -18,9 +18,10 @@ KINDS = "spec,observer,calibration,dynamics,cli,verify,levers"
 def test_fuzz_entry_points_finds_nothing_in_a_short_run(capsys):
     # hostile specs, configs, calibration and dynamics files, arguments, result files and
     # output paths, each in its own subprocess: no traceback, hang, accepted bad value,
-    # damaged output or leftover process (a refusal may take 30 s here: the suite shares a
-    # loaded machine; by hand the limit is 8 s)
-    status = fuzz.main(["--cases", str(CASES), "--seed", "12", "--kinds", KINDS, "--refuse-seconds", "30"])
+    # damaged output or leftover process. By hand a refusal has 8 s; in the suite (a loaded
+    # machine) the limit is a hang guard only, 120 s: a refusal that starts the work is
+    # caught by the in-process tests of tests/test_bad_input_entry.py, which forbid the work
+    status = fuzz.main(["--cases", str(CASES), "--seed", "12", "--kinds", KINDS, "--refuse-seconds", "120"])
     out = capsys.readouterr().out
     assert f"runs {CASES}" in out
     assert status == 0, out

@@ -255,20 +255,25 @@ def test_cli_calibrated_default_and_verify(tmp_path):
     assert v.returncode == 0 and "VERIFIED" in v.stdout, v.stdout + v.stderr
 
 
-def test_cli_bad_calibration_file_is_one_line_exit_2(tmp_path):
+def test_cli_bad_calibration_file_is_one_line_exit_2(tmp_path, capsys):
+    from robustpiezo.cli import main
+
     f = tmp_path / "bad.toml"
     f.write_text("[calibration]\nstroke = 0\n")
-    r = _cli("observer", "--calibration", str(f), "--no-plot")
+    r = _cli("observer", "--calibration", str(f), "--no-plot")  # one run as a process: no traceback
     assert r.returncode == 2
     assert "calibration.stroke" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
-    missing = _cli("observer", "--calibration", str(tmp_path / "none.toml"), "--no-plot")
-    assert missing.returncode == 2 and "--calibration" in missing.stderr and "none.toml" in missing.stderr
+    # the other refusals in this process (the same main; a subprocess each cost ~2 s)
+    assert main(["observer", "--calibration", str(tmp_path / "none.toml"), "--no-plot"]) == 2
+    err = capsys.readouterr().err
+    assert "--calibration" in err and "none.toml" in err
     # an empty value is refused, not taken for "no calibration"; a device is not read
     for value, reason in (("", "empty path"), ("/dev/zero", "not a regular file"), (str(tmp_path), "directory")):
-        r = _cli("observer", "--calibration", value, "--no-plot")
-        assert r.returncode == 2 and "--calibration" in r.stderr and reason in r.stderr, (value, r.stderr)
-        assert len(r.stderr.strip().splitlines()) == 1
+        assert main(["observer", "--calibration", value, "--no-plot"]) == 2
+        err = capsys.readouterr().err
+        assert "--calibration" in err and reason in err, (value, err)
+        assert len(err.strip().splitlines()) == 1
 
 
 def test_cli_calibrated_plot_is_checked_before_work_and_no_plot_writes_none(tmp_path, capsys):

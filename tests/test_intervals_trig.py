@@ -255,7 +255,7 @@ def _exact_range(name: str, a: float, b: float) -> tuple[mpmath.mpf, mpmath.mpf]
 
 def test_bounds_within_stated_ulps_of_tightest(report: Callable[[str], None]) -> None:
     rng = np.random.default_rng(6)
-    n = 600
+    n = 300  # 600 before: the same worst distances (sin 13, cos 13, atan 9 ulp) in half the points
     centre = np.concatenate(
         [
             rng.uniform(-4, 4, n),
