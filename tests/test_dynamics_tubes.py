@@ -144,12 +144,10 @@ def test_cli_runs_on_a_small_config_and_writes_plot_and_json(tmp_path):
 
     root = Path(__file__).resolve().parents[1]
     cfg = tmp_path / "dyn.toml"
-    # 16 and 12 cells (was 40 and 30): what is checked (outputs written, printed ranges
-    # around the claims, verify re-proves all) does not depend on the count
-    cfg.write_text("[dynamics]\nperiods = 2\ntime_cells = 16\nfrequency_cells = 12\nsine_cells = 2\n")
+    cfg.write_text("[dynamics]\nperiods = 2\ntime_cells = 40\nfrequency_cells = 30\nsine_cells = 2\n")
     out = _cli("--config", str(cfg), "--json", str(tmp_path / "r.json"), "--plot", str(tmp_path / "d.png"), cwd=root)
     assert out.returncode == 0, out.stderr
-    assert "step tube y(t), u = 100 V step, 2 periods: 16 cells" in out.stdout
+    assert "step tube y(t), u = 100 V step, 2 periods: 40 cells" in out.stdout
     assert "uo_sine(t) under u = 100 V sin(2 pi 1 Hz t), t in [0, 1] s: 2 cells" in out.stdout
     assert (tmp_path / "d.png").stat().st_size > 0
     res = json.loads((tmp_path / "r.json").read_text())

@@ -2,7 +2,7 @@
 forgeries (built with the documented hash, as a forger would) are refuted or rejected.
 
 The result is written by the real writer (:func:`robustpiezo.dynamics.result`) for a
-small grid (6 step cells over one period, 5 Bode cells over one decade around f_r),
+small grid (12 step cells over one period, 10 Bode cells over one decade around f_r),
 without the full-box refinement to keep the fixture short.
 """
 
@@ -20,9 +20,7 @@ from robustpiezo.intervals import Interval
 
 @pytest.fixture(scope="module")
 def dyn_result():
-    # 6 and 5 cells (was 12 and 10): every test here re-proves the whole result, and
-    # none depends on the number of cells (each edits or drops one cell or claim)
-    return tiny_dynamics_result(time_cells=6, frequency_cells=5)
+    return tiny_dynamics_result(time_cells=12, frequency_cells=10)
 
 
 _rehashed = rehashed  # tests/helpers.py
