@@ -1058,6 +1058,183 @@ def quantity_tube(
     )
 
 
+# --------------------------------------------------------------------------- sine tubes
+#: The box entry that stands for the normalised sine response in :func:`_sine_form`.
+SHAPE = "sine_shape"
+
+
+def _sine_form(name: str) -> Callable[[Mapping[str, Any]], Any]:
+    """``F(p) = u p[SHAPE] (K dq/dy) + q|_{y=0}`` (:func:`robustpiezo.model.sine_form`, the
+    unit of ``name``): the quantity itself when ``p[SHAPE]`` is the normalised sine
+    response ``y_sine/(K u)`` of ``p``."""
+
+    def form(p: Mapping[str, Any]) -> Any:
+        return model.sine_form(name, p, p[SHAPE])
+
+    return form
+
+
+#: Sub-cells per time cell of a sine tube (the normalised response enclosed on each).
+SINE_SUBCELLS = 4
+#: The first sub-cell of a sine tube, where the response starts from rest (``eta`` is
+#: ``W t`` minus its transient, which an interval evaluation does not cancel), is cut
+#: into this many more, halving towards ``t = 0``.
+SINE_FIRST_HALVINGS = 12
+#: The bound engine's batches per sub-cell of a sine tube (an iteration budget, no clock).
+SINE_ITERATIONS = 20
+#: Margin of the sine tubes' JSON claim beyond the printed tube, as a share of the cell's
+#: attained width (``robustpiezo verify`` bisects towards the bound and needs room).
+SINE_PROVABLE_MARGIN = 0.005
+
+
+def _sine_subcells(t: Interval, subcells: int) -> tuple[Interval, np.ndarray]:
+    """Sub-cells of the cells ``t`` and the cell of each: ``subcells`` equal parts per
+    cell, the first part of a cell starting at 0 halved :data:`SINE_FIRST_HALVINGS` times
+    towards 0. Neighbours share their float edge, so the sub-cells cover each cell
+    (edges clipped into the cell and made non-decreasing against float rounding)."""
+    lo_k, hi_k = t.lo.astype(float), t.hi.astype(float)
+    edges = lo_k[:, None] + np.linspace(0.0, 1.0, subcells + 1)[None, :] * (hi_k - lo_k)[:, None]
+    edges[:, 0], edges[:, -1] = lo_k, hi_k
+    edges = np.maximum.accumulate(np.clip(edges, lo_k[:, None], hi_k[:, None]), axis=1)
+    s_lo, s_hi, owner = [], [], []
+    for k in range(lo_k.size):
+        e = edges[k]
+        if lo_k[k] == 0.0 and SINE_FIRST_HALVINGS:
+            e = np.concatenate([[0.0], e[1] * 0.5 ** np.arange(SINE_FIRST_HALVINGS, 0, -1), e[1:]])
+        s_lo.append(e[:-1])
+        s_hi.append(e[1:])
+        owner.append(np.full(e.size - 1, k))
+    return Interval(np.concatenate(s_lo), np.concatenate(s_hi)), np.concatenate(owner)
+
+
+def sine_tube(
+    name: str, box: Mapping[str, Any] | Any, duration: float, cells: int = 10, subcells: int = SINE_SUBCELLS
+) -> Tube:
+    """Tube of ``uo_sine`` (V) or ``yhat_error_sine`` (m) under ``u = p["u"] sin(2 pi p["f"] t)``
+    over ``cells`` equal cells of ``[0, duration]`` (s) and the whole ``box``.
+
+    Why a direct bound is loose: the observer error is ``yhat(uo(y)) - y``, the tip
+    deflection ``y`` ~300 um read twice (through the charge and subtracted) to leave
+    ~120 um, ``K`` and ``dp`` reading the same thicknesses, ``L`` and compliances, and
+    the time entering through ``sin(W t)`` over 0.63 rad per cell: the bound engine on
+    all 16 variables stops at 1.15 x the attained width at a point ``t`` and 1.44 x over
+    a cell (README "Dynamics"). Method: the quantity is affine in the deflection,
+    ``q = y_sine dq/dy + q|_{y=0}`` with ``y_sine = K u eta`` (:func:`robustpiezo.model.sine_form`,
+    ``eta`` the :func:`~robustpiezo.model.normalised_sine_response` of
+    ``(W t, W/wr, zeta, wr t)``); ``eta`` is the one part that depends on the time at the
+    scale of a cell, and it depends on the parameters only through ``wr`` (weakly: ``W/wr``
+    ~2e-3, a transient that decays as ``exp(-zeta wr t)``). So ``q(p, t) = F(p, t, eta)``,
+    ``F = u eta (K dq/dy) + q|_{y=0}`` affine in ``eta``. Each cell is cut into sub-cells
+    ``T_j`` (:func:`_sine_subcells`); ``eta`` is enclosed over ``T_j`` in interval
+    arithmetic with ``wr`` in its enclosure over the box (bound engine), ``[eta_j]``; the
+    bound engine then encloses ``F`` over ``box x T_j x [eta_j]``, ``eta`` one more
+    variable (it finds ``F`` monotone in most parameters: ``K dq/dy`` is, the value at rest is).
+
+    Sound: for a real point ``p`` and ``t`` in ``T_j``, ``wr(p)`` lies in the enclosure
+    of ``wr``, so ``eta(W t, W/wr(p), zeta, wr(p) t)`` lies in ``[eta_j]`` (every operation
+    rounded outward), and ``q(p, t) = F(p, t, eta)`` with ``(p, t, eta)`` in the engine's
+    box, so in its outer bound. The sub-cells cover the cell: the hull of their bounds
+    encloses the cell. Only the coupling of ``eta`` to the other parameters through
+    ``wr`` and the time is given up. Attained values: real points (the engine's extreme
+    points of ``F`` without ``eta``, ``zeta`` also at its ends), ``t`` searched in the cell on
+    the quantity in floats, the chosen points re-evaluated in interval arithmetic (a
+    maximum keeps the lower end of the point enclosure, a minimum the upper end); ``q``
+    is continuous on the connected box x cell, so every value between them is attained.
+    The JSON claims the tube widened by :data:`SINE_PROVABLE_MARGIN` (``Tube.provable``),
+    which ``robustpiezo verify`` re-proves on the quantity itself."""
+    if name not in model.AFFINE_IN_DEFLECTION:
+        raise ValueError(f"sine_tube: {name!r} is not one of {sorted(model.AFFINE_IN_DEFLECTION)}")
+    if isinstance(subcells, bool) or not isinstance(subcells, int) or not 1 <= subcells <= 64:
+        raise InputError("subcells", subcells, "sub-cells per cell", "must be a whole number in [1, 64]")
+    q = model.QUANTITIES[name]
+    start = time.perf_counter()
+    t = time_cells(duration, cells)
+    b = as_box(box)
+    for key in ("u", "f", "zeta"):
+        if key not in b:
+            raise KeyError(f"the box has no {key!r} (the sine drive's amplitude V, frequency Hz, the damping ratio)")
+    # the quantity's own checks and refusals (values, t < Rp0 Cp0, zeta), once on the whole box
+    q.func(b | {"t": Interval(0.0, float(duration))})
+    n = int(t.lo.size)
+    sub, owner = _sine_subcells(t, subcells)
+    modal = {k: v for k, v in b.items() if k not in _NOT_MODAL}
+    wr = bound(model.QUANTITIES["omega_r"].func, modal, local=False).outer
+    w = 2 * numeric.constant("pi", b["f"]) * b["f"]  # rad/s, enclosed
+    with np.errstate(all="ignore"):
+        eta = model.normalised_sine_response(w * sub, w / wr, b["zeta"], wr * sub)
+    boxes = [b | {"t": sub[j], SHAPE: Interval(float(eta.lo[j]), float(eta.hi[j]))} for j in range(owner.size)]
+    encs = bound_many(
+        _sine_form(name), boxes, ratio_goal=1.0005, max_iter=SINE_ITERATIONS, samples=16, batch=16, local=False
+    )
+    o_lo, o_hi = np.full(n, np.inf), np.full(n, -np.inf)
+    np.minimum.at(o_lo, owner, np.array([float(e.outer.lo) for e in encs]))
+    np.maximum.at(o_hi, owner, np.array([float(e.outer.hi) for e in encs]))
+    inner = _sine_attained(q.func, b, t, encs, owner)
+    tube = _assemble(name, q.unit, t, (o_lo, o_hi), inner, start)
+    margin = SINE_PROVABLE_MARGIN * (tube.attained.hi - tube.attained.lo)
+    return dataclasses.replace(tube, provable=Interval(tube.codomain.lo - margin, tube.codomain.hi + margin))
+
+
+def _sine_attained(
+    f: Callable[[Mapping[str, Any]], Any],
+    b: Mapping[str, Interval],
+    t: Interval,
+    encs: Sequence[Enclosure],
+    owner: np.ndarray,
+    grid: int = 33,
+    rounds: int = 4,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Values ``f`` attains in each cell of ``t`` over the box ``b`` (:func:`sine_tube`):
+    per cell and side, the engine's extreme points of its sub-cells (``owner``: the cell
+    of each enclosure of ``encs``), ``zeta`` also at its ends, ``t`` on a grid of the cell
+    zoomed ``rounds`` times (floats choose points), then the best point re-evaluated in
+    interval arithmetic at the real point."""
+    n = int(t.lo.size)
+    lo_k, hi_k = t.lo.astype(float), t.hi.astype(float)
+    names = [k for k in encs[0].argmax if k not in ("t", SHAPE)]
+    consts = {k: float(v.mid()) for k, v in b.items() if k not in names}
+    z_ends = _inside_bounds(b["zeta"])
+    out = {}
+    for side in (+1, -1):
+        # candidate rows: (cell, sub-cell's extreme point, zeta choice)
+        rows, pts = [], {k: [] for k in names}
+        zetas = []
+        for j, k in enumerate(owner):
+            arg = encs[j].argmax if side > 0 else encs[j].argmin
+            for z in {arg.get("zeta", z_ends[0]), *z_ends}:
+                rows.append(int(k))
+                zetas.append(z)
+                for name in names:
+                    pts[name].append(arg[name])
+        rows_a = np.array(rows)
+        cols = {k: np.array(v)[:, None] for k, v in pts.items()}
+        if "zeta" in cols:
+            cols["zeta"] = np.array(zetas)[:, None]
+        a, c = lo_k[rows_a], hi_k[rows_a]
+        best = 0.5 * a + 0.5 * c
+        g = np.linspace(0.0, 1.0, grid)
+        for _ in range(rounds):
+            ts = np.concatenate([a[:, None] + g[None, :] * (c - a)[:, None], best[:, None]], axis=1)
+            with np.errstate(all="ignore"):
+                v = np.asarray(f({**consts, **cols, "t": ts}), dtype=float) * side
+            v = np.where(np.isfinite(v), v, -np.inf)
+            best = ts[np.arange(rows_a.size), np.argmax(v, axis=1)]
+            step = (c - a) / (grid - 1)
+            a, c = np.maximum(best - 2 * step, lo_k[rows_a]), np.minimum(best + 2 * step, hi_k[rows_a])
+        with np.errstate(all="ignore"):
+            v = np.asarray(f({**consts, **{k: x[:, 0] for k, x in cols.items()}, "t": best}), dtype=float) * side
+        v = np.where(np.isfinite(v), v, -np.inf)
+        # the best row of each cell
+        order = np.lexsort((-v, rows_a))
+        first = order[np.r_[0, np.flatnonzero(np.diff(rows_a[order])) + 1]]
+        real: dict[str, Any] = dict(b)
+        real.update({k: Interval(x[first, 0]) for k, x in cols.items()})
+        real["t"] = Interval(best[first])
+        val = f(real)
+        out[side] = np.broadcast_to(val.lo if side > 0 else val.hi, (n,)).astype(float)
+    return out[-1], out[+1]
+
+
 # --------------------------------------------------------------------------- the command
 #: Modal quantities printed by ``robustpiezo dynamics``: (name, display unit).
 MODAL_TABLE: tuple[tuple[str, str], ...] = (
@@ -1175,8 +1352,7 @@ def analyse(box: Mapping[str, Any], settings: DynamicsSettings) -> DynamicsRepor
     if settings.sine_cells:
         drive = b | {"u": interval(settings.amplitude), "f": interval("1")}
         sine = tuple(
-            quantity_tube(name, drive, settings.sine_duration, settings.sine_cells)
-            for name in ("uo_sine", "yhat_error_sine")
+            sine_tube(name, drive, settings.sine_duration, settings.sine_cells) for name in ("uo_sine", "yhat_error_sine")
         )
     return DynamicsReport(q, step, gain, phase, settings, sine)
 

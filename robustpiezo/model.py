@@ -30,10 +30,11 @@ from typing import Any
 
 from robustpiezo import numeric, parameters
 from robustpiezo.physics import actuation, calibration, circuit, dynamics, observer, sensing
-from robustpiezo.physics._checks import check_parameter_values
+from robustpiezo.physics._checks import check_parameter_values, require_nonnegative, require_positive
 from robustpiezo.physics.stack import cantilever_from_parameters
 
 __all__ = [
+    "AFFINE_IN_DEFLECTION",
     "MODAL_FORMS",
     "OBSERVER_DESIGN",
     "QUANTITIES",
@@ -44,6 +45,8 @@ __all__ = [
     "make_force_bias",
     "make_leakage_gap",
     "make_yhat_error",
+    "normalised_sine_response",
+    "sine_form",
 ]
 
 
@@ -326,12 +329,89 @@ def _y_sine(p: Mapping[str, Any]) -> Any:
     return dynamics.sine_response(*_modal(p), p["u"], p["f"], p["t"])
 
 
-def _uo_sine(p: Mapping[str, Any]) -> Any:
-    return observer.true_output(p, _y_sine(p), p["t"], p.get("F", 0))
+# ---- the sine drive's circuit quantities, affine in the tip deflection ----
+# The charge Qp = dp_u (y - y_F) + dp_F y_F (Eqs. 7-11) is affine in y, Eq. 12 scales it
+# by 1 - t/tau_p, Eqs. 13-14 make uo affine in the charge and Eq. 15 makes yhat affine in
+# uo: q(p) = y dq/dy + q|_{y=0} for q = uo and e = yhat - y, the slope and the value at
+# rest functions of the parameters and t only. Under the sine drive y = K u eta with eta
+# the normalised response (normalised_sine_response). The quantities are written in
+# that form, q = u eta (K dq/dy) + q|_{y=0}: the same value (tests/test_model.py checks
+# it against the composition yhat(uo(y_sine)) - y_sine at 50 digits), each parameter
+# entering through one gain, so that interval evaluations lose little to dependency
+# (the tubes of robustpiezo.dynamics and their re-proof by robustpiezo verify).
+def normalised_sine_response(wt: Any, x: Any, zeta: Any, theta: Any) -> Any:
+    """``y/(K U)`` (dimensionless) under ``u = U sin(W t)`` from rest, at ``W t = wt`` (rad),
+    ``W/wr = x`` and ``wr t = theta`` (rad): :func:`physics.dynamics.sine_response` in
+    normalised time. The steady state is ``M sin(W t + phi)`` with ``M = |G|/K`` and
+    ``phi`` the phase at ``w/wr = x`` (``A = M cos phi``, ``B = M sin phi`` there), the
+    transient the free response from ``y0 = -B``, ``v0 = -A W``: ``y0 eC + (v0 + a y0) eS``
+    with the free pair of ``wr = 1`` at ``theta`` (``eS`` scales as ``1/wr``, ``v0 + a y0``
+    as ``wr``). ``W t`` is an argument of its own: an enclosure of it is not widened by
+    one of ``wr`` (``x theta`` would be)."""
+    m = dynamics.magnitude(1.0, 1.0, zeta, x)
+    phi = dynamics.phase(1.0, zeta, x)
+    e_c, e_s = dynamics.free_response_pair(1.0, zeta, theta)
+    sin_phi = numeric.sin(phi)
+    return m * numeric.sin(wt + phi) - m * sin_phi * e_c - m * (x * numeric.cos(phi) + zeta * sin_phi) * e_s
 
 
-def _yhat_error_sine(p: Mapping[str, Any]) -> Any:
-    return _DEFAULT_OBSERVER.estimate(_uo_sine(p), p["t"]) - _y_sine(p)
+def _charge_slope(p: Mapping[str, Any], beam: Any) -> Any:
+    """``dQ/dy`` (C/m): charge reaching the amplifier per metre of voltage-driven tip
+    deflection, ``dp_u`` (Eqs. 7-11) leaked by Eq. 12 (first order) at ``t = p["t"]`` (s)."""
+    return circuit.leaked_charge_first_order(sensing.dp_voltage(beam), p["t"], p["Rp"], p["Cp"])
+
+
+def _uo_slope(p: Mapping[str, Any], beam: Any) -> Any:
+    """``duo/dy`` (V/m): Eqs. 13-14 give ``uo = (ibias t - Q)/C``, so ``duo/dQ = -1/C``."""
+    return -_charge_slope(p, beam) / p["C"]
+
+
+def _yhat_error_slope(p: Mapping[str, Any], beam: Any) -> Any:
+    """``de/dy`` (dimensionless): the observer's response to the charge (Eq. 15) minus 1."""
+    return observer.observer_response(p, _DEFAULT_OBSERVER, _charge_slope(p, beam)) - 1
+
+
+def _uo_at_rest(p: Mapping[str, Any]) -> Any:
+    """``uo`` (V) at ``y = 0``: the bias drift and the tip force's charge (Eqs. 12-14)."""
+    return observer.true_output(p, 0, p["t"], p.get("F", 0))
+
+
+def _yhat_error_at_rest(p: Mapping[str, Any]) -> Any:
+    """``e`` (m) at ``y = 0``: what the default observer reads from the drift and the tip force."""
+    return observer.observer_error({**p, "y": 0}, _DEFAULT_OBSERVER)
+
+
+#: The sine drive's quantities affine in the tip deflection: ``name -> (dq/dy (p, beam), q|_{y=0} (p))``.
+AFFINE_IN_DEFLECTION: dict[str, tuple[Callable[[Mapping[str, Any], Any], Any], Callable[[Mapping[str, Any]], Any]]] = {
+    "uo_sine": (_uo_slope, _uo_at_rest),
+    "yhat_error_sine": (_yhat_error_slope, _yhat_error_at_rest),
+}
+
+
+def sine_form(name: str, p: Mapping[str, Any], eta: Any) -> Any:
+    """``u eta (K dq/dy) + q|_{y=0}`` (the unit of ``name``, a key of
+    :data:`AFFINE_IN_DEFLECTION`): the quantity ``name`` at ``p`` when ``eta`` is the
+    normalised sine response ``y_sine/(K u)`` of ``p`` (any value of ``eta``: the form
+    is affine in it)."""
+    slope, at_rest = AFFINE_IN_DEFLECTION[name]
+    beam = _beam(p)
+    return p["u"] * eta * (actuation.static_gain(beam) * slope(p, beam)) + at_rest(p)
+
+
+def _sine_quantity(name: str) -> Callable[[Mapping[str, Any]], Any]:
+    def quantity(p: Mapping[str, Any]) -> Any:
+        # the refusals of sine_response, in its order (f first, then t)
+        require_positive("f", p["f"], "Hz")
+        require_nonnegative("t", p["t"], "s")
+        wr = _omega_r(p)
+        w = 2 * numeric.constant("pi", p["f"], wr) * p["f"]
+        return sine_form(name, p, normalised_sine_response(w * p["t"], w / wr, p["zeta"], wr * p["t"]))
+
+    return quantity
+
+
+_uo_sine = _sine_quantity("uo_sine")
+_yhat_error_sine = _sine_quantity("yhat_error_sine")
 
 
 def _omega(p: Mapping[str, Any]) -> Any:
