@@ -44,9 +44,12 @@ responses of two variables: ``y = K U sigma(wr t, zeta)`` after a step,
    re-bounded by :func:`bound_many` on the full box (every real parameter, ``zeta``, the
    drive and the cell); outer bounds intersected, attained ranges joined.
 
-Quantities that depend on more than ``(K, wr)`` (the amplifier output ``uo`` and the
-observer error under the Sec. 4.2 drive) use the bound engine on the full box with
-``t`` as one more parameter (:func:`quantity_tube`).
+Quantities that depend on more than ``(K, wr)``: the amplifier output ``uo`` and the
+observer error under the Sec. 4.2 drive are affine in the tip deflection, ``q = u eta
+(K dq/dy) + q|_{y=0}`` with ``eta`` the normalised sine response; :func:`sine_tube`
+encloses ``eta`` per sub-cell and runs the bound engine on that form with ``eta`` one
+more variable. :func:`quantity_tube` is the bound engine on the full box with ``t`` one
+more parameter, for any quantity.
 """
 
 from __future__ import annotations
@@ -79,6 +82,7 @@ __all__ = [
     "frequency_envelope",
     "modal_enclosure",
     "quantity_tube",
+    "sine_tube",
     "step_tube",
     "time_cells",
 ]
@@ -1351,9 +1355,8 @@ def analyse(box: Mapping[str, Any], settings: DynamicsSettings) -> DynamicsRepor
     sine: tuple[Tube, ...] = ()
     if settings.sine_cells:
         drive = b | {"u": interval(settings.amplitude), "f": interval("1")}
-        sine = tuple(
-            sine_tube(name, drive, settings.sine_duration, settings.sine_cells) for name in ("uo_sine", "yhat_error_sine")
-        )
+        names = ("uo_sine", "yhat_error_sine")
+        sine = tuple(sine_tube(name, drive, settings.sine_duration, settings.sine_cells) for name in names)
     return DynamicsReport(q, step, gain, phase, settings, sine)
 
 
@@ -1416,6 +1419,15 @@ def summary_lines(report: DynamicsReport) -> list[str]:
             f"attained {format_enclosure(tube.attained_hull(), unit, kind='inner', with_unit=True)}; "
             f"ratio worst {r.max():.4f}, median {np.median(r):.4f}",
         ]
+        if tube.provable is not None:
+            p = tube.provable
+            pr = (p.hi - p.lo) / (tube.attained.hi - tube.attained.lo)
+            hull = Interval(float(np.min(p.lo)), float(np.max(p.hi)))
+            lines.append(
+                f"  the JSON claims (verify re-proves it): guaranteed "
+                f"{format_enclosure(hull, unit, kind='outer', with_unit=True)}; "
+                f"ratio worst {pr.max():.4f}, median {np.median(pr):.4f}"
+            )
     return lines
 
 
