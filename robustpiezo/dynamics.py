@@ -177,9 +177,10 @@ class Tube:
     codomain: Interval
     attained: Interval
     elapsed: float
-    #: a wider enclosure per cell that ``robustpiezo verify`` re-proves from the whole-box
-    #: enclosures of ``K``, ``omega_r``, ``K omega_r``, ``K omega_r^2`` (what the JSON
-    #: result claims; None: the codomain itself)
+    #: a wider enclosure per cell that ``robustpiezo verify`` re-proves (what the JSON
+    #: result claims; None: the codomain itself): for the first-mode tubes from the
+    #: whole-box enclosures of ``K``, ``omega_r``, ``K omega_r``, ``K omega_r^2``, for the
+    #: sine tubes the codomain plus :data:`SINE_PROVABLE_MARGIN`, on the quantity itself
     provable: Interval | None = None
 
     def __len__(self) -> int:
@@ -1219,6 +1220,7 @@ def _sine_attained(
         g = np.linspace(0.0, 1.0, grid)
         for _ in range(rounds):
             ts = np.concatenate([a[:, None] + g[None, :] * (c - a)[:, None], best[:, None]], axis=1)
+            ts = np.clip(ts, lo_k[rows_a][:, None], hi_k[rows_a][:, None])  # in the cell despite rounding
             with np.errstate(all="ignore"):
                 v = np.asarray(f({**consts, **cols, "t": ts}), dtype=float) * side
             v = np.where(np.isfinite(v), v, -np.inf)
