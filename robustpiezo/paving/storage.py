@@ -233,6 +233,7 @@ def read_side_file(
         raise SideFileError(f"{shown}: side file is not a regular file")
     if max_bytes is not None and st.st_size > max_bytes:
         raise SideFileError(f"{shown}: {st.st_size} bytes, more than the {max_bytes} a result may have (--max-bytes)")
+    _check_declared_memory(refs, shown)
     arrays: dict[str, np.ndarray] = {}
     mismatched: list[str] = []
     try:
@@ -249,6 +250,27 @@ def read_side_file(
     except (OSError, EOFError, zipfile.LargeZipFile) as exc:
         raise SideFileError(f"{shown}: side file cannot be read (truncated?): {exc}") from None
     return SideFile(path, arrays, mismatched)
+
+
+def _check_declared_memory(refs: Mapping[str, Mapping[str, Any]], shown: str) -> None:
+    """Refuse, before anything is allocated, arrays whose declared sizes (8 bytes per number
+    of each reference's ``shape``, all of which ``verify`` holds at once) add up to more
+    than :func:`robustpiezo.inputs.memory_budget` (``inputs.MEMORY_BUDGET_BYTES``, or half
+    the free memory if less). Deflate lets a small file declare and really hold about
+    1032 times its size (a genuine bomb): the file's size alone does not bound the memory."""
+    from ..inputs import memory_budget
+
+    budget = memory_budget()
+    total = 0
+    for key, ref in refs.items():
+        size = 8 * int(np.prod(ref["shape"], dtype=object))  # exact: no int64 overflow
+        total += size
+        if total > budget:
+            raise SideFileError(
+                f"{shown}: array {key!r} declares shape {list(ref['shape'])} ({size} bytes; {total} bytes with the"
+                f" arrays before it), beyond the memory budget of {budget} bytes (inputs.MEMORY_BUDGET_BYTES,"
+                " or half the free memory if less): refused before reading"
+            )
 
 
 def _check_marker(zf: zipfile.ZipFile, shown: str) -> None:
@@ -282,7 +304,11 @@ def _read_array(
     The data buffer is allocated only once the member's sizes can hold it: its declared
     size covers the shape, and its compressed size (at most the file's ``disk_bytes``)
     can expand to it. So a small file whose header declares a huge shape is refused
-    before any memory is taken (memory stays within ~1032 times the file's size)."""
+    before any memory is taken (and :func:`_check_declared_memory` has bounded the
+    declared sizes by the memory budget). The data are decompressed piece by piece into
+    that one buffer: ``zipfile`` inflates at most the bytes asked for per read (and never
+    past the member's declared size), the loop asks for at most the array's ``nbytes``,
+    and one byte more is an error; so the bytes produced never exceed the declared size."""
     field = f"{shown}: array {key!r}"
     try:
         info = zf.getinfo(key + ".npy")
