@@ -106,6 +106,9 @@ class Enclosure:
     elapsed: float
     variables: tuple[str, ...] = field(default=())
     unit: str = ""  # SI unit of f when f says it (a model.Quantity), else ""
+    #: boxes and points ``f`` was evaluated on, over every problem of the batch
+    #: (``bound_many``'s ``max_evaluations`` bounds it)
+    evaluations: int = 0
 
     def __str__(self) -> str:
         """One line: the guaranteed range rounded outward, the attained one inward (at the
@@ -148,6 +151,7 @@ class Enclosure:
             "argmax": dict(self.argmax),
             "calls": self.calls,
             "boxes": self.boxes,
+            "evaluations": self.evaluations,
             "elapsed_s": self.elapsed,
         }
 
@@ -224,15 +228,34 @@ def natural(f: Function, box: Mapping[str, Any]) -> Interval:
 # ---------------------------------------------------------------------------------
 
 
-class _Evaluator:
-    """Evaluates ``f`` on batches of boxes / points of the variables ``names``."""
+class _OutOfBudgetError(Exception):
+    """An evaluation that would exceed ``bound_many``'s ``max_evaluations`` (not made)."""
 
-    def __init__(self, f: Function, constants: Mapping[str, Interval], names: Sequence[str]) -> None:
+
+class _Evaluator:
+    """Evaluates ``f`` on batches of boxes / points of the variables ``names``; counts the
+    rows evaluated (``rows``) and refuses (:class:`_OutOfBudgetError`, before evaluating) a
+    batch that would take them beyond ``limit``."""
+
+    def __init__(
+        self, f: Function, constants: Mapping[str, Interval], names: Sequence[str], limit: int | None = None
+    ) -> None:
         self.f = f
         self.names = list(names)
         self.constants = dict(constants)
         self.float_constants = {k: float(v.mid()) for k, v in constants.items()}
         self.calls = 0
+        self.rows = 0
+        self.limit = limit
+
+    def remaining(self) -> float:
+        """Rows that may still be evaluated (``inf`` without a limit)."""
+        return math.inf if self.limit is None else self.limit - self.rows
+
+    def _spend(self, m: int) -> None:
+        if m > self.remaining():
+            raise _OutOfBudgetError
+        self.rows += m
 
     def _interval_map(self, lo: np.ndarray, hi: np.ndarray) -> dict[str, Any]:
         p: dict[str, Any] = dict(self.constants)
@@ -242,8 +265,9 @@ class _Evaluator:
 
     def ad(self, lo: np.ndarray, hi: np.ndarray) -> tuple[Interval, Interval]:
         """Value ``(m,)`` and gradient ``(m, k)`` enclosures over ``m`` boxes."""
-        self.calls += 1
         m = lo.shape[0]
+        self._spend(m)
+        self.calls += 1
         value, grads = value_and_gradient(self.f, self._interval_map(lo, hi), self.names)
         value = _as_batch(value, m)
         if self.names:
@@ -261,6 +285,7 @@ class _Evaluator:
 
     def floats(self, x: np.ndarray) -> np.ndarray:
         """``f`` at ``m`` points (rows of ``x``), in floating point (not guaranteed)."""
+        self._spend(x.shape[0])
         self.calls += 1
         p: dict[str, Any] = dict(self.float_constants)
         for j, name in enumerate(self.names):
@@ -270,6 +295,7 @@ class _Evaluator:
         return np.where(np.isfinite(out), out, np.nan)
 
     def float_value_and_gradient(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        self._spend(1)
         self.calls += 1
         p: dict[str, Any] = dict(self.float_constants)
         for j, name in enumerate(self.names):
@@ -404,6 +430,7 @@ def bound_many(
     local: bool = True,
     seed: int = 0,
     decide: tuple[float, float] | None = None,
+    max_evaluations: int | None = None,
 ) -> list[Enclosure]:
     """:func:`bound` for several boxes sharing the same parameter names, in shared batches.
 
@@ -411,6 +438,11 @@ def bound_many(
     evaluated together, one call of ``f`` per iteration. ``max_time`` is the total.
     ``decide=(a, b)``: a problem also stops as soon as its outer enclosure is proved
     inside ``[a, b]`` or its inner one is proved to leave it (set inversion tests).
+    ``max_evaluations``: the most boxes and points ``f`` is evaluated on, over every
+    stage and problem (at least one per box: the boxes themselves); each stage stops
+    before a batch that would exceed it. The outer enclosures stay guaranteed whenever
+    the engine stops (they are the least lower bounds over the pieces kept, which cover
+    the box); only their tightness and the attained side depend on the budget.
 
     The pipeline (module docstring): :func:`_problems` (the boxes as arrays, two tasks
     per box: its minimum and its maximum), :func:`_monotone_start` (step (a) on the
@@ -420,9 +452,18 @@ def bound_many(
     """
     start = time.perf_counter()
     _check_settings(ratio_goal, max_time, max_iter, batch, samples, decide)
+    if max_evaluations is not None and (
+        isinstance(max_evaluations, bool)
+        or not isinstance(max_evaluations, (int, np.integer))
+        or max_evaluations < len(boxes)
+    ):
+        raise ValueError(
+            f"max_evaluations = {max_evaluations!r}: must be an integer >= {len(boxes)}"
+            " (one evaluation per box at least)"
+        )
     if not boxes:
         return []
-    pr = _problems(f, boxes, wrt)
+    pr = _problems(f, boxes, wrt, max_evaluations)
     st = _monotone_start(pr)
     inner = _inner_estimate(pr, st, samples, local, seed)
     search = _branch_and_bound(pr, st, inner, ratio_goal, max_time, max_iter, batch, decide, start)
@@ -456,9 +497,12 @@ class _Problems:
         return 2 * self.n_prob
 
 
-def _problems(f: Function, boxes: Sequence[Mapping[str, Any] | Any], wrt: Sequence[str] | None) -> _Problems:
+def _problems(
+    f: Function, boxes: Sequence[Mapping[str, Any] | Any], wrt: Sequence[str] | None, limit: int | None = None
+) -> _Problems:
     """The variables (``wrt``, or every entry wider than an exact-decimal enclosure or not
-    the same in every box), the constants, and the boxes as float arrays."""
+    the same in every box), the constants, and the boxes as float arrays; ``limit``: the
+    evaluator's budget of rows."""
     bxs = [as_box(b) for b in boxes]
     keys = set(bxs[0])
     for b in bxs[1:]:
@@ -487,7 +531,7 @@ def _problems(f: Function, boxes: Sequence[Mapping[str, Any] | Any], wrt: Sequen
     hi_in = np.where(bad, lo_in, hi_in)
     task_prob = np.repeat(np.arange(n_prob), 2)
     task_sign = np.tile([1.0, -1.0], n_prob)
-    return _Problems(names, _Evaluator(f, constants, names), lo0, hi0, lo_in, hi_in, task_prob, task_sign)
+    return _Problems(names, _Evaluator(f, constants, names, limit), lo0, hi0, lo_in, hi_in, task_prob, task_sign)
 
 
 def _signed(v: Interval, g: Interval, s: np.ndarray) -> tuple[Interval, np.ndarray, np.ndarray]:
@@ -522,6 +566,8 @@ def _monotone_start(pr: _Problems) -> _Start:
         new_lo, new_hi = monotone_faces(t_lo, t_hi, tg_lo, tg_hi)
         if np.array_equal(new_lo, t_lo) and np.array_equal(new_hi, t_hi):
             break
+        if new_lo.shape[0] > pr.ev.remaining():
+            break  # out of evaluations: the boxes and enclosures of the last round are kept
         t_lo, t_hi = new_lo, new_hi
         v, g = pr.ev.ad(t_lo, t_hi)
         tv, tg_lo, tg_hi = _signed(v, g, pr.task_sign)
@@ -543,7 +589,21 @@ def _inner_estimate(pr: _Problems, st: _Start, samples: int, local: bool, seed: 
     """Vertices and random points of each task's collapsed box (floats), a greedy vertex
     descent from the best, ``scipy.optimize`` from those (``local``); the best four
     candidates per task are kept for the rigorous re-evaluation (the first batch of the
-    branch and bound evaluates them in interval arithmetic)."""
+    branch and bound evaluates them in interval arithmetic). Out of evaluations, it
+    keeps what it has (the attained side is a heuristic: no guarantee depends on it)."""
+    if pr.ev.remaining() < math.inf:
+        try:
+            return _inner_points(pr, st, samples, local, seed)
+        except _OutOfBudgetError:
+            # the candidates: each task's collapsed box's centre (re-evaluated rigorously
+            # by the branch and bound while the budget lasts)
+            centre = np.clip(0.5 * st.t_lo + 0.5 * st.t_hi, pr.lo_in[pr.task_prob], pr.hi_in[pr.task_prob])
+            return _Inner(np.full(pr.n_task, np.inf), np.zeros((pr.n_task, pr.k)), centre, np.arange(pr.n_task))
+    return _inner_points(pr, st, samples, local, seed)
+
+
+def _inner_points(pr: _Problems, st: _Start, samples: int, local: bool, seed: int) -> _Inner:
+    """:func:`_inner_estimate`'s candidates (raises :class:`_OutOfBudgetError` when they do not fit)."""
     ev, n_task, task_prob, task_sign = pr.ev, pr.n_task, pr.task_prob, pr.task_sign
     lo_in, hi_in, t_lo, t_hi = pr.lo_in, pr.hi_in, st.t_lo, st.t_hi
     rng = np.random.default_rng(seed)
@@ -738,6 +798,15 @@ def _branch_and_bound(
             chosen = chosen[:0]
             if pending_x.shape[0] == 0:
                 break
+        # within the evaluation budget: the pending points first (at most what is left),
+        # then the boxes whose children (two each, plus a centre each) still fit
+        room = ev.remaining()
+        if pending_x.shape[0] > room:
+            pending_x, pending_t = pending_x[: int(room)], pending_t[: int(room)]
+        if 4 * chosen.size > room - pending_x.shape[0]:
+            chosen = chosen[: max(int(room - pending_x.shape[0]) // 4, 0)]
+            if chosen.size == 0 and pending_x.shape[0] == 0:
+                break
         ch_lo, ch_hi, ch_task, ch_glo, ch_ghi = _bisect(pool, chosen)
         centre = centred_form_centres(ch_lo, ch_hi, ch_glo, ch_ghi)
         inside = _inside(centre, pr.lo_in[task_prob[ch_task]], pr.hi_in[task_prob[ch_task]])
@@ -834,6 +903,7 @@ def _enclosures(
                 converged=bool(ratio <= ratio_goal),
                 calls=pr.ev.calls,
                 boxes=search.processed,
+                evaluations=pr.ev.rows,
                 elapsed=elapsed,
                 variables=tuple(names),
                 unit=str(getattr(f, "unit", "") or ""),
@@ -944,6 +1014,8 @@ def _local_search(
     if free.size == 0:
         return None
     span = b[free] - a[free]
+    if ev.remaining() < 2:
+        return None
     f0, g0 = ev.float_value_and_gradient(x0)
     scale = float(np.sum(np.abs(g0[free]) * span)) or (abs(f0) or 1.0)
 
@@ -965,7 +1037,7 @@ def _local_search(
             bounds=[(0.0, 1.0)] * free.size,
             options={"maxiter": 30, "maxfun": 40},
         )
-    except (ValueError, ArithmeticError):  # pragma: no cover - a failed local search loses nothing
+    except (ValueError, ArithmeticError, _OutOfBudgetError):  # a failed local search loses nothing
         return None
     x = x0.copy()
     x[free] = np.clip(a[free] + res.x * span, a[free], b[free])

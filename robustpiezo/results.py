@@ -1002,43 +1002,68 @@ def verify_claim(
     mode: str = "within",
     tie: Mapping[str, str] | None = None,
     engine: Any = None,
+    engine_cost: int = 0,
 ) -> tuple[str, str, int]:
     """Re-check one claim on one box from scratch: ``(status, detail, evaluations)``.
 
     A ``within`` claim is first re-derived with the enclosure engine
     (:func:`robustpiezo.bounds.bound_many`: monotonicity, centred forms, bisection;
-    ``engine`` is its enclosure when the caller already ran it on a batch), whose
-    extreme points are then probed for a counterexample (:func:`probe_point`); what that
-    leaves is decided by plain bisection (:func:`_verify_by_bisection`, which shares
-    no code with the engines beyond the interval kernel, and probes midpoints).
-    An ``outside`` claim (usually on a thin box) goes to bisection directly.
+    ``engine`` is its enclosure when the caller already ran it on a batch, at
+    ``engine_cost`` evaluations of this claim's share), whose extreme points are then
+    probed for a counterexample (:func:`probe_point`); what that leaves is decided by
+    plain bisection (:func:`_verify_by_bisection`, which shares no code with the engines
+    beyond the interval kernel, and probes midpoints). An ``outside`` claim (usually on
+    a thin box) goes to bisection directly. Every stage counts its evaluations (boxes
+    and points, probes included) against ``max_evaluations``: the engine at most half
+    of it, the bisection the rest; out of evaluations the claim is unproved.
     """
     wlo, whi = float(within.lo), float(within.hi)
     notes: list[str] = []
+    spent = 0
     if mode == "within":
         enc = engine
+        spent = engine_cost if engine is not None else 0
         if enc is None:
             from .bounds import bound_many
 
             try:
-                enc = bound_many(func, [box], ratio_goal=1.0, decide=(wlo, whi), samples=32)[0]
+                enc = bound_many(
+                    func,
+                    [box],
+                    ratio_goal=1.0,
+                    decide=(wlo, whi),
+                    samples=32,
+                    max_evaluations=_engine_share(max_evaluations),
+                )[0]
+                spent = enc.evaluations
             except _UNDEFINED as exc:
                 notes.append(f"the engine refused the box: {exc}")
         if enc is not None:
             if float(enc.outer.lo) >= wlo and float(enc.outer.hi) <= whi:
-                return "holds", f"proved by the enclosure engine (outer {enc.outer})", enc.calls
+                return "holds", f"proved by the enclosure engine (outer {enc.outer}, {spent} evaluations)", spent
             for point in (enc.argmin, enc.argmax):
-                if point:
+                if point and spent < max_evaluations:
+                    spent += 1
                     probe = probe_point(func, box, point, mode, within, tie)
                     if probe.status == "refuted":
-                        return "refuted", probe.detail, enc.calls
+                        return "refuted", probe.detail, spent
                     if probe.status == "undecided":
                         notes.append(probe.detail)
-            notes.append(f"the enclosure engine reached {enc.outer}")
-    status, detail, evals = _verify_by_bisection(func, box, within, max_evaluations, mode, tie or {})
+            notes.append(f"the enclosure engine reached {enc.outer} in {spent} evaluations")
+    left = max_evaluations - spent
+    if left <= 0:
+        notes.insert(0, f"budget of {max_evaluations} evaluations exhausted (--max-evaluations)")
+        return "unproved", "; ".join(dict.fromkeys(notes)), spent
+    status, detail, evals = _verify_by_bisection(func, box, within, left, mode, tie or {})
     if status != "unproved":
-        return status, detail, evals
-    return "unproved", "; ".join(dict.fromkeys([detail, *notes])), evals
+        return status, detail, spent + evals
+    return "unproved", "; ".join(dict.fromkeys([detail, *notes])), spent + evals
+
+
+def _engine_share(max_evaluations: int) -> int:
+    """The evaluations of a claim's budget the enclosure engine may take (half; the
+    bisection and its probes take the rest)."""
+    return max(1, max_evaluations // 2)
 
 
 def _verify_by_bisection(
@@ -1055,7 +1080,8 @@ def _verify_by_bisection(
     interval array per round; a piece is done when its enclosure proves the claim on it;
     otherwise the midpoints of the worst pieces are probed (:func:`probe_point`: a
     counterexample refutes the claim), and the pieces are bisected along their widest
-    coordinate relative to the box. Stops at ``max_evaluations``.
+    coordinate relative to the box. Stops before ``max_evaluations`` would be exceeded
+    (every box and every probed point counts).
     """
     names = list(box)
     lo = np.array([[float(box[k].lo) for k in names]])
@@ -1093,6 +1119,9 @@ def _verify_by_bisection(
             # look for a counterexample at the midpoints of the worst pieces (at most 8 a
             # round: each costs one thin-box evaluation)
             for i in np.argsort(-excess)[:8]:
+                if evals >= max_evaluations:
+                    break
+                evals += 1
                 point = {k: float(mid[i, j]) for j, k in enumerate(names) if not thin[j]}
                 probe = probe_point(func, box, point, mode, within, tie)
                 if probe.status == "refuted":
@@ -1248,9 +1277,11 @@ def prove_rows(
     target: Interval,
     rounds: int = 12,
     max_pieces: int = 1 << 17,
+    max_evaluations: float = math.inf,
 ) -> tuple[np.ndarray, int]:
     """Which rows of ``arr`` (boxes over ``columns``, the rest from ``base``) the claim is
-    proved on by batched bisection: ``(mask, evaluations)``.
+    proved on by batched bisection: ``(mask, evaluations)``; no round is evaluated that
+    would take the evaluations beyond ``max_evaluations``.
 
     All pending pieces of all rows are evaluated in one vectorised call per round; a
     piece is done when its enclosure proves the claim; the others are halved along their
@@ -1268,7 +1299,7 @@ def prove_rows(
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         for rnd in range(rounds):
-            if not owner.size:
+            if not owner.size or evals + owner.size > max_evaluations:
                 break
             p = dict(base)
             p.update({k: Interval._make(lo[:, j], hi[:, j]) for j, k in enumerate(columns)})
@@ -1306,7 +1337,9 @@ def _verify_rows(
     1. the natural enclosure of a chunk of rows, one vectorised call;
     2. the rows it leaves open, in shared batches of the enclosure engine;
     3. what is still open, row by row (:func:`verify_claim`, counterexample search).
-    Only the open rows of one chunk are ever expanded into per-row mappings."""
+    Only the open rows of one chunk are ever expanded into per-row mappings. The claim
+    stands for one claim per row: its budget is ``max_evaluations`` per row, every stage
+    counted against it (a chunk may use what earlier chunks left)."""
     from .bounds import bound_many
 
     wlo, whi = float(claim.target.lo), float(claim.target.hi)
@@ -1322,10 +1355,11 @@ def _verify_rows(
         warnings.simplefilter("ignore")
         for start in range(0, n, chunk):
             part = arr[start : start + chunk]
+            budget = max_evaluations * (start + part.shape[0])  # this chunk's rows and the ones before
             # batched bisection of the rows over their columns and every wide parameter of
             # the shared box (the tolerances), each row cut on its own; then the engine
             ext = np.concatenate([part, np.broadcast_to(wide_box, (part.shape[0], *wide_box.shape))], axis=1)
-            ok, k = prove_rows(func, base, ext_columns, ext, claim.mode, claim.target, rounds, 1 << 18)
+            ok, k = prove_rows(func, base, ext_columns, ext, claim.mode, claim.target, rounds, 1 << 18, budget - evals)
             evals += k
             open_rows = np.flatnonzero(~ok)
             for s in range(0, open_rows.size, 512):
@@ -1335,22 +1369,28 @@ def _verify_rows(
                     b = dict(base)
                     b.update({k: Interval._make(part[r, j, 0], part[r, j, 1]) for j, k in enumerate(columns)})
                     boxes.append(b)
+                share = min(len(boxes) * _engine_share(max_evaluations), (budget - evals) // 2)
                 try:
                     encs = (
-                        bound_many(func, boxes, ratio_goal=1.0, decide=(wlo, whi), samples=16)
-                        if claim.mode == "within"
+                        bound_many(func, boxes, ratio_goal=1.0, decide=(wlo, whi), samples=16, max_evaluations=share)
+                        if claim.mode == "within" and share >= len(boxes)
                         else []
                     )
                 except _UNDEFINED:
                     encs = []
-                evals += len(boxes)
+                cost = -(-encs[0].evaluations // len(boxes)) if encs else 0  # each row's share, rounded up
+                evals += cost * len(boxes)
                 for r, b, e in zip(rows, boxes, encs or [None] * len(boxes), strict=True):
                     if e is not None and bool(_holds(float(e.outer.lo), float(e.outer.hi), claim.mode, wlo, whi)):
                         continue
+                    room = min(max_evaluations, budget - evals + cost)
+                    if room <= cost:
+                        unproved.append((start + int(r), f"budget of {max_evaluations} evaluations a box exhausted"))
+                        continue
                     status, detail, k = verify_claim(
-                        func, b, claim.target, max_evaluations, mode=claim.mode, tie=claim.tie, engine=e
+                        func, b, claim.target, room, mode=claim.mode, tie=claim.tie, engine=e, engine_cost=cost
                     )
-                    evals += k
+                    evals += k - (cost if e is not None else 0)
                     if status == "refuted":
                         first_bad = first_bad or (start + int(r), detail)
                         break
@@ -1457,6 +1497,7 @@ def prove_sides(
     rounds: int = CELL_ROUNDS,
     max_pieces: int = CELL_PIECES,
     task_pieces: int = CELL_TASK_PIECES,
+    max_evaluations: float = math.inf,
 ) -> tuple[np.ndarray, int]:
     """Which sides of which rows are proved: ``todo[r, 0]`` asks ``func >= goal_lo[r]`` and
     ``todo[r, 1]`` asks ``func <= goal_hi[r]`` on the box ``[lo[r], hi[r]]`` of ``names``
@@ -1474,7 +1515,9 @@ def prove_sides(
     reaches the goal; the others are halved along the coordinate of largest
     ``mag(G_j) wid(X_j)``. A task is proved when none of its pieces is left: the pieces
     always cover the row's box, so that is a proof on the whole box. A task that needs
-    more than ``task_pieces`` pieces is given up (not proved)."""
+    more than ``task_pieces`` pieces is given up (not proved). No round is evaluated that
+    would take the evaluations (two per piece: the piece and its centre) beyond
+    ``max_evaluations``."""
     n, k = lo.shape
     task_row, task_side = np.nonzero(todo)
     sign = np.where(task_side == 0, 1.0, -1.0)
@@ -1486,7 +1529,7 @@ def prove_sides(
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore")
         for _ in range(rounds):
-            if not owner.size or owner.size > max_pieces:
+            if not owner.size or owner.size > max_pieces or evals + 2 * owner.size > max_evaluations:
                 break
             s = sign[owner][:, None]
             try:
@@ -1587,12 +1630,15 @@ def _reduced_forms(claim: Claim) -> list[tuple[str, Any, str]]:
     return out
 
 
-def _verify_cells(func: Any, claim: Claim, base: Mapping[str, Interval], env: Envelope) -> ClaimVerdict:
+def _verify_cells(
+    func: Any, claim: Claim, base: Mapping[str, Interval], env: Envelope, max_evaluations: int = 4096
+) -> ClaimVerdict:
     """A claim with one target per row (``rows.within``: a tube's cells, each with its own
     outer bound): each side of each row proved by :func:`prove_sides`, first on the
     reduced boxes the ``given`` enclosures allow (the first mode through ``(K, wr)``; sound
     because every point's ``(K(p), wr(p))`` lies in them, which the ``given`` claims
-    prove), then on the full box; rows left are searched for a counterexample."""
+    prove), then on the full box; rows left are searched for a counterexample. The
+    budget is ``max_evaluations`` per row, every stage counted against it."""
     from . import model
 
     key, columns = claim.rows
@@ -1611,6 +1657,7 @@ def _verify_cells(func: Any, claim: Claim, base: Mapping[str, Interval], env: En
             "invalid", f"a row's target in payload.{claim.row_targets} leaves the claim's [{wlo!r}, {whi!r}]"
         )
     n = cells.shape[0]
+    budget = max_evaluations * n
     todo = np.ones((n, 2), dtype=bool)
     evals = 0
     stages = []
@@ -1638,7 +1685,16 @@ def _verify_cells(func: Any, claim: Claim, base: Mapping[str, Interval], env: En
                 lo[:, j], hi[:, j] = float(const[k].lo), float(const[k].hi)
         fixed = {k: v for k, v in const.items() if k not in names}
         proved, e = prove_sides(
-            f, fixed, names, lo, hi, targets[rows, 0], targets[rows, 1], todo[rows], task_pieces=task_pieces
+            f,
+            fixed,
+            names,
+            lo,
+            hi,
+            targets[rows, 0],
+            targets[rows, 1],
+            todo[rows],
+            task_pieces=task_pieces,
+            max_evaluations=budget - evals,
         )
         evals += e
         todo[rows] &= ~proved
@@ -1646,38 +1702,54 @@ def _verify_cells(func: Any, claim: Claim, base: Mapping[str, Interval], env: En
     if not open_rows.size:
         return verdict("holds", f"all {n} cells of payload.{key} proved ({evals} evaluations)", evals)
     for r in open_rows[:CELL_REFUTE]:
+        room = min(max_evaluations, budget - evals)
+        if room < 3:
+            break
         box = dict(base)
         box[columns[0]] = Interval._make(np.float64(cells[r, 0]), np.float64(cells[r, 1]))
-        detail = _refute_row(func, box, targets[r], claim.tie)
+        detail, e = _refute_row(func, box, targets[r], claim.tie, room)
+        evals += e
         if detail:
             return verdict("refuted", f"cell {r} of payload.{key}: {detail}", evals)
     r = int(open_rows[0])
+    exhausted = f", the budget of {max_evaluations} evaluations a cell used up" if evals >= budget - 2 else ""
     return verdict(
         "unproved",
-        f"{open_rows.size} of {n} cells of payload.{key} unproved within {CELL_ROUNDS} rounds"
-        f" (first: cell {r}, target [{float(targets[r, 0])!r}, {float(targets[r, 1])!r}])",
+        f"{open_rows.size} of {n} cells of payload.{key} unproved within {CELL_ROUNDS} rounds{exhausted}"
+        f" (first: cell {r}, target [{float(targets[r, 0])!r}, {float(targets[r, 1])!r}]; {evals} evaluations)",
         evals,
     )
 
 
-def _refute_row(func: Any, box: Mapping[str, Interval], target: np.ndarray, tie: Mapping[str, str]) -> str:
+def _refute_row(
+    func: Any, box: Mapping[str, Interval], target: np.ndarray, tie: Mapping[str, str], max_evaluations: int
+) -> tuple[str, int]:
     """A counterexample to ``func in target`` on ``box`` found by a short engine run (its
-    extreme points, probed by :func:`probe_point`), or ``""``."""
+    extreme points, probed by :func:`probe_point`), or ``""``; and the evaluations spent
+    (at most ``max_evaluations``, >= 3)."""
     from .bounds import bound_many
 
     within = Interval._make(np.float64(target[0]), np.float64(target[1]))
     try:
         enc = bound_many(
-            func, [box], ratio_goal=1.0, max_iter=30, decide=(float(target[0]), float(target[1])), samples=16
+            func,
+            [box],
+            ratio_goal=1.0,
+            max_iter=30,
+            decide=(float(target[0]), float(target[1])),
+            samples=16,
+            max_evaluations=max_evaluations - 2,
         )[0]
     except _UNDEFINED:
-        return ""
+        return "", max_evaluations - 2
+    spent = enc.evaluations
     for point in (enc.argmin, enc.argmax):
         if point:
+            spent += 1
             probe = probe_point(func, box, point, "within", within, tie)
             if probe.status == "refuted":
-                return probe.detail
-    return ""
+                return probe.detail, spent
+    return "", spent
 
 
 def _check_given(claims: Sequence[Claim], verdicts: list[ClaimVerdict]) -> None:
@@ -1754,7 +1826,7 @@ def verify(
     report.statement = [*coverage.statement, f"under the declared tolerances (SI): {tols or 'none'}"]
     funcs: dict[str, Any] = {}
     prepared = [_prepare(claim, env, funcs) for claim in env.claims]
-    engines = _engine_batches(env.claims, prepared)
+    engines = _engine_batches(env.claims, prepared, max_evaluations)
     # A claim is a function of its stored form and of the envelope only, so claims that
     # differ in their label alone get one proof (a file repeating one costly claim a
     # thousand times must not cost a thousand proofs).
@@ -1771,13 +1843,20 @@ def verify(
             continue
         func, box = prep
         if claim.row_targets is not None:
-            verdict = _verify_cells(func, claim, box, env)
+            verdict = _verify_cells(func, claim, box, env, max_evaluations)
         elif claim.rows is not None:
             verdict = _verify_rows(func, claim, box, _rows_array(env, claim), max_evaluations)
         else:
-            engine = engines.get(claim.index)
+            engine, cost = engines.get(claim.index, (None, 0))
             status, detail, n = verify_claim(
-                func, box, claim.target, max_evaluations, mode=claim.mode, tie=claim.tie, engine=engine
+                func,
+                box,
+                claim.target,
+                max_evaluations,
+                mode=claim.mode,
+                tie=claim.tie,
+                engine=engine,
+                engine_cost=cost,
             )
             verdict = ClaimVerdict(claim.index, claim.label, claim.quantity, status, detail, n)
         proved[same] = verdict
@@ -1912,9 +1991,11 @@ def _prepare(claim: Claim, env: Envelope, funcs: dict[str, Any]) -> ClaimVerdict
     return func, box
 
 
-def _engine_batches(claims: list[Claim], prepared: list[Any]) -> dict[int, Any]:
+def _engine_batches(claims: list[Claim], prepared: list[Any], max_evaluations: int) -> dict[int, tuple[Any, int]]:
     """The enclosure engine on the single-box ``within`` claims, in shared batches (one per
-    function, target and parameter names, e.g. the horizon's slabs): claim index -> enclosure."""
+    function, target and parameter names, e.g. the horizon's slabs): claim index ->
+    (enclosure, the claim's share of the batch's evaluations, rounded up). A batch of
+    ``m`` claims may take ``m`` times one claim's engine share of ``max_evaluations``."""
     from .bounds import bound_many
 
     groups: dict[tuple[Any, ...], tuple[Any, list[tuple[int, dict[str, Interval]]]]] = {}
@@ -1926,11 +2007,20 @@ def _engine_batches(claims: list[Claim], prepared: list[Any]) -> dict[int, Any]:
         groups.setdefault(key, (func, []))[1].append((claim.index, box))
     out: dict[int, Any] = {}
     for (_, wlo, whi, _), (func, members) in groups.items():
+        m = len(members)
         try:
-            encs = bound_many(func, [b for _, b in members], ratio_goal=1.0, decide=(wlo, whi), samples=32)
+            encs = bound_many(
+                func,
+                [b for _, b in members],
+                ratio_goal=1.0,
+                decide=(wlo, whi),
+                samples=32,
+                max_evaluations=m * _engine_share(max_evaluations),
+            )
         except _UNDEFINED:
             continue  # each claim then runs the engine on its own (and reports why it fails)
-        out.update({i: e for (i, _), e in zip(members, encs, strict=True)})
+        cost = -(-encs[0].evaluations // m)
+        out.update({i: (e, cost) for (i, _), e in zip(members, encs, strict=True)})
     return out
 
 
@@ -2064,9 +2154,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"  informative, not re-proved: {note}")
     c_bad = c["refuted"] + c["invalid"]
     if not report.verifiable and report.hash_ok and not c_bad:
+        done = f"{c['holds']} of {len(report.verdicts)} claims re-proved from scratch"
+        if c["unproved"]:
+            done += (
+                f", {c['unproved']} neither proved nor refuted within {args.max_evaluations} evaluations a claim"
+                " (--max-evaluations)"
+            )
         print(
-            f"  NOT VERIFIABLE (format_version {data['format_version']}: its claims were re-checked, but this format"
-            " does not record what its payload needs; write the result again to verify it)"
+            f"  NOT VERIFIABLE (format_version {data['format_version']}: {done}; this format"
+            " does not record what its payload needs, so the payload is not checked; write the result again"
+            " to verify it)"
         )
         return EXIT_NOT_VERIFIABLE
     print("  VERIFIED" if report.ok else "  NOT VERIFIED")

@@ -62,9 +62,25 @@ def test_a_true_format1_result_is_not_verifiable_with_its_claims_reproved(format
     status, out, err = _run(format1, tmp_path, capsys)
     assert status == results.EXIT_NOT_VERIFIABLE == 3, out + err
     assert "1 claims: 1 hold, 0 refuted" in out
-    assert "NOT VERIFIABLE (format_version 1" in out and "VERIFIED" not in out.replace("NOT VERIFIABLE", "")
+    assert "NOT VERIFIABLE (format_version 1: 1 of 1 claims re-proved from scratch;" in out
+    assert "VERIFIED" not in out.replace("NOT VERIFIABLE", "")
     report = results.verify(format1)
     assert not report.ok and not report.verifiable and report.verdicts[0].status == "holds"
+
+
+def test_an_unproved_format1_claim_says_what_was_done(format1, tmp_path, capsys):
+    # the true claim with a budget of 8 box evaluations (not enough to prove it over 15
+    # parameters): the verdict says what was done, how many claims were proved and how
+    # many were left within which budget
+    data = copy.deepcopy(format1)
+    path = tmp_path / "old.json"
+    path.write_text(json.dumps(data))
+    capsys.readouterr()
+    status = cli.main(["verify", str(path), "--max-evaluations", "8"])
+    out = capsys.readouterr().out
+    assert status == results.EXIT_NOT_VERIFIABLE, out
+    assert "0 of 1 claims re-proved from scratch, 1 neither proved nor refuted within 8 evaluations a claim" in out
+    assert "re-checked" not in out
 
 
 def test_a_false_format1_claim_is_refuted_exit_1(format1, tmp_path, capsys):

@@ -25,6 +25,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from robustpiezo import results
 from robustpiezo.paving import storage
@@ -53,19 +54,23 @@ def _zero_bomb(path: Path, shape: tuple[int, int, int]) -> dict:
 
 
 _CHILD = """
-import json, resource, sys
+import json, resource, sys, tracemalloc
 from robustpiezo import inputs
 from robustpiezo.paving import storage
 inputs.MEMORY_BUDGET_BYTES = int(sys.argv[1])
 result = {"payload": {"inside": json.loads(sys.argv[2])}}
+with open("/proc/self/clear_refs", "w") as fh:  # the peak so far (imports) reset to the RSS now
+    fh.write("5")
 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+tracemalloc.start()
 try:
     side = storage.read_side_file(result, sys.argv[3])
     outcome = "read %d bytes" % side.arrays["inside"].nbytes
 except storage.SideFileError as exc:
     outcome = "refused: %s" % exc
+allocated = tracemalloc.get_traced_memory()[1]
 after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"grew": (after - before) * 1024, "outcome": outcome}))
+print(json.dumps({"grew": (after - before) * 1024, "allocated": allocated, "outcome": outcome}))
 """
 
 
@@ -81,6 +86,7 @@ def _read_in_child(budget: int, ref: dict, json_path: Path) -> dict:
     return json.loads(out.stdout)
 
 
+@pytest.mark.skipif(not Path("/proc/self/clear_refs").exists(), reason="needs Linux's peak-RSS reset")
 def test_side_file_bomb_beyond_the_memory_budget_is_refused_before_allocating(tmp_path):
     # 64 MB of zeros in a ~65 kB file: a genuine deflate bomb (its data are exactly what
     # the envelope declares, digest included), 1000 times its size
@@ -91,10 +97,56 @@ def test_side_file_bomb_beyond_the_memory_budget_is_refused_before_allocating(tm
     assert refused["outcome"].startswith("refused"), refused
     for fragment in ("'inside'", str(2**26), str(16 * 2**20), "memory budget"):
         assert fragment in refused["outcome"], refused
-    assert refused["grew"] < 16 * 2**20, refused
-    # the control: within the budget the same file is read, and the measurement sees the
-    # 64 MB buffer (so the refusal above is not an artefact of how memory is measured)
+    assert refused["grew"] < 16 * 2**20 and refused["allocated"] < 2**20, refused  # peak RSS, Python heap
+    # the control: within the budget the same file is read: one buffer of the declared
+    # 64 MB is allocated (the heap's peak; the peak RSS does not always show all of it
+    # resident on this machine), no decompressed copy beside it
     read = _read_in_child(2**31, ref, tmp_path / "r.json")
     assert read["outcome"] == f"read {2**26} bytes", read
-    assert read["grew"] > 48 * 2**20, read
-    assert read["grew"] < 64 * 2**20 + 48 * 2**20, read  # one buffer, no decompressed copy
+    assert 2**26 <= read["allocated"] < 2**26 + 16 * 2**20, read
+    assert read["grew"] < 2**26 + 48 * 2**20, read
+
+
+# ------------------------------------------------------------------ evaluation budgets
+def _rows(p) -> int:
+    """How many boxes or points one call of a model function evaluates (the batch size of
+    its widest input), counted from outside the engine."""
+    n = 1
+    for v in p.values():
+        x = getattr(v, "value", v)  # an automatic-differentiation number: its value
+        x = getattr(x, "lo", x)  # an interval: its lower ends
+        n = max(n, int(np.size(x)))
+    return n
+
+
+class _Counting:
+    """A model quantity that counts the rows it is evaluated on."""
+
+    def __init__(self, name: str) -> None:
+        from robustpiezo import model
+
+        self.q = model.QUANTITIES[name]
+        self.unit = self.q.unit
+        self.rows = 0
+
+    def __call__(self, p):
+        self.rows += _rows(p)
+        return self.q.func(p)
+
+
+def test_bound_many_never_evaluates_beyond_max_evaluations():
+    from robustpiezo.bounds import bound_many
+    from robustpiezo.uncertainty import ToleranceSet
+
+    box = {**ToleranceSet.defaults().to_box(), "u": results.decode_interval([100, 100])}
+    free = _Counting("y")
+    e_free = bound_many(free, [box], ratio_goal=1.0)[0]  # the engine's own 400 iterations
+    assert free.rows == e_free.evaluations > 500  # what the unbudgeted engine costs here
+    for budget in (1, 7, 60, 500):
+        f = _Counting("y")
+        e = bound_many(f, [box], ratio_goal=1.0, max_evaluations=budget)[0]
+        assert f.rows <= budget and e.evaluations == f.rows, (budget, f.rows, e.evaluations)
+        # still guaranteed: it encloses the unbudgeted engine's attained range
+        assert e.outer.lo <= e_free.inner.lo and e_free.inner.hi <= e.outer.hi
+    with pytest.raises(ValueError, match="max_evaluations = 0"):
+        bound_many(free, [box], max_evaluations=0)
