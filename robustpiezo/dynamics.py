@@ -67,7 +67,7 @@ import numpy as np
 
 from robustpiezo import model, numeric, profiles
 from robustpiezo.bounds import Enclosure, as_box, bound, bound_many
-from robustpiezo.errors import InputError
+from robustpiezo.errors import InputError, RobustPiezoError
 from robustpiezo.intervals import Interval, interval
 from robustpiezo.physics import dynamics
 
@@ -1625,8 +1625,10 @@ def _check_described(
     reads ``parameters``); each unit is the quantity's (the numbers are SI); each tube's
     coordinate is the one its quantity reads; the step tube spans ``periods`` periods of
     the first mode and the Bode cells ``decades`` each side of ``f_r`` (the settings
-    describe the tubes: ``2 pi / omega_r`` and ``f_r`` taken over the proved enclosure
-    ``given.omega_r``)."""
+    describe the tubes: ``2 pi / omega_r`` and ``f_r`` taken over :func:`verifier_omega_r`,
+    an enclosure ``verify`` derives from the declared box itself: never the payload's
+    ``given.omega_r``, which a forger may widen, a true but looser claim, to let the
+    settings say more than the tubes cover)."""
     from fractions import Fraction
 
     from .results import decode_interval
@@ -1649,9 +1651,13 @@ def _check_described(
         coordinate = "f" if name.startswith("G_") else "t"
         if tube.get("coordinate") != coordinate:
             problems.append(f"payload.tubes.{name}.coordinate = {tube.get('coordinate')!r}: {name} reads {coordinate}")
-    wr = decode_interval(env.payload["given"]["omega_r"], f"{env.where}.payload.given.omega_r")
+    try:
+        wr = verifier_omega_r(env.base_box)
+    except (RobustPiezoError, ValueError, ArithmeticError) as exc:
+        problems.append(f"the settings cannot be checked: no enclosure of omega_r over the declared box ({exc})")
+        return
     wr_lo, wr_hi = float(wr.lo) * (1 - _RANGE_SLACK), float(wr.hi) * (1 + _RANGE_SLACK)
-    wr_text = f"[{float(wr.lo)!r}, {float(wr.hi)!r}]"
+    wr_text = f"[{float(wr.lo)!r}, {float(wr.hi)!r}] (verify's own enclosure over the declared box)"
     if "y_step" in arrays and arrays["y_step"]["cells"].shape[0]:
         end = float(arrays["y_step"]["cells"][-1, 1])
         longest = settings.periods * 2 * math.pi / wr_lo if wr_lo > 0 else math.inf
@@ -1673,6 +1679,17 @@ def _check_described(
                 f"payload.tubes.{name}: the cells span [{f_lo!r}, {f_hi!r}] Hz, not settings.decades = "
                 f"{settings.decades!r} decade(s) each side of f_r (omega_r in {wr_text} rad/s)"
             )
+
+
+def verifier_omega_r(box: Mapping[str, Interval]) -> Interval:
+    """``verify``'s own enclosure of ``omega_r`` (rad/s, Eq. 6) over ``box`` (the declared
+    box: stored parameters and declared tolerances), by the enclosure engine with a fixed
+    budget (4096 evaluations; the outer bound is guaranteed whenever the engine stops).
+    The dynamics settings are checked against it, never against an enclosure the file
+    states: a looser one, true, would widen the check."""
+    sub = {k: v for k, v in box.items() if k in _reads("omega_r")}
+    func = model.QUANTITIES["omega_r"].func
+    return bound_many(func, [sub], ratio_goal=1.001, samples=16, local=False, max_evaluations=4096)[0].outer
 
 
 def plot(report: DynamicsReport, path: str) -> Any:

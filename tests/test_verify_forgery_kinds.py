@@ -102,6 +102,23 @@ def test_dynamics_settings_that_do_not_describe_the_tubes_are_rejected(dyn_resul
     _rejected(r, fragment)
 
 
+@pytest.mark.parametrize(("key", "value"), [("periods", 20.0), ("periods", 0.5), ("decades", 0.25)])
+def test_dynamics_settings_are_checked_against_verify_s_own_omega_r(dyn_result, key, value):
+    # given.omega_r widened to [1, 1e9] rad/s (true: a looser claim that holds) used to
+    # widen the settings check with it: "20 periods" over a tube of one was accepted by
+    # the coverage. The check now uses verify's own enclosure over the declared box
+    r = copy.deepcopy(dyn_result)
+    r["payload"]["given"]["omega_r"] = [1.0, 1e9]
+    r["payload"]["settings"][key] = value
+    r["claims"] = dynamics.dynamics_claims(r["payload"])
+    report = results.verify(_rehashed(r))
+    given = [v for c, v in zip(r["claims"], report.verdicts, strict=True) if c["label"].startswith("omega_r over the box")]
+    assert [v.status for v in given] == ["holds"]  # the widened enclosure is true...
+    assert not report.ok  # ...and buys nothing
+    fragment = "payload.tubes.y_step: the cells end at" if key == "periods" else "payload.tubes.G_db: the cells span"
+    assert any(fragment in p and "verify's own enclosure" in p for p in report.problems), report.problems
+
+
 def test_dynamics_toml_settings_with_decimal_points_are_read(tmp_path):
     # TOML floats are read as exact Decimals: periods = 1.0 and decades = 0.5 are valid
     cfg = tmp_path / "d.toml"
