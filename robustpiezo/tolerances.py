@@ -811,7 +811,36 @@ def spec_from_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> Tol
                     PARAMETERS[k].unit,
                     "is a tolerance variable of [synthesis]: its values come from the tolerance",
                 )
+        for k in (*r.inputs, *r.over):
+            narrowed = _narrows(k, r.inputs.get(k), r.over.get(k), tol)
+            if narrowed:
+                part = "inputs" if k in r.inputs else "over"
+                value = float(r.inputs[k]) if k in r.inputs else [float(x) for x in r.over[k]]
+                raise InputError(f"{key}.{part}.{k}", value, PARAMETERS[k].unit, narrowed)
     return ToleranceSpec(name, variables, constraints, tol, source)
+
+
+def _narrows(name: str, fixed: Any, over: Any, tolerances: Any) -> str:
+    """Why a requirement's fixed input (``fixed``) or ``over`` range of ``name`` narrows
+    the declared tolerance of ``name`` (``""`` when it does not): a front states that every
+    requirement holds for every part and every value of the declared tolerances, so a
+    requirement checked over less would make it state more than its claims prove.
+    ``tolerances``: the declared box (a ToleranceSet, or ``name -> (lo, hi)`` exact)."""
+    if hasattr(tolerances, "uncertain_names"):  # a ToleranceSet (itself a mapping of Uncertain)
+        if name not in tolerances.uncertain_names():
+            return ""
+        lo, hi = tolerances[name].lo, tolerances[name].hi
+    else:
+        if name not in tolerances:
+            return ""
+        lo, hi = tolerances[name]
+    a, b = (Fraction(fixed), Fraction(fixed)) if over is None else (Fraction(over[0]), Fraction(over[1]))
+    if a <= lo and hi <= b:
+        return ""
+    return (
+        f"narrows the declared tolerance of {name}, [{float(lo)!r}, {float(hi)!r}]: a tolerance front holds for every"
+        " value of the declared tolerances (widen the range to cover it, or change the tolerance in [parameters])"
+    )
 
 
 # ---------------------------------------------------------------------------------
@@ -1059,6 +1088,20 @@ def _check_requirements(record: Mapping[str, Any], env: Any, cov: Any) -> None:
                 cov.problems.append(
                     f"{w}.{part}.{n}: {n} is a tolerance variable (its values come from each corner's tolerance)"
                 )
+        for part in ("inputs", "over"):
+            for n in sorted(r[part]):
+                value = r[part][n]
+                try:
+                    if part == "inputs":
+                        exact = exact_value(value, f"{w}.inputs.{n}")
+                        narrowed = _narrows(n, exact, None, env.tolerances)
+                    else:
+                        pair = [exact_value(x, f"{w}.over.{n}") for x in value]
+                        narrowed = _narrows(n, None, pair, env.tolerances)
+                except (TypeError, ValueError, IndexError) as exc:
+                    narrowed = f"not a value or [lo, hi] range ({exc})"
+                if narrowed:
+                    cov.problems.append(f"{w}.{part}.{n} = {value!r}: {narrowed}")
         q = f"|{r['quantity']}|" if r["abs"] else r["quantity"]
         lo, hi = (
             None if r[k] is None else encode_exact(exact_value(r[k], f"{w}.{k}")) for k in ("at_least", "at_most")
@@ -1106,6 +1149,13 @@ def front_coverage(env: Any) -> Any:
                 f"payload.spec.variables[{j}].nominal ({n} = {v['nominal']}) is not the declared parameter value"
             )
     _check_requirements(record, env, cov)
+    if not front:
+        # the writer refuses a spec infeasible at zero tolerance (InfeasibleAtZero), so a
+        # front has at least one corner; an empty one states nothing and is not a result
+        cov.problems.append(
+            "payload.front = []: a tolerance front has at least one corner (a spec that fails at zero tolerance"
+            " is refused, not written), so an empty front is not a complete result"
+        )
     corners = [[exact_value(x, f"front[{k}]") for x in c] for k, c in enumerate(front)]
     for a, ca in enumerate(corners):
         for b, cb in enumerate(corners):

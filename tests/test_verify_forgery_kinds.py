@@ -279,6 +279,57 @@ def test_front_whose_requirement_fixes_a_tolerance_variable_is_rejected(front_re
     _rejected(r, f"payload.spec.requirements[0].{part}.L: L is a tolerance variable")  # ...the front is not
 
 
+def _declared(r, name):
+    lo, hi = (results.exact_value(x, name) for x in r["tolerances"][name])
+    return lo, hi
+
+
+@pytest.mark.parametrize("part", ["inputs", "over"])
+def test_front_whose_requirement_narrows_a_declared_tolerance_is_rejected(front_result, part):
+    # hal (a declared tolerance) fixed at its lower end, or taken over the lower half of
+    # its range, in the f_r requirement: each corner's claim is then true over less than
+    # the declared box, while the front states every part for every value of it
+    lo, hi = _declared(front_result, "hal")
+
+    def edit(p):
+        r = p["spec"]["requirements"][1]
+        enc = results.encode_exact
+        r[part]["hal"] = enc(lo) if part == "inputs" else [enc(lo), enc((lo + hi) / 2)]
+
+    r = _front_forged(front_result, edit)
+    assert all(v.status == "holds" for v in results.verify(_rehashed(r)).verdicts)  # each claim is true...
+    _rejected(r, f"payload.spec.requirements[1].{part}.hal = ")  # ...the front is not
+    _rejected(r, "narrows the declared tolerance of hal")
+
+
+def test_front_requirement_over_a_wider_range_than_the_declared_tolerance_is_accepted(front_result):
+    # covering the declared tolerance is a stronger statement (here still true): no problem
+    lo, hi = _declared(front_result, "hal")
+
+    def edit(p):
+        p["spec"]["requirements"][1]["over"]["hal"] = [results.encode_exact(lo * 99 / 100), results.encode_exact(hi)]
+
+    r = _front_forged(front_result, edit)
+    report = results.verify(_rehashed(r))
+    assert not any("hal" in p for p in report.problems), report.problems
+
+
+def test_empty_front_is_rejected(front_result):
+    # the writer refuses a spec infeasible at zero tolerance: a front has at least one
+    # corner, and "front = []" (no claims to prove: every stored claim matches) is no result
+    _rejected(_front_forged(front_result, lambda p: p.__setitem__("front", [])), "payload.front = []")
+
+
+def test_synthesis_spec_narrowing_a_declared_tolerance_is_refused(tmp_path, capsys):
+    spec = tmp_path / "f.toml"
+    spec.write_text(_FRONT_SPEC.replace('at_least = "440"', 'at_least = "440"\nover = { hal = ["199e-6", "201e-6"] }'))
+    capsys.readouterr()
+    assert cli.main(["design", str(spec), "--json", str(tmp_path / "f.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "constraints[1].over.hal" in err and "narrows the declared tolerance" in err, err
+    assert not (tmp_path / "f.json").exists()
+
+
 def test_front_without_requirements_is_rejected(front_result):
     def edit(p):
         p["front"] = [["0.5", "2e-5"]]
