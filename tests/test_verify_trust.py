@@ -150,3 +150,71 @@ def test_bound_many_never_evaluates_beyond_max_evaluations():
         assert e.outer.lo <= e_free.inner.lo and e_free.inner.hi <= e.outer.hi
     with pytest.raises(ValueError, match="max_evaluations = 0"):
         bound_many(free, [box], max_evaluations=0)
+
+
+def _tight_y_result(rows: int = 0):
+    """An enclosure result over the default tolerance box (15 parameters): ``y`` within
+    the engine's own guaranteed enclosure (true, hard to re-prove in a few evaluations);
+    with ``rows``, one claim over that many payload boxes of ``hs`` instead."""
+    from robustpiezo import parameters
+    from robustpiezo.bounds import bound
+    from robustpiezo.model import QUANTITIES
+    from robustpiezo.uncertainty import ToleranceSet
+
+    ts = ToleranceSet.defaults()
+    tol = {k: (ts[k].lo, ts[k].hi) for k in ts.uncertain_names()}
+    box = {**ts.to_box(), "u": results.decode_interval([100, 100])}
+    enc = bound(QUANTITIES["y"].func, box)
+    claim = {"label": "y", "quantity": "y", "within": [float(enc.outer.lo), float(enc.outer.hi)]}
+    payload = {}
+    if rows:
+        hs = [float(ts["hs"].lo), float(ts["hs"].hi)]
+        payload = {"boxes": [[hs]] * rows}
+        claim["rows"] = {"payload": "boxes", "columns": ["hs"]}
+    return results.make_result(
+        "enclosure",
+        parameters={k: p.nominal for k, p in parameters.PARAMETERS.items() if k not in tol},
+        tolerances=tol,
+        box={"u": 100},
+        claims=[claim],
+        payload=payload,
+    )
+
+
+def _counted_verify(monkeypatch, result, budget):
+    counters = []
+    real = results.claim_function
+
+    def counting(*args, **kwargs):
+        func = real(*args, **kwargs)
+        box = {"n": 0}
+        counters.append(box)
+
+        def wrapped(p):
+            box["n"] += _rows(p)
+            return func(p)
+
+        wrapped.unit = getattr(func, "unit", "")
+        return wrapped
+
+    monkeypatch.setattr(results, "claim_function", counting)
+    report = results.verify(result, max_evaluations=budget)
+    return report, sum(c["n"] for c in counters)
+
+
+@pytest.mark.parametrize("budget", [8, 64, 300])
+def test_verify_max_evaluations_bounds_every_stage_of_a_claim(monkeypatch, budget):
+    # the enclosure engine's first stage used to run its own 400 iterations whatever the
+    # flag (about 700 evaluations of y here, at any --max-evaluations)
+    report, rows = _counted_verify(monkeypatch, _tight_y_result(), budget)
+    assert rows <= budget, rows
+    (v,) = report.verdicts
+    assert v.evaluations <= budget
+    if v.status != "holds":
+        assert v.status == "unproved" and "exhausted" in v.detail or "reached" in v.detail, v.detail
+
+
+def test_verify_max_evaluations_is_per_row_of_a_rows_claim(monkeypatch):
+    report, rows = _counted_verify(monkeypatch, _tight_y_result(rows=3), 16)
+    assert rows <= 3 * 16, rows
+    assert report.verdicts[0].status == "unproved"
