@@ -108,7 +108,11 @@ What ``verify`` checks
    one-box check take the rows left; a claim with per-row targets is proved side by
    side, row by row, by batched centred-form bisection (:func:`prove_sides`), first over
    the reduced boxes its ``given`` enclosures allow, then over the full box. A claim
-   holds when every piece's enclosure lies within (or outside) the claimed interval. A claim is *refuted* when the
+   holds when every piece's enclosure lies within (or outside) the claimed interval. Every
+   stage counts the boxes and points it evaluates against ``max_evaluations``
+   (``--max-evaluations``): per claim, and per row of a ``rows`` claim (the engine at
+   most half of it, its batches sharing the shares of their claims); no stage starts a
+   batch beyond it, and a claim it leaves undecided is unproved. A claim is *refuted* when the
    kernel's enclosure at a point of the box (a thin box: the varied parameters at floats,
    the others at their stored values) lies entirely on the wrong side: that is a proof,
    no extra package is needed. Where the thin enclosure straddles the bound, the 50-digit
@@ -2087,7 +2091,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``robustpiezo verify``."""
     parser.add_argument("result", help="a JSON result written by robustpiezo")
     parser.add_argument(
-        "--max-evaluations", type=int, default=4096, help="box evaluations allowed per claim (default 4096)"
+        "--max-evaluations",
+        type=int,
+        default=4096,
+        help="boxes and points evaluated per claim, every stage counted (per row of a claim over payload rows;"
+        " default 4096); a claim not decided within it is UNPROVED",
     )
     parser.add_argument(
         "--max-bytes", type=int, default=MAX_BYTES, help=f"largest result file read (default {MAX_BYTES} bytes)"

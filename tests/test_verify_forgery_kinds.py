@@ -112,7 +112,8 @@ def test_dynamics_settings_are_checked_against_verify_s_own_omega_r(dyn_result, 
     r["payload"]["settings"][key] = value
     r["claims"] = dynamics.dynamics_claims(r["payload"])
     report = results.verify(_rehashed(r))
-    given = [v for c, v in zip(r["claims"], report.verdicts, strict=True) if c["label"].startswith("omega_r over the box")]
+    pairs = zip(r["claims"], report.verdicts, strict=True)
+    given = [v for c, v in pairs if c["label"].startswith("omega_r over the box")]
     assert [v.status for v in given] == ["holds"]  # the widened enclosure is true...
     assert not report.ok  # ...and buys nothing
     fragment = "payload.tubes.y_step: the cells end at" if key == "periods" else "payload.tubes.G_db: the cells span"

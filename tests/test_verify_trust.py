@@ -211,7 +211,7 @@ def test_verify_max_evaluations_bounds_every_stage_of_a_claim(monkeypatch, budge
     (v,) = report.verdicts
     assert v.evaluations <= budget
     if v.status != "holds":
-        assert v.status == "unproved" and "exhausted" in v.detail or "reached" in v.detail, v.detail
+        assert v.status == "unproved" and ("exhausted" in v.detail or "reached" in v.detail), v.detail
 
 
 def test_verify_max_evaluations_is_per_row_of_a_rows_claim(monkeypatch):
