@@ -1141,6 +1141,10 @@ def front_coverage(env: Any) -> Any:
     nominal = {}
     for j, v in enumerate(record["variables"]):
         n = v["name"]
+        if n in nominal:
+            # each corner's parts map a name to one range: a second entry would replace
+            # the first's tolerance in every claim (L +- 3 % stated, L exact proved)
+            cov.problems.append(f"payload.spec.variables[{j}] ({n}): {n} is already a tolerance variable")
         nominal[n] = exact_value(v["nominal"], f"variables[{j}].nominal")
         if n in env.tolerances:
             cov.problems.append(f"payload.spec.variables[{j}] ({n}) is also a declared tolerance")

@@ -315,6 +315,18 @@ def test_front_requirement_over_a_wider_range_than_the_declared_tolerance_is_acc
     assert not any("hal" in p for p in report.problems), report.problems
 
 
+def test_front_listing_a_tolerance_variable_twice_is_rejected(front_result):
+    # L listed again with tolerance 0 in every corner: each corner's parts keep the last
+    # range of L (exact), so every claim holds with L fixed while the front states L +- r
+    def edit(p):
+        p["spec"]["variables"].append(dict(p["spec"]["variables"][0]))
+        p["front"] = [[*c, "0"] for c in p["front"]]
+
+    r = _front_forged(front_result, edit)
+    assert all(v.status == "holds" for v in results.verify(_rehashed(r)).verdicts)
+    _rejected(r, "payload.spec.variables[2] (L): L is already a tolerance variable")
+
+
 def test_empty_front_is_rejected(front_result):
     # the writer refuses a spec infeasible at zero tolerance: a front has at least one
     # corner, and "front = []" (no claims to prove: every stored claim matches) is no result
