@@ -471,10 +471,12 @@ def observer_claims(
     spec_lo, spec_hi = exact_bounds(spec)  # inside: |e| <= spec_lo <= spec; violated: |e| > spec_hi >= spec
     claims = []
 
-    def add(label: str, quantity: str, box: Mapping[str, Any], mode: str, target: Any) -> None:
+    def add(label: str, quantity: str, box: Mapping[str, Any], mode: str, target: Any, parts: str = "") -> None:
         c = {"label": label, "quantity": quantity, "box": dict(box), mode: target}
         if quantity in ("yhat_error", "force_bias", "leakage_gap"):
             c["args"] = args
+        if parts:
+            c["parts"] = parts
         claims.append(encode_claim(c, f"claim {label!r}"))
 
     for name, _ in HEADLINE:
@@ -483,7 +485,30 @@ def observer_claims(
             box.update(t=(1.0, 1.0), y=(0.0, 0.0))
         if name == "uo":
             box.update(y=(0.0, 0.0))
-        add(f"{name} enclosure", name, box, "within", tuple(payload["headline"][name]["outer"]))
+        entry = payload["headline"][name]
+        add(f"{name} enclosure", name, box, "within", tuple(entry["outer"]))
+        # the attained (inner) ends, each at its witness point (the engine's argmin /
+        # argmax): the point's enclosure lies at or below inner_lo (at or above
+        # inner_hi), so a part of the declared box attains a value that far out
+        inner_lo, inner_hi = (float(x) for x in entry["inner"])
+        for key, target in (("argmin", (-math.inf, inner_lo)), ("argmax", (inner_hi, math.inf))):
+            point = entry[key]
+            if not isinstance(point, dict) or not point:
+                raise ValueError(f"payload.headline.{name}.{key}: a witness point (the parameters' values) is needed")
+            at = dict(box)
+            for k, v in point.items():
+                x = float(v)
+                if k in box and not float(box[k][0]) <= x <= float(box[k][1]):
+                    raise ValueError(f"payload.headline.{name}.{key}.{k} = {v!r}: outside the analysis box")
+                at[k] = (x, x)
+            add(
+                f"{name} attains its {key[3:]} end {target} at payload.headline.{name}.{key}",
+                name,
+                at,
+                "within",
+                target,
+                parts="witness",
+            )
     for a, b in payload["horizon"]["proof_slabs_s"]:
         add(
             f"|e| <= spec on t in [{a!r}, {b!r}] s (horizon proof)",
@@ -623,7 +648,17 @@ def observer_coverage(env: Any) -> Any:
         cuts = [float(settings["T"] * i / n) for i in range(n + 1)]
         if envelope != [(cuts[i], cuts[i + 1]) for i in range(n)]:
             cov.problems.append(f"payload.envelope: {len(envelope)} slabs, not the settings' {n} equal slabs of [0, T]")
-    cov.informative.append("inner (attained) ranges, ratios, drivers, argmin/argmax, natural, run statistics")
+    for name in headline:
+        for key in ("argmin", "argmax"):
+            point = headline[name].get(key) if isinstance(headline[name], dict) else None
+            stray = sorted(set(point or {}) - set(env.tolerances) - {"t", "y"})
+            if stray:
+                # a witness is a part of the declared box: it may set only what the box varies
+                cov.problems.append(f"payload.headline.{name}.{key} sets {stray}: not declared tolerances nor t, y")
+    cov.statement.append(
+        "the headline's attained (inner) ends: each at its witness point (argmin, argmax), a part of the declared box"
+    )
+    cov.informative.append("the envelope's and other inner (attained) ranges, ratios, drivers, natural, run statistics")
     cov.informative.append("envelope inner lines; tolerances (text); horizon.searched_up_to_s")
     return cov
 

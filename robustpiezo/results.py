@@ -57,7 +57,7 @@ A claim is an object with these keys (every other key is refused)::
      "box": {"L": [lo, hi], ...},          # overrides the shared values
      "rows": {"payload": "inside", "columns": ["L", "hah"]},   # optional, see below
      "given": {"K": [lo, hi], ...},        # optional: enclosures the proof may use, see below
-     "parts": "nominal",                   # optional: tolerances deliberately overridden
+     "parts": "nominal",                   # optional: tolerances deliberately overridden ("witness": one part)
      "within": [lo, hi]}                   # or "outside": [lo, hi]
 
 The *box* of a claim is, from the weakest to the strongest: the registry's nominal value
@@ -78,7 +78,11 @@ reads) may use; each must be a holding claim of the same result (same quantity a
 bounds, no box), and the claim may set only the inputs the form reads. A tie target
 takes its source's value at every point; ties may not chain or form cycles, and a tie
 target may not be a declared tolerance. A claim that overrides a declared tolerance with a narrower interval must say
-``"parts": "nominal"`` (it is about nominal parts, e.g. the nominal paving).
+``"parts": "nominal"`` (it is about nominal parts, e.g. the nominal paving), or
+``"parts": "witness"``: a ``within`` claim at one part, every declared tolerance it
+narrows set to a single value inside it (an existential statement: "this part, which
+the declared box holds, attains a value in [lo, hi]"; an attained end of a range, e.g.
+``[-inf, inner_lo]`` at the enclosure's ``argmin``).
 
 Quantities: a name of :data:`robustpiezo.model.QUANTITIES`; ``"yhat_error"`` (and
 ``"yhat_error_exact"``) with ``args = {"observer_design": {name: value}}``, the observer
@@ -813,8 +817,8 @@ def _parse_claim(c: Any, i: int, where: str, tols: Mapping[str, Any]) -> Claim:
         raise ResultError(f"{where}.given: unknown enclosure(s) {unknown}; known {list(_LEMMAS)}")
     given = {k: decode_interval(v, f"{where}.given.{k}") for k, v in given.items()}
     parts = c.get("parts")
-    if parts is not None and parts != "nominal":
-        raise ResultError(f"{where}.parts = {_short(parts)}: the only value is 'nominal'")
+    if parts is not None and parts not in ("nominal", "witness"):
+        raise ResultError(f"{where}.parts = {_short(parts)}: must be 'nominal' or 'witness'")
     mode = "within" if "within" in c else "outside"
     target = decode_interval(c[mode], f"{where}.{mode}")
     return Claim(i, label, q, args, a, dict(tie), decoded, rows, parts, mode, target, c, row_targets, given)
@@ -1213,6 +1217,20 @@ def _claim_problem(claim: Claim, tols: Mapping[str, tuple[Fraction, Fraction]]) 
         )
     if claim.rows is not None and targets & set(claim.rows[1]):
         return f"tie targets {sorted(targets & set(claim.rows[1]))} are also row columns"
+    if claim.parts == "witness":
+        # one part of the declared box: each declared tolerance it sets is one value in it
+        if claim.mode != "within" or claim.rows is not None or claim.given or claim.tie:
+            return "a witness claim is a 'within' claim at one part (no rows, given or tie)"
+        bad = sorted(
+            k
+            for k, (lo, hi) in tols.items()
+            if k in claim.box
+            and not (
+                float(claim.box[k].lo) == float(claim.box[k].hi) and lo <= Fraction(float(claim.box[k].lo)) <= hi
+            )
+        )
+        if bad:
+            return f"a witness claim sets each declared tolerance to one value inside it; not so for {bad}"
     if claim.given:
         from . import model
 
@@ -1229,7 +1247,7 @@ def _claim_problem(claim: Claim, tols: Mapping[str, tuple[Fraction, Fraction]]) 
 
 def _narrowed(claim: Claim, tols: Mapping[str, tuple[Fraction, Fraction]]) -> list[str]:
     """The declared tolerances a ``within`` claim's box does not cover (exact comparison)."""
-    if claim.mode != "within" or claim.parts == "nominal":
+    if claim.mode != "within" or claim.parts in ("nominal", "witness"):
         return []
     narrow = [
         k

@@ -16,6 +16,7 @@ or crafts a hostile side file; each failed before its fix:
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import io
 import json
@@ -218,3 +219,71 @@ def test_verify_max_evaluations_is_per_row_of_a_rows_claim(monkeypatch):
     report, rows = _counted_verify(monkeypatch, _tight_y_result(rows=3), 16)
     assert rows <= 3 * 16, rows
     assert report.verdicts[0].status == "unproved"
+
+
+# ------------------------------------------------------------------ attained ends at witness points
+@pytest.fixture(scope="module")
+def obs_result(tmp_path_factory):
+    from robustpiezo import cli
+
+    d = tmp_path_factory.mktemp("obs")
+    (d / "c.toml").write_text("[observer]\nT = 2\nhorizon_max = 40\nslabs = 4\n")
+    path = d / "obs.json"
+    assert cli.main(["observer", "--config", str(d / "c.toml"), "--no-plot", "--json", str(path)]) == 0
+    return results.load_result(path)
+
+
+def _reclaimed(r):
+    from robustpiezo.observer_error import observer_claims
+
+    r["claims"] = observer_claims(r["parameters"], r["resolution"], r["payload"])
+    r["sha256"] = results.content_hash(r)
+    return r
+
+
+def test_the_observer_s_attained_ends_are_claimed_at_their_witness_points(obs_result):
+    report = results.verify(obs_result)
+    assert report.ok, (report.problems, [v for v in report.verdicts if v.status != "holds"])
+    witness = [c for c in obs_result["claims"] if c.get("parts") == "witness"]
+    assert len(witness) == 2 * len(obs_result["payload"]["headline"])
+    # independently: the kernel at each stored argmin (argmax) point lies at or below the
+    # attained lower end (at or above the upper end), and the point is in the declared box
+    from robustpiezo.intervals import Interval
+
+    env = results.parse_envelope(obs_result)
+    for c in witness:
+        claim = results.parse_claim(c)
+        box = {**env.base_box, **claim.box}
+        for k, (lo, hi) in env.tolerances.items():
+            assert lo <= results.exact_value(c["box"][k][0], k) <= hi
+        v = results.claim_function(claim.quantity, claim.abs, claim.tie, claim.args)(box)
+        assert isinstance(v, Interval)
+        assert float(claim.target.lo) <= float(v.lo) <= float(v.hi) <= float(claim.target.hi)
+
+
+def test_an_attained_end_no_part_reaches_is_not_verified(obs_result):
+    # y's attained lower end moved down to its guaranteed one (inside it: the payload is
+    # consistent, and this was VERIFIED as "informative"); the witness point does not get there
+    r = copy.deepcopy(obs_result)
+    y = r["payload"]["headline"]["y"]
+    y["inner"][0] = y["outer"][0]
+    report = results.verify(_reclaimed(r))
+    assert not report.ok
+    (bad,) = [v for v in report.verdicts if v.status != "holds"]
+    assert "attains its min end" in bad.label and bad.status in ("refuted", "unproved"), bad
+
+
+def test_a_witness_point_outside_the_declared_box_is_invalid(obs_result):
+    r = copy.deepcopy(obs_result)
+    hi = results.exact_value(r["tolerances"]["hs"][1], "hs")
+    r["payload"]["headline"]["f_r"]["argmax"]["hs"] = float(hi) * 1.1  # a thicker layer than any part
+    report = results.verify(_reclaimed(r))
+    bad = [v for v in report.verdicts if v.status != "holds"]
+    assert [v.status for v in bad] == ["invalid"] and "not so for ['hs']" in bad[0].detail, bad
+
+
+def test_a_witness_point_setting_a_fixed_parameter_is_rejected(obs_result):
+    r = copy.deepcopy(obs_result)
+    r["payload"]["headline"]["f_r"]["argmax"]["rho_a"] = 5000.0  # not a declared tolerance
+    report = results.verify(_reclaimed(r))
+    assert any("payload.headline.f_r.argmax sets ['rho_a']" in p for p in report.problems), report.problems
