@@ -1480,7 +1480,13 @@ def result(report: DynamicsReport, box: Mapping[str, Any], uncertain: Sequence[s
             "settings": dict(report.settings.__dict__),
             "uncertain": sorted(set(uncertain)),
             "modal": {
-                name: {"unit": model.QUANTITIES[name].unit, "outer": e.outer, "inner": e.inner}
+                name: {
+                    "unit": model.QUANTITIES[name].unit,
+                    "outer": e.outer,
+                    "inner": e.inner,
+                    "argmin": dict(e.argmin),
+                    "argmax": dict(e.argmax),
+                }
                 for name, e in report.modal.items()
             },
             "given": given,
@@ -1511,6 +1517,24 @@ def dynamics_claims(payload: Mapping[str, Any]) -> list[dict[str, Any]]:
     claims: list[dict[str, Any]] = [
         {"label": f"{name} enclosure", "quantity": name, "within": e["outer"]} for name, e in payload["modal"].items()
     ]
+    # each modal quantity's attained (inner) ends at its witness points (the engine's
+    # argmin / argmax, parts of the declared box): the point's enclosure lies at or
+    # beyond the end (results: a claim with parts = "witness")
+    for name, e in payload["modal"].items():
+        inner_lo, inner_hi = (float(x) for x in e["inner"])
+        for key, target in (("argmin", (-math.inf, inner_lo)), ("argmax", (inner_hi, math.inf))):
+            point = e[key]
+            if not isinstance(point, dict) or not point:
+                raise ValueError(f"payload.modal.{name}.{key}: a witness point (the parameters' values) is needed")
+            claims.append(
+                {
+                    "label": f"{name} attains its {key[3:]} end at payload.modal.{name}.{key}",
+                    "quantity": name,
+                    "box": {k: (float(v), float(v)) for k, v in point.items()},
+                    "parts": "witness",
+                    "within": target,
+                }
+            )
     given = payload["given"]
     claims += [
         {"label": f"{name} over the box (given to the tube claims)", "quantity": name, "within": given[name]}
@@ -1580,6 +1604,11 @@ def dynamics_coverage(env: Any) -> Any:
     for name, (lo, hi) in inner_modal.items():
         if not outer_modal[name][0] <= lo <= hi <= outer_modal[name][1]:
             cov.problems.append(f"payload.modal.{name}: the attained range is not inside the guaranteed one")
+        for key in ("argmin", "argmax"):
+            stray = sorted(set(modal[name].get(key) or {}) - set(env.tolerances))
+            if stray:
+                # a witness is a part of the declared box: it may set only the declared tolerances
+                cov.problems.append(f"payload.modal.{name}.{key} sets {stray}: not declared tolerances")
     for name, a in arrays.items():
         cells, outer, inner = a["cells"], a["outer"], a["inner"]
         if name in want and cells.shape[0] != want[name]:
@@ -1602,7 +1631,8 @@ def dynamics_coverage(env: Any) -> Any:
         for name, a in arrays.items()
     )
     cov.statement.append(f"modal enclosures {', '.join(sorted(modal))}; the outer bound of every cell: {tube_text}")
-    cov.informative.append("attained (inner) ranges of the modal quantities and of every cell; run times")
+    cov.statement.append("the modal quantities' attained (inner) ends: each at its witness point (argmin, argmax)")
+    cov.informative.append("attained (inner) ranges of every cell; run times")
     return cov
 
 

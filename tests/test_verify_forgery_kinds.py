@@ -120,6 +120,19 @@ def test_dynamics_settings_are_checked_against_verify_s_own_omega_r(dyn_result, 
     assert any(fragment in p and "verify's own enclosure" in p for p in report.problems), report.problems
 
 
+def test_dynamics_modal_attained_end_no_part_reaches_is_not_verified(dyn_result):
+    # f_r's attained upper end raised to its guaranteed one (consistent with it, and
+    # VERIFIED while attained ranges were informative): its witness point does not reach it
+    r = copy.deepcopy(dyn_result)
+    f_r = r["payload"]["modal"]["f_r"]
+    f_r["inner"][1] = f_r["outer"][1]
+    r["claims"] = dynamics.dynamics_claims(r["payload"])
+    report = results.verify(_rehashed(r))
+    bad = [v for v in report.verdicts if v.status != "holds"]
+    assert [v.label for v in bad] == ["f_r attains its max end at payload.modal.f_r.argmax"], bad
+    assert not report.ok
+
+
 def test_dynamics_toml_settings_with_decimal_points_are_read(tmp_path):
     # TOML floats are read as exact Decimals: periods = 1.0 and decades = 0.5 are valid
     cfg = tmp_path / "d.toml"
