@@ -2081,6 +2081,11 @@ def enclosure_coverage(env: Envelope) -> Coverage:
                 f"claim {claim.index}: box narrower than the declared tolerances for {narrow}"
                 " (it would not cover the declared uncertainty; mark a claim about nominal parts parts = 'nominal')"
             )
+        if claim.parts == "witness":
+            # existential: the reader must not take it for a statement about every part
+            cov.statement.append(
+                f"claim {claim.index} ({claim.label}) is about one part of the declared box (a witness), not every part"
+            )
     if env.payload:
         cov.informative.append(f"payload fields {sorted(env.payload)} (not re-proved)")
     return cov

@@ -287,3 +287,22 @@ def test_a_witness_point_setting_a_fixed_parameter_is_rejected(obs_result):
     r["payload"]["headline"]["f_r"]["argmax"]["rho_a"] = 5000.0  # not a declared tolerance
     report = results.verify(_reclaimed(r))
     assert any("payload.headline.f_r.argmax sets ['rho_a']" in p for p in report.problems), report.problems
+
+
+def test_a_witness_claim_in_an_enclosure_result_is_stated_as_one_part():
+    # an enclosure result's claims are its whole statement: a thin-box witness claim
+    # (narrower than the declared tolerances, which parts = "witness" allows) must not
+    # read as a statement about every part
+    r = _tight_y_result()
+    ex = results.exact_value
+    mid = {k: float((ex(a, k) + ex(b, k)) / 2) for k, (a, b) in r["tolerances"].items()}
+    point = {k: [x, x] for k, x in mid.items()}  # one float inside each declared tolerance
+    r["claims"] = [{**r["claims"][0], "box": point, "parts": "witness", "within": ["-inf", "inf"]}]
+    r["sha256"] = results.content_hash(r)
+    report = results.verify(r)
+    assert report.ok, (report.problems, report.verdicts)
+    assert any("is about one part of the declared box (a witness), not every part" in s for s in report.statement)
+    # without the marker the same thin box is narrower than the declared tolerances
+    del r["claims"][0]["parts"]
+    r["sha256"] = results.content_hash(r)
+    assert not results.verify(r).ok
