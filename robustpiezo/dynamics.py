@@ -1523,9 +1523,9 @@ def dynamics_claims(payload: Mapping[str, Any]) -> list[dict[str, Any]]:
     for name, e in payload["modal"].items():
         inner_lo, inner_hi = (float(x) for x in e["inner"])
         for key, target in (("argmin", (-math.inf, inner_lo)), ("argmax", (inner_hi, math.inf))):
-            point = e[key]
+            point = e.get(key)
             if not isinstance(point, dict) or not point:
-                raise ValueError(f"payload.modal.{name}.{key}: a witness point (the parameters' values) is needed")
+                continue  # no witness: the coverage rejects the payload (dynamics_coverage)
             claims.append(
                 {
                     "label": f"{name} attains its {key[3:]} end at payload.modal.{name}.{key}",
@@ -1605,7 +1605,14 @@ def dynamics_coverage(env: Any) -> Any:
         if not outer_modal[name][0] <= lo <= hi <= outer_modal[name][1]:
             cov.problems.append(f"payload.modal.{name}: the attained range is not inside the guaranteed one")
         for key in ("argmin", "argmax"):
-            stray = sorted(set(modal[name].get(key) or {}) - set(env.tolerances))
+            point = modal[name].get(key)
+            if not isinstance(point, dict) or not point:
+                cov.problems.append(
+                    f"payload.modal.{name}.{key}: no witness point for the attained range (a result written"
+                    " before attained ends were claimed: write it again)"
+                )
+                continue
+            stray = sorted(set(point) - set(env.tolerances))
             if stray:
                 # a witness is a part of the declared box: it may set only the declared tolerances
                 cov.problems.append(f"payload.modal.{name}.{key} sets {stray}: not declared tolerances")

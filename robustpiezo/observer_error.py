@@ -492,9 +492,9 @@ def observer_claims(
         # inner_hi), so a part of the declared box attains a value that far out
         inner_lo, inner_hi = (float(x) for x in entry["inner"])
         for key, target in (("argmin", (-math.inf, inner_lo)), ("argmax", (inner_hi, math.inf))):
-            point = entry[key]
+            point = entry.get(key)
             if not isinstance(point, dict) or not point:
-                raise ValueError(f"payload.headline.{name}.{key}: a witness point (the parameters' values) is needed")
+                continue  # no witness: the coverage rejects the payload (observer_coverage)
             at = dict(box)
             for k, v in point.items():
                 x = float(v)
@@ -651,7 +651,10 @@ def observer_coverage(env: Any) -> Any:
     for name in headline:
         for key in ("argmin", "argmax"):
             point = headline[name].get(key) if isinstance(headline[name], dict) else None
-            stray = sorted(set(point or {}) - set(env.tolerances) - {"t", "y"})
+            if not isinstance(point, dict) or not point:
+                cov.problems.append(f"payload.headline.{name}.{key}: no witness point for the attained range")
+                continue
+            stray = sorted(set(point) - set(env.tolerances) - {"t", "y"})
             if stray:
                 # a witness is a part of the declared box: it may set only what the box varies
                 cov.problems.append(f"payload.headline.{name}.{key} sets {stray}: not declared tolerances nor t, y")

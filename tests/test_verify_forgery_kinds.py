@@ -133,6 +133,16 @@ def test_dynamics_modal_attained_end_no_part_reaches_is_not_verified(dyn_result)
     assert not report.ok
 
 
+def test_dynamics_result_without_witness_points_is_rejected_not_malformed(dyn_result):
+    # a result written before the attained ends were claimed (no argmin/argmax in modal):
+    # well-formed (not exit 2), but its attained ranges are not covered: REJECTED
+    r = copy.deepcopy(dyn_result)
+    for e in r["payload"]["modal"].values():
+        del e["argmin"], e["argmax"]
+    r["claims"] = dynamics.dynamics_claims(r["payload"])
+    _rejected(r, "payload.modal.f_r.argmin: no witness point for the attained range")
+
+
 def test_dynamics_toml_settings_with_decimal_points_are_read(tmp_path):
     # TOML floats are read as exact Decimals: periods = 1.0 and decades = 0.5 are valid
     cfg = tmp_path / "d.toml"
