@@ -279,7 +279,8 @@ class ModelQuantity:
 
     def prechecked(self, hull: Mapping[str, Any]) -> Callable[[Mapping[str, Any]], Any] | None:
         """This quantity without the per-call parameter checks, once the mapping ``hull``
-        has passed them; ``None`` when it does not (then every call checks, as before).
+        has passed them, specialised to the query (:class:`robustpiezo.plan.Plan`);
+        ``None`` when the checks refuse ``hull`` (then every call checks, as before).
 
         Sound for a caller whose every mapping holds, per name, values that ``hull``'s
         value encloses, of the same kinds, in arrays of one shape: the checks
@@ -291,13 +292,60 @@ class ModelQuantity:
         mapping it evaluates holds sub-boxes, faces, centres and corners of the design
         box times the uncertain box (``hull``), the same fixed values, and kernel
         intervals or AD numbers over them, all of the batch's shape ``(n,)``.
+
+        The plan (:mod:`robustpiezo.plan`) folds what depends on the fixed values only
+        and checks the physics' derived values once, on ``hull``; it gives the unchecked
+        evaluation's results bit for bit, and is that evaluation for a mapping of another
+        query. The names it traces are those whose ``hull`` value is an interval wider
+        than a rounded decimal (:func:`_traced_names`); a misjudged name costs speed
+        only (a fixed name traced is not folded; a traced name taken for fixed makes the
+        plan fall back to the direct evaluation). Without a plan (the physics reads a
+        recorded value for more than a check) the unchecked evaluation runs.
         """
         from ..model import QUANTITIES
         from ..physics._checks import check_parameter_values
+        from ..plan import cached_plan
 
         try:
             check_parameter_values(self._model_mapping(hull))
         except (KeyError, TypeError, ValueError):  # refused or incomplete: check per call
             return None
         unchecked = QUANTITIES[self.quantity].unchecked
-        return lambda p: self._evaluate(unchecked, p)
+
+        def direct(p: Mapping[str, Any]) -> Any:
+            return self._evaluate(unchecked, p)
+
+        key = self._plan_key()
+        if key is None:
+            return direct
+        plan = cached_plan(key, direct, hull, _traced_names(hull), direct, (_rebuilt_evaluator, (self, dict(hull))))
+        return plan if plan is not None else direct
+
+    def _plan_key(self) -> Any:
+        """A hashable description of this quantity (None: a given value without one)."""
+        from ..plan import _constant_key
+
+        given = []
+        for k in sorted(self.given):
+            ck = _constant_key(self.given[k], [])
+            if ck[0] == "o":
+                return None
+            given.append((k, ck))
+        return (self.quantity, tuple(sorted(self.sets.items())), tuple(given), self.absolute)
+
+
+def _traced_names(hull: Mapping[str, Any]) -> list[str]:
+    """The names of ``hull`` that vary within the query: intervals wider than the
+    enclosure of a decimal (a few ulps: a fixed value ``interval("0.1")`` is one)."""
+    out = []
+    for k, v in hull.items():
+        if isinstance(v, Interval) and v.shape == ():
+            lo, hi = float(v.lo), float(v.hi)
+            if lo < hi and hi - lo > 1e-12 * max(abs(lo), abs(hi)):
+                out.append(k)
+    return out
+
+
+def _rebuilt_evaluator(quantity: ModelQuantity, hull: Mapping[str, Any]) -> Callable[[Mapping[str, Any]], Any] | None:
+    """:meth:`ModelQuantity.prechecked` again (how a plan unpickles: rebuilt from its data)."""
+    return quantity.prechecked(hull)
