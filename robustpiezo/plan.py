@@ -82,10 +82,10 @@ from . import numeric
 from .autodiff import IntervalDual, seed
 from .intervals import Interval
 
-__all__ = ["Plan", "PlanRefused", "Tracer", "cached_plan", "record"]
+__all__ = ["Plan", "PlanRefusedError", "Tracer", "cached_plan", "record"]
 
 
-class PlanRefused(Exception):
+class PlanRefusedError(Exception):
     """The recording read a tracer's value for something other than a check (a branch,
     a truth value, a shape): the quantity is evaluated directly."""
 
@@ -103,9 +103,9 @@ class _Tape:
         #: physics that catches the exception cannot hide it)
         self.refused: str | None = None
 
-    def refuse(self, why: str) -> PlanRefused:
+    def refuse(self, why: str) -> PlanRefusedError:
         self.refused = self.refused or why
-        return PlanRefused(why)
+        return PlanRefusedError(why)
 
     def leaf(self, name: str, value: Any) -> Tracer:
         t = Tracer(self, len(self.nodes), value)
@@ -196,7 +196,7 @@ class Tracer:
 
     Supports what the physics is written with (``+ - * /``, integer ``**``, the
     :mod:`robustpiezo.numeric` functions); a truth value, a comparison or a conversion
-    refuses the recording (:class:`PlanRefused`)."""
+    refuses the recording (:class:`PlanRefusedError`)."""
 
     __slots__ = ("node", "tape", "value")
     __array_ufunc__ = None  # numpy and the kernel defer to the reflected operators
@@ -383,7 +383,7 @@ def record(
     everything they will take (SI units). ``direct``: the function ``Plan`` falls back to
     (default ``quantity``). ``fold=False`` records the fixed values as nodes too (no
     folding: every operation of the direct evaluation runs per batch; for tests and the
-    operation counts). Raises :class:`PlanRefused` (or the physics' own error on the
+    operation counts). Raises :class:`PlanRefusedError` (or the physics' own error on the
     hull) when no plan can be made.
     """
     tape = _Tape()
@@ -393,7 +393,7 @@ def record(
         p[name] = tape.leaf(name, hull[name])
     out = quantity(p)
     if tape.refused is not None:
-        raise PlanRefused(tape.refused)
+        raise PlanRefusedError(tape.refused)
     leaves = list(names)
     fixed = {k: v for k, v in hull.items() if k not in names}
     if not isinstance(out, Tracer):  # no traced value reaches the output: a constant
@@ -420,7 +420,7 @@ def record(
         if k not in live:
             continue
         if len(ops) > 2:  # pragma: no cover - every recorded function has 1 or 2 operands
-            raise PlanRefused(f"{fn} with {len(ops)} operands")
+            raise PlanRefusedError(f"{fn} with {len(ops)} operands")
         idx = []
         for kind, x in ops:
             if kind == "n":
@@ -465,7 +465,7 @@ def _same_bits(a: Any, b: Any) -> bool:
 def confirm(plan: Plan, hull: Mapping[str, Any], traced: list[str]) -> None:
     """Compare ``plan`` with its direct evaluation, bit for bit, on sample boxes of the
     hull, as intervals and as interval AD numbers in every traced name; raises
-    :class:`PlanRefused` on any difference (in a value, a gradient or an exception)."""
+    :class:`PlanRefusedError` on any difference (in a value, a gradient or an exception)."""
     box = _samples(hull, traced)
     for mapping in (box, seed(box, traced)):
         outcomes = []
@@ -476,7 +476,7 @@ def confirm(plan: Plan, hull: Mapping[str, Any], traced: list[str]) -> None:
                 outcomes.append(("raised", type(exc)))
         (ka, a), (kb, b) = outcomes
         if ka != kb or (ka == "value" and not _same_bits(a, b)) or (ka == "raised" and a is not b):
-            raise PlanRefused("the plan and the direct evaluation differ on a sample box")
+            raise PlanRefusedError("the plan and the direct evaluation differ on a sample box")
 
 
 _CACHE: dict[Any, Plan | None] = {}
@@ -512,12 +512,10 @@ def cached_plan(
     try:
         plan = record(quantity, hull, traced, direct, rebuild)
         confirm(plan, hull, traced)
-    except Exception:  # noqa: BLE001 - any failure: no plan, the direct evaluation runs (as before)
+    except Exception:  # any failure: no plan, the direct evaluation runs (as before)
         plan = None
     if full is not None:
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
         _CACHE[full] = plan
     return plan
-
-
