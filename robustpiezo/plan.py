@@ -94,7 +94,8 @@ class _Tape:
     """The nodes of one recording: ``nodes[k] = (fn, operands)``, an operand being
     ``("n", node index)`` or ``("c", constant)``; leaves have ``fn = None``."""
 
-    def __init__(self) -> None:
+    def __init__(self, identities: bool = False) -> None:
+        self.identities = identities
         self.nodes: list[tuple[Any, tuple[tuple[str, Any], ...]]] = []
         self.tracers: list[Tracer] = []
         self.memo: dict[Any, Tracer] = {}
@@ -119,6 +120,10 @@ class _Tape:
         ops = tuple(("n", a.node) if isinstance(a, Tracer) and a.tape is self else ("c", a) for a in args)
         if any(isinstance(a, Tracer) and a.tape is not self for a in args):
             raise self.refuse("tracers of two recordings mixed")
+        if self.identities:
+            same = _identity(fn, args)
+            if same is not None:
+                return same
         key = (fn, tuple(o[1] if o[0] == "n" else _constant_key(o[1], self.keep) for o in ops))
         hit = self.memo.get(key)
         if hit is not None:
@@ -129,6 +134,44 @@ class _Tape:
         self.tracers.append(t)
         self.memo[key] = t
         return t
+
+
+def _exact_number(c: Any) -> float | None:
+    """The real number a constant is exactly (a Python or numpy number, or a thin scalar
+    ``Interval``), or None."""
+    if isinstance(c, (bool, np.bool_)):
+        return None
+    if isinstance(c, (int, float, np.integer, np.floating)):
+        return float(c) if float(c) == c else None
+    if isinstance(c, Interval) and c.shape == () and float(c.lo) == float(c.hi):
+        return float(c.lo)
+    return None
+
+
+def _identity(fn: Any, args: tuple[Any, ...]) -> Tracer | None:
+    """The operand ``x`` of ``0 + x``, ``x + 0``, ``x - 0``, ``1 * x``, ``x * 1``, ``x / 1``
+    (``x`` a tracer, the other operand exactly that number): the exact result of the
+    operation is ``x`` itself, so ``x``'s enclosure encloses it; the kernel's result is
+    ``x`` rounded outward once more (an ulp wider; AD numbers: the same partials). Used
+    only with ``identities=True`` (:func:`record`): tighter than the direct evaluation,
+    never by reordering or re-associating a rounded operation (none is left out that
+    rounds anything: each of these is exact)."""
+    if len(args) != 2:
+        return None
+    a, b = args
+    if fn is operator.add or fn is operator.sub:
+        if isinstance(a, Tracer) and _exact_number(b) == 0.0:
+            return a
+        if fn is operator.add and isinstance(b, Tracer) and _exact_number(a) == 0.0:
+            return b
+    elif fn is operator.mul:
+        if isinstance(a, Tracer) and _exact_number(b) == 1.0:
+            return a
+        if isinstance(b, Tracer) and _exact_number(a) == 1.0:
+            return b
+    elif fn is operator.truediv and isinstance(a, Tracer) and _exact_number(b) == 1.0:
+        return a
+    return None
 
 
 def _constant_key(c: Any, keep: list[Any]) -> Any:
@@ -376,6 +419,7 @@ def record(
     direct: Callable[[Mapping[str, Any]], Any] | None = None,
     rebuild: tuple[Any, ...] | None = None,
     fold: bool = True,
+    identities: bool = False,
 ) -> Plan:
     """The :class:`Plan` of ``quantity`` (a function of one mapping, written once over
     number kinds) for the query whose mapping ``hull`` holds the fixed values and, for
@@ -383,10 +427,12 @@ def record(
     everything they will take (SI units). ``direct``: the function ``Plan`` falls back to
     (default ``quantity``). ``fold=False`` records the fixed values as nodes too (no
     folding: every operation of the direct evaluation runs per batch; for tests and the
-    operation counts). Raises :class:`PlanRefusedError` (or the physics' own error on the
+    operation counts). ``identities=True`` also leaves out the exact operations
+    ``0 + x``, ``1 * x``, ... (:func:`_identity`): tighter enclosures than the direct
+    evaluation's, no longer the same bits. Raises :class:`PlanRefusedError` (or the physics' own error on the
     hull) when no plan can be made.
     """
-    tape = _Tape()
+    tape = _Tape(identities)
     names = list(traced) if fold else list(hull)
     p = dict(hull)
     for name in names:
@@ -479,6 +525,40 @@ def confirm(plan: Plan, hull: Mapping[str, Any], traced: list[str]) -> None:
             raise PlanRefusedError("the plan and the direct evaluation differ on a sample box")
 
 
+def _within(a: Any, b: Any) -> bool:
+    """Every enclosure of ``a`` lies inside ``b``'s (values; AD numbers: also partials)."""
+    if isinstance(a, IntervalDual) or isinstance(b, IntervalDual):
+        return (
+            isinstance(a, IntervalDual)
+            and isinstance(b, IntervalDual)
+            and a.cols == b.cols
+            and _within(a.value, b.value)
+            and _within(a.part, b.part)
+        )
+    if not (isinstance(a, Interval) and isinstance(b, Interval)) or a.shape != b.shape:
+        return False
+    return bool(np.all(b.lo <= a.lo) and np.all(a.hi <= b.hi))
+
+
+def confirm_within(plan: Plan, reference: Plan, hull: Mapping[str, Any], traced: list[str]) -> None:
+    """Check, on the sample boxes of :func:`confirm`, that ``plan`` (recorded with
+    ``identities=True``) gives enclosures inside those of ``reference`` (the plan with
+    the direct evaluation's bits); raises :class:`PlanRefusedError` otherwise. A sanity
+    check of the recording: the soundness of the left-out operations is the argument of
+    :func:`_identity`."""
+    box = _samples(hull, traced)
+    for mapping in (box, seed(box, traced)):
+        try:
+            ours, theirs = plan.replay(mapping), reference.replay(mapping)
+        except (ArithmeticError, ValueError) as exc:
+            raise PlanRefusedError("a sample box raises") from exc
+        if not _within(ours, theirs):
+            raise PlanRefusedError("the simplified plan is not inside the direct evaluation on a sample box")
+
+
+#: whether plans leave out the exact operations ``0 + x``, ``1 * x``, ... (:func:`_identity`)
+IDENTITIES = False
+
 _CACHE: dict[Any, Plan | None] = {}
 _CACHE_SIZE = 64
 
@@ -500,18 +580,26 @@ def cached_plan(
     traced: list[str],
     direct: Callable[[Mapping[str, Any]], Any],
     rebuild: tuple[Any, ...] | None = None,
+    identities: bool | None = None,
 ) -> Plan | None:
     """The confirmed plan of ``quantity`` for ``hull`` (:func:`record`, then
     :func:`confirm`), or ``None`` when it is refused; cached per process under ``key``
-    (a hashable description of the quantity) and the hull's bits."""
+    (a hashable description of the quantity) and the hull's bits. ``identities``
+    (default :data:`IDENTITIES`): the plan also leaves out exact operations (checked
+    against the confirmed plain plan with :func:`confirm_within`)."""
+    identities = IDENTITIES if identities is None else identities
     hk = _hull_key(hull)
-    full = None if hk is None else (key, tuple(traced), hk)
+    full = None if hk is None else (key, tuple(traced), hk, identities)
     if full is not None and full in _CACHE:
         return _CACHE[full]
     plan: Plan | None
     try:
         plan = record(quantity, hull, traced, direct, rebuild)
         confirm(plan, hull, traced)
+        if identities:
+            simpler = record(quantity, hull, traced, direct, rebuild, identities=True)
+            confirm_within(simpler, plan, hull, traced)
+            plan = simpler
     except Exception:  # any failure: no plan, the direct evaluation runs (as before)
         plan = None
     if full is not None:
