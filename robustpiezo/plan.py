@@ -73,6 +73,7 @@ from __future__ import annotations
 import operator
 import struct
 import sys
+import threading
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -374,6 +375,8 @@ class Plan:
         self.ops_direct = ops_direct
         self.rebuild = rebuild
         self._nkeys = len(leaves) + len(fixed)
+        self.memo = _RowMemo(self) if MEMO and steps else None
+        self._lock = threading.Lock()
 
     @property
     def ops(self) -> int:
@@ -400,6 +403,9 @@ class Plan:
     def __call__(self, p: Mapping[str, Any]) -> Any:
         if not self.applies(p):
             return self.direct(p)
+        if self.memo is not None and _memo_applies(p, self.leaves):
+            with self._lock:
+                return self.memo.replay(p)
         return self.replay(p)
 
     def replay(self, p: Mapping[str, Any]) -> Any:
@@ -410,6 +416,183 @@ class Plan:
         for fn, o, a, b in self.steps:
             reg[o] = fn(reg[a]) if b < 0 else fn(reg[a], reg[b])
         return reg[self.out]
+
+
+#: whether plans keep the per-row results of their variable-only parts (:class:`_RowMemo`)
+MEMO = True
+
+#: a part (the nodes of one support) with fewer steps is recomputed on every row: its
+#: kernel calls cost less than the look-ups
+MEMO_MIN_STEPS = 6
+
+#: rows a part keeps at most (then it starts again, empty)
+MEMO_MAX_ROWS = 1 << 20
+
+
+def _memo_applies(p: Mapping[str, Any], leaves: list[str]) -> bool:
+    """Every leaf a kernel ``Interval`` of one shape ``(n,)`` (the natural evaluations)."""
+    n = None
+    for k in leaves:
+        v = p[k]
+        if type(v) is not Interval or v.lo.ndim != 1:
+            return False
+        if n is None:
+            n = v.lo.shape[0]
+        elif v.lo.shape[0] != n:
+            return False
+    return n is not None
+
+
+class _Part:
+    """The steps of one support (a set of leaves): its imports (results of smaller
+    supports it reads), exports (its results read by larger supports, or the output),
+    and, when memoised, the rows computed so far: ``index`` maps the bits of a row's
+    leaf bounds to the row's position in ``store`` (per export: lower and upper bounds)."""
+
+    def __init__(self, support: frozenset[int], steps: list[tuple[Any, int, int, int]]) -> None:
+        self.support = sorted(support)
+        self.steps = steps
+        self.imports: list[int] = []
+        self.exports: list[int] = []
+        self.memoised = len(steps) >= MEMO_MIN_STEPS
+        self.clear()
+
+    def clear(self) -> None:
+        self.index: dict[bytes, int] = {}
+        self.count = 0
+        self.store: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def put(self, reg: int, at: int, value: Any) -> None:
+        """The rows ``at, at + 1, ...`` of export ``reg`` (growing the store by doubling)."""
+        if type(value) is not Interval or value.lo.ndim != 1:
+            raise _NoMemoError
+        k = value.lo.shape[0]
+        lo, hi = self.store.get(reg, (np.empty(0), np.empty(0)))
+        if at + k > lo.shape[0]:
+            cap = max(2 * lo.shape[0], at + k, 1024)
+            lo, hi = np.concatenate([lo[:at], np.empty(cap - at)]), np.concatenate([hi[:at], np.empty(cap - at)])
+            self.store[reg] = (lo, hi)
+        lo[at : at + k] = value.lo
+        hi[at : at + k] = value.hi
+
+
+class _NoMemoError(Exception):
+    """A result of an unexpected shape: this batch is replayed plainly."""
+
+
+class _RowMemo:
+    """The per-row results of a plan's parts that depend on some of the variables only.
+
+    A paving evaluates the same rows again and again: the faces and corners of
+    neighbouring boxes share their bounds, and a box's children share its faces (on the
+    2-D plain query 109323 natural-evaluation rows hold 4100 distinct thickness rows).
+    The nodes of the plan are grouped by their support (the leaves they depend on); a
+    part of at least :data:`MEMO_MIN_STEPS` steps keeps the results of the rows it has
+    computed, keyed by the bits of the rows' bounds in its support, and computes only
+    the rows it has not seen (each distinct one once), with the same steps.
+
+    The same bits: the kernel's operations are elementwise (each row of a result is a
+    function of the same row of the operands; the batch a row is in changes the speed,
+    never the floats: the property that makes a paving independent of its batches and
+    workers), so a row's value computed in an earlier batch is the value the direct
+    evaluation computes in this one. Kernel ``Interval`` rows only (AD numbers are
+    replayed plainly)."""
+
+    def __init__(self, plan: Plan) -> None:
+        support: dict[int, frozenset[int]] = {i: frozenset([i]) for i in range(len(plan.leaves))}
+        groups: dict[frozenset[int], list[tuple[Any, int, int, int]]] = {}
+        for step in plan.steps:
+            _fn, o, a, b = step
+            support[o] = support.get(a, frozenset()) | (support.get(b, frozenset()) if b >= 0 else frozenset())
+            groups.setdefault(support[o], []).append(step)
+        self.plan = plan
+        # subsets first: an operand's support is a subset of its node's
+        self.parts = [_Part(sup, groups[sup]) for sup in sorted(groups, key=len)]
+        owner = {o: part for part in self.parts for (_fn, o, _a, _b) in part.steps}
+        for part in self.parts:
+            for _fn, _o, a, b in part.steps:
+                for r in (a, b):
+                    src = owner.get(r)
+                    if src is not None and src is not part:
+                        if r not in src.exports:
+                            src.exports.append(r)
+                        if r not in part.imports:
+                            part.imports.append(r)
+        self.owner = owner
+        self.out_part = owner.get(plan.out)
+        if self.out_part is not None and plan.out not in self.out_part.exports:
+            self.out_part.exports.append(plan.out)
+
+    def replay(self, p: Mapping[str, Any]) -> Any:
+        try:
+            return self._replay(p)
+        except _NoMemoError:
+            for part in self.parts:
+                part.clear()
+            return self.plan.replay(p)
+
+    def _replay(self, p: Mapping[str, Any]) -> Any:
+        plan = self.plan
+        leaves = [p[name] for name in plan.leaves]
+        n = leaves[0].lo.shape[0]
+        reg = list(plan.registers)
+        rows_of: dict[int, np.ndarray] = {}  # memoised part: store position of every row
+        full: dict[int, Any] = {}  # exports of parts computed on every row
+
+        def value(r: int, rows: np.ndarray | None) -> Any:
+            src = self.owner[r]
+            if src.memoised:
+                at = rows_of[id(src)] if rows is None else rows_of[id(src)][rows]
+                lo, hi = src.store[r]
+                return Interval._make(lo[at], hi[at])
+            return full[r] if rows is None else full[r][rows]
+
+        for part in self.parts:
+            if not part.memoised:
+                for i in part.support:
+                    reg[i] = leaves[i]
+                for r in part.imports:
+                    reg[r] = value(r, None)
+                for fn, o, a, b in part.steps:
+                    reg[o] = fn(reg[a]) if b < 0 else fn(reg[a], reg[b])
+                for r in part.exports:
+                    full[r] = reg[r]
+                continue
+            if part.count + n > MEMO_MAX_ROWS:
+                part.clear()
+            key = np.empty((n, 2 * len(part.support)))
+            for j, i in enumerate(part.support):
+                key[:, 2 * j] = leaves[i].lo
+                key[:, 2 * j + 1] = leaves[i].hi
+            keys = key.view(np.dtype((np.void, key.shape[1] * 8))).ravel().tolist()
+            index, nxt, new_rows, at = part.index, part.count, [], []
+            for row, kb in enumerate(keys):
+                pos = index.get(kb)
+                if pos is None:
+                    pos = index[kb] = nxt
+                    nxt += 1
+                    new_rows.append(row)
+                at.append(pos)
+            rows_of[id(part)] = np.array(at, dtype=np.intp)
+            if new_rows:
+                rows = np.array(new_rows, dtype=np.intp)
+                for i in part.support:
+                    reg[i] = Interval._make(leaves[i].lo[rows], leaves[i].hi[rows])
+                for r in part.imports:
+                    reg[r] = value(r, rows)
+                try:
+                    for fn, o, a, b in part.steps:
+                        reg[o] = fn(reg[a]) if b < 0 else fn(reg[a], reg[b])
+                except BaseException:
+                    for kb in (keys[r] for r in new_rows):  # nothing stored for these rows
+                        index.pop(kb, None)
+                    raise
+                for r in part.exports:
+                    part.put(r, part.count, reg[r])
+                part.count = nxt
+        if self.out_part is None:  # pragma: no cover - a plan's output is one of its steps
+            raise _NoMemoError
+        return value(plan.out, None)
 
 
 def record(

@@ -282,3 +282,28 @@ def test_tracer_has_no_truth_value_comparison_or_shape():
     assert tape.refused is not None
     assert isinstance(2 * t + numeric.sqrt(t), plan.Tracer)
     assert isinstance(seed({"L": Interval(1.0, 2.0)}, ["L"])["L"], IntervalDual)
+
+
+@settings(max_examples=6, deadline=None)
+@given(picks=st.lists(st.lists(st.integers(0, 7), min_size=5, max_size=40), min_size=2, max_size=5))
+def test_the_row_memo_gives_the_direct_evaluations_bits_across_batches(picks):
+    # batches drawn from a few thickness values (rows repeat within a batch and from one
+    # batch to the next, as the faces of neighbouring boxes do) and distinct lengths:
+    # the memoised parts computed on earlier rows give the same floats
+    hull = {**_FIXED, "L": Interval(5e-3, 30e-3), "hah": Interval(50e-6, 300e-6), "hal": Interval(50e-6, 300e-6)}
+    grid = np.linspace(50e-6, 300e-6, 9)
+    rng = np.random.default_rng(len(picks))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plans = [plan.record(QUANTITIES[q].unchecked, hull, ["L", "hah", "hal"]) for q in ("y", "f_r", "F_b")]
+        for pl in plans:
+            assert pl.memo is not None and any(part.memoised for part in pl.memo.parts)
+        for pick in picks:
+            k = np.array(pick)
+            h = Interval._make(grid[k], np.where(k % 2 == 0, grid[k], grid[k + 1]))  # thin and wide rows
+            length = np.sort(rng.uniform(5e-3, 30e-3, (len(pick), 2)), axis=1)
+            box = {**_FIXED, "L": Interval._make(length[:, 0].copy(), length[:, 1].copy()), "hah": h, "hal": h}
+            for pl in plans:
+                assert pl.applies(box)
+                _assert_same_bits(pl(box), pl.direct(box))
+                _assert_same_bits(pl(box), pl.replay(box))
