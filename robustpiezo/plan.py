@@ -565,14 +565,15 @@ class _RowMemo:
                 key[:, 2 * j] = leaves[i].lo
                 key[:, 2 * j + 1] = leaves[i].hi
             keys = key.view(np.dtype((np.void, key.shape[1] * 8))).ravel().tolist()
-            index, nxt, new_rows, at = part.index, part.count, [], []
-            for row, kb in enumerate(keys):
-                pos = index.get(kb)
+            index, nxt, new_rows = part.index, part.count, []
+            at = list(map(index.get, keys))  # the rows seen before (a C loop)
+            for row in [r for r, pos in enumerate(at) if pos is None]:
+                pos = index.get(keys[row])  # a row twice in this batch: computed once
                 if pos is None:
-                    pos = index[kb] = nxt
+                    pos = index[keys[row]] = nxt
                     nxt += 1
                     new_rows.append(row)
-                at.append(pos)
+                at[row] = pos
             rows_of[id(part)] = np.array(at, dtype=np.intp)
             if new_rows:
                 rows = np.array(new_rows, dtype=np.intp)
