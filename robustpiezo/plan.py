@@ -70,6 +70,7 @@ travels to worker processes, and a plan pickles as that data (rebuilt where it l
 
 from __future__ import annotations
 
+import itertools
 import operator
 import struct
 import sys
@@ -425,6 +426,15 @@ MEMO = True
 #: kernel calls cost less than the look-ups
 MEMO_MIN_STEPS = 6
 
+#: after this many rows, a part that found fewer than MEMO_MIN_HITS of them in its memo
+#: stops memoising (the look-ups then cost more than they save)
+MEMO_TRIAL_ROWS = 20000
+MEMO_MIN_HITS = 0.5
+
+#: nor a part with fewer than this share of the plan's steps (each memoised part costs
+#: a look-up of every row; the ones that hold most of the work pay for it)
+MEMO_MIN_SHARE = 0.4
+
 #: rows a part keeps at most (then it starts again, empty)
 MEMO_MAX_ROWS = 1 << 20
 
@@ -443,11 +453,26 @@ def _memo_applies(p: Mapping[str, Any], leaves: list[str]) -> bool:
     return n is not None
 
 
+_MIX = np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9, 0x27D4EB2F165667C5], dtype=np.uint64)
+
+
+def _row_hashes(bits: np.ndarray) -> np.ndarray:
+    """A 64-bit hash of each row of ``bits`` ((n, w) int64; arithmetic modulo 2^64). Only
+    a search key: a row is found in a memo when its bits equal the stored row's."""
+    u = bits.view(np.uint64)
+    h = np.zeros(bits.shape[0], dtype=np.uint64)
+    for j in range(bits.shape[1]):
+        h ^= u[:, j] * _MIX[j % 4] + np.uint64(j)
+        h ^= h >> np.uint64(29)
+    return h
+
+
 class _Part:
     """The steps of one support (a set of leaves): its imports (results of smaller
     supports it reads), exports (its results read by larger supports, or the output),
-    and, when memoised, the rows computed so far: ``index`` maps the bits of a row's
-    leaf bounds to the row's position in ``store`` (per export: lower and upper bounds)."""
+    and, when memoised, the rows computed so far: the bits of their leaf bounds
+    (``keys``), their hashes (sorted for a vectorised search, the newest rows in a dict
+    until the next sort) and, per export, their lower and upper bounds (``store``)."""
 
     def __init__(self, support: frozenset[int], steps: list[tuple[Any, int, int, int]]) -> None:
         self.support = sorted(support)
@@ -455,12 +480,64 @@ class _Part:
         self.imports: list[int] = []
         self.exports: list[int] = []
         self.memoised = len(steps) >= MEMO_MIN_STEPS
+        self.seen = self.hits = 0  # rows looked up, rows found (the memo's worth)
         self.clear()
 
     def clear(self) -> None:
-        self.index: dict[bytes, int] = {}
+        w = 2 * len(self.support)
         self.count = 0
+        self.keys = np.empty((0, w), dtype=np.int64)
+        self.hashes = np.empty(0, dtype=np.uint64)
+        self.sorted_h = np.empty(0, dtype=np.uint64)
+        self.sorted_pos = np.empty(0, dtype=np.intp)
+        self.pending: dict[bytes, int] = {}
         self.store: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def lookup(self, bits: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
+        """Store positions of the rows ``bits`` ((n, w) int64): found ones, and new
+        positions ``count, count + 1, ...`` for the distinct rows not found (``rows``:
+        their first occurrence in the batch). The new rows enter the memo only by
+        :meth:`add` (after their values are computed)."""
+        n = bits.shape[0]
+        h = _row_hashes(bits)
+        at = np.full(n, -1, dtype=np.intp)
+        if self.sorted_h.size:
+            i = np.minimum(np.searchsorted(self.sorted_h, h), self.sorted_h.size - 1)
+            cand = self.sorted_pos[i]
+            ok = (self.sorted_h[i] == h) & (self.keys[cand] == bits).all(axis=1)
+            at[ok] = cand[ok]
+        miss = np.flatnonzero(at < 0)
+        if miss.size and self.pending:  # the newest rows, not sorted yet
+            mk = np.ascontiguousarray(bits[miss])
+            byts = mk.view(np.dtype((np.void, mk.shape[1] * 8))).ravel().tolist()
+            got = np.fromiter(map(self.pending.get, byts, itertools.repeat(-1)), dtype=np.intp, count=len(byts))
+            at[miss] = got
+            miss = miss[got < 0]
+        if not miss.size:
+            return at, miss, ([], h[miss], bits[miss])
+        # the distinct rows among the rest (a row twice in this batch is computed once)
+        _u, first, inverse = np.unique(bits[miss], axis=0, return_index=True, return_inverse=True)
+        rows = miss[first]
+        at[miss] = self.count + inverse.reshape(-1)
+        nb = np.ascontiguousarray(bits[rows])
+        new_bytes = nb.view(np.dtype((np.void, nb.shape[1] * 8))).ravel().tolist()
+        return at, rows, (new_bytes, h[rows], nb)
+
+    def add(self, tentative: Any) -> None:
+        """The new rows of the last :meth:`lookup` (their exports are stored)."""
+        new_bytes, h, bits = tentative
+        k = len(new_bytes)
+        if not k:
+            return
+        for j, kb in enumerate(new_bytes):
+            self.pending[kb] = self.count + j
+        self.keys = np.concatenate([self.keys, bits])
+        self.hashes = np.concatenate([self.hashes, h])
+        self.count += k
+        if len(self.pending) > max(1024, self.sorted_h.size // 2):  # amortised: sizes grow geometrically
+            order = np.argsort(self.hashes, kind="stable")
+            self.sorted_h, self.sorted_pos = self.hashes[order], order.astype(np.intp)
+            self.pending = {}
 
     def put(self, reg: int, at: int, value: Any) -> None:
         """The rows ``at, at + 1, ...`` of export ``reg`` (growing the store by doubling)."""
@@ -508,6 +585,8 @@ class _RowMemo:
         self.plan = plan
         # subsets first: an operand's support is a subset of its node's
         self.parts = [_Part(sup, groups[sup]) for sup in sorted(groups, key=len)]
+        for part in self.parts:  # a look-up per batch costs about a few kernel calls
+            part.memoised = part.memoised and len(part.steps) >= MEMO_MIN_SHARE * len(plan.steps)
         owner = {o: part for part in self.parts for (_fn, o, _a, _b) in part.steps}
         for part in self.parts:
             for _fn, _o, a, b in part.steps:
@@ -560,40 +639,32 @@ class _RowMemo:
                 continue
             if part.count + n > MEMO_MAX_ROWS:
                 part.clear()
-            key = np.empty((n, 2 * len(part.support)))
+            bits = np.empty((n, 2 * len(part.support)), dtype=np.int64)
             for j, i in enumerate(part.support):
-                key[:, 2 * j] = leaves[i].lo
-                key[:, 2 * j + 1] = leaves[i].hi
-            keys = key.view(np.dtype((np.void, key.shape[1] * 8))).ravel().tolist()
-            index, nxt, new_rows = part.index, part.count, []
-            at = list(map(index.get, keys))  # the rows seen before (a C loop)
-            for row in [r for r, pos in enumerate(at) if pos is None]:
-                pos = index.get(keys[row])  # a row twice in this batch: computed once
-                if pos is None:
-                    pos = index[keys[row]] = nxt
-                    nxt += 1
-                    new_rows.append(row)
-                at[row] = pos
-            rows_of[id(part)] = np.array(at, dtype=np.intp)
-            if new_rows:
-                rows = np.array(new_rows, dtype=np.intp)
+                bits[:, 2 * j] = leaves[i].lo.view(np.int64)
+                bits[:, 2 * j + 1] = leaves[i].hi.view(np.int64)
+            at, rows, tentative = part.lookup(bits)
+            rows_of[id(part)] = at
+            part.seen += n
+            part.hits += n - rows.size
+            if rows.size:
                 for i in part.support:
                     reg[i] = Interval._make(leaves[i].lo[rows], leaves[i].hi[rows])
                 for r in part.imports:
                     reg[r] = value(r, rows)
-                try:
-                    for fn, o, a, b in part.steps:
-                        reg[o] = fn(reg[a]) if b < 0 else fn(reg[a], reg[b])
-                except BaseException:
-                    for kb in (keys[r] for r in new_rows):  # nothing stored for these rows
-                        index.pop(kb, None)
-                    raise
+                for fn, o, a, b in part.steps:
+                    reg[o] = fn(reg[a]) if b < 0 else fn(reg[a], reg[b])
                 for r in part.exports:
                     part.put(r, part.count, reg[r])
-                part.count = nxt
+                part.add(tentative)
         if self.out_part is None:  # pragma: no cover - a plan's output is one of its steps
             raise _NoMemoError
-        return value(plan.out, None)
+        out = value(plan.out, None)
+        for part in self.parts:  # a part whose rows rarely repeat: computed on every row
+            if part.memoised and part.seen >= MEMO_TRIAL_ROWS and part.hits < MEMO_MIN_HITS * part.seen:
+                part.memoised = False
+                part.clear()
+        return out
 
 
 def record(
