@@ -63,6 +63,23 @@ decision the direct evaluation takes per batch; and a new plan is compared, bit 
 with the direct evaluation on sample boxes of the hull (intervals and AD numbers) before
 it is used.
 
+Rows seen before (:class:`_RowMemo`)
+------------------------------------
+Folding alone saves little on a design query: the design variables (the thicknesses)
+enter nearly every node of the stack's formulas (2-D plain query: 65 operations per
+evaluation directly, 57 planned). What repeats is the rows: the faces and corners of
+neighbouring boxes, and of a box and its children, share their bounds. The nodes are
+grouped by the leaves they depend on; a group holding most of the work keeps the rows
+it computed (keyed by the bits of the rows' bounds) and computes only rows not seen
+before: on the 2-D plain query 7.9 operations per evaluated row instead of 65
+(``benchmarks/plan_ops.py``), with the same bits (the kernel is elementwise).
+
+Why a recorded plan and not a second formula: the physics stays written once, and the
+plan runs its operations, so the rounding argument stays the kernel's. ``identities=True``
+(off by default) also leaves out ``0 + x`` and ``1 * x`` (exact: an ulp tighter per
+left-out operation, no longer the direct evaluation's bits; on the 4-D robust query it
+changes which boxes are inside).
+
 Plans are a per-process cache (:func:`cached_plan`); the plain data they are built from
 (a :class:`~robustpiezo.paving.problem.ModelQuantity` and the query's hull) is what
 travels to worker processes, and a plan pickles as that data (rebuilt where it lands).
@@ -481,6 +498,7 @@ class _Part:
         self.exports: list[int] = []
         self.memoised = len(steps) >= MEMO_MIN_STEPS
         self.seen = self.hits = 0  # rows looked up, rows found (the memo's worth)
+        self.computed = 0  # rows its steps ran on (operation counts: benchmarks/plan_ops.py)
         self.clear()
 
     def clear(self) -> None:
@@ -636,6 +654,7 @@ class _RowMemo:
                     reg[o] = fn(reg[a]) if b < 0 else fn(reg[a], reg[b])
                 for r in part.exports:
                     full[r] = reg[r]
+                part.computed += n
                 continue
             if part.count + n > MEMO_MAX_ROWS:
                 part.clear()
@@ -647,6 +666,7 @@ class _RowMemo:
             rows_of[id(part)] = at
             part.seen += n
             part.hits += n - rows.size
+            part.computed += rows.size
             if rows.size:
                 for i in part.support:
                     reg[i] = Interval._make(leaves[i].lo[rows], leaves[i].hi[rows])
