@@ -67,13 +67,16 @@ def main() -> int:
         exec(bench_sivia.RP, {"__name__": "bench"})
     print(f"{query}, library model: operations per evaluation and per evaluated row (natural evaluations)")
     head = f"{'quantity':28s} {'plan/batch':>10s} {'rows':>9s} {'ops/row':>8s}"
-    print(head + "  memoised parts (steps, rows seen, found)")
+    print(head + "  memoised region (rows found in its memo)")
     for name, p in made:
-        parts = p.memo.parts if p.memo is not None else []
-        rows = max((part.seen if part.memoised else part.computed for part in parts), default=0)
-        ops = sum(part.computed * len(part.steps) for part in parts)
-        memo = ", ".join(f"({len(t.steps)}, {t.seen}, {t.hits})" for t in parts if t.memoised)
-        print(f"{name:28s} {p.ops:10d} {rows:9d} {ops / max(rows, 1):8.1f}  {memo}")
+        memo = p.memo
+        if memo is None or not memo.rows:
+            print(f"{name:28s} {p.ops:10d}  (no rows through the memo)")
+            continue
+        region = memo.region
+        ops = region.computed * len(region.steps) + memo.rows * len(memo.rest)
+        found = f"{len(region.steps)} steps on {[p.leaves[i] for i in region.support]}, {region.hits} found"
+        print(f"{name:28s} {p.ops:10d} {memo.rows:9d} {ops / memo.rows:8.1f}  {found}")
     return 0
 
 

@@ -439,18 +439,16 @@ class Plan:
 #: whether plans keep the per-row results of their variable-only parts (:class:`_RowMemo`)
 MEMO = True
 
-#: a part (the nodes of one support) with fewer steps is recomputed on every row: its
-#: kernel calls cost less than the look-ups
+#: the memoised region: the nodes whose leaves are all in the smallest set of leaves S
+#: that holds at least this share of the plan's steps (and MEMO_MIN_STEPS steps); one
+#: look-up per batch, keyed by the rows' bounds in S
+MEMO_MIN_SHARE = 0.6
 MEMO_MIN_STEPS = 6
 
-#: after this many rows, a part that found fewer than MEMO_MIN_HITS of them in its memo
-#: stops memoising (the look-ups then cost more than they save)
+#: after this many rows, a region that found fewer than MEMO_MIN_HITS of them in its
+#: memo stops memoising (the look-ups then cost more than they save)
 MEMO_TRIAL_ROWS = 20000
 MEMO_MIN_HITS = 0.5
-
-#: nor a part with fewer than this share of the plan's steps (each memoised part costs
-#: a look-up of every row; the ones that hold most of the work pay for it)
-MEMO_MIN_SHARE = 0.4
 
 #: rows a part keeps at most (then it starts again, empty)
 MEMO_MAX_ROWS = 1 << 20
@@ -496,7 +494,7 @@ class _Part:
         self.steps = steps
         self.imports: list[int] = []
         self.exports: list[int] = []
-        self.memoised = len(steps) >= MEMO_MIN_STEPS
+        self.memoised = True
         self.seen = self.hits = 0  # rows looked up, rows found (the memo's worth)
         self.computed = 0  # rows its steps ran on (operation counts: benchmarks/plan_ops.py)
         self.clear()
@@ -549,11 +547,19 @@ class _Part:
             return
         for j, kb in enumerate(new_bytes):
             self.pending[kb] = self.count + j
-        self.keys = np.concatenate([self.keys, bits])
-        self.hashes = np.concatenate([self.hashes, h])
-        self.count += k
+        end = self.count + k
+        if end > self.hashes.shape[0]:  # capacity doubled: amortised O(1) per row
+            cap = max(2 * self.hashes.shape[0], end, 1024)
+            keys = np.empty((cap, self.keys.shape[1]), dtype=np.int64)
+            keys[: self.count] = self.keys[: self.count]
+            hashes = np.empty(cap, dtype=np.uint64)
+            hashes[: self.count] = self.hashes[: self.count]
+            self.keys, self.hashes = keys, hashes
+        self.keys[self.count : end] = bits
+        self.hashes[self.count : end] = h
+        self.count = end
         if len(self.pending) > max(1024, self.sorted_h.size // 2):  # amortised: sizes grow geometrically
-            order = np.argsort(self.hashes, kind="stable")
+            order = np.argsort(self.hashes[: self.count], kind="stable")
             self.sorted_h, self.sorted_pos = self.hashes[order], order.astype(np.intp)
             self.pending = {}
 
@@ -576,15 +582,16 @@ class _NoMemoError(Exception):
 
 
 class _RowMemo:
-    """The per-row results of a plan's parts that depend on some of the variables only.
+    """The per-row results of the part of a plan that depends on some of the variables only.
 
     A paving evaluates the same rows again and again: the faces and corners of
     neighbouring boxes share their bounds, and a box's children share its faces (on the
     2-D plain query 109323 natural-evaluation rows hold 4100 distinct thickness rows).
-    The nodes of the plan are grouped by their support (the leaves they depend on); a
-    part of at least :data:`MEMO_MIN_STEPS` steps keeps the results of the rows it has
-    computed, keyed by the bits of the rows' bounds in its support, and computes only
-    the rows it has not seen (each distinct one once), with the same steps.
+    The region is the nodes whose leaves all lie in a set ``S`` (the smallest holding
+    most of the steps: :data:`MEMO_MIN_SHARE`); it keeps the results of the rows it has
+    computed, keyed by the bits of the rows' bounds in ``S``, and computes only the rows
+    it has not seen (each distinct one once), with the same steps; the other nodes run on
+    every row, reading the region's results gathered back to the rows.
 
     The same bits: the kernel's operations are elementwise (each row of a result is a
     function of the same row of the operands; the batch a row is in changes the speed,
@@ -595,96 +602,72 @@ class _RowMemo:
 
     def __init__(self, plan: Plan) -> None:
         support: dict[int, frozenset[int]] = {i: frozenset([i]) for i in range(len(plan.leaves))}
-        groups: dict[frozenset[int], list[tuple[Any, int, int, int]]] = {}
-        for step in plan.steps:
-            _fn, o, a, b = step
+        for _fn, o, a, b in plan.steps:
             support[o] = support.get(a, frozenset()) | (support.get(b, frozenset()) if b >= 0 else frozenset())
-            groups.setdefault(support[o], []).append(step)
         self.plan = plan
-        # subsets first: an operand's support is a subset of its node's
-        self.parts = [_Part(sup, groups[sup]) for sup in sorted(groups, key=len)]
-        for part in self.parts:  # a look-up per batch costs about a few kernel calls
-            part.memoised = part.memoised and len(part.steps) >= MEMO_MIN_SHARE * len(plan.steps)
-        owner = {o: part for part in self.parts for (_fn, o, _a, _b) in part.steps}
-        for part in self.parts:
-            for _fn, _o, a, b in part.steps:
-                for r in (a, b):
-                    src = owner.get(r)
-                    if src is not None and src is not part:
-                        if r not in src.exports:
-                            src.exports.append(r)
-                        if r not in part.imports:
-                            part.imports.append(r)
-        self.owner = owner
-        self.out_part = owner.get(plan.out)
-        if self.out_part is not None and plan.out not in self.out_part.exports:
-            self.out_part.exports.append(plan.out)
+        total = len(plan.steps)
+        chosen: frozenset[int] | None = None
+        for cand in sorted({support[o] for _fn, o, _a, _b in plan.steps}, key=len):
+            covered = sum(1 for _fn, o, _a, _b in plan.steps if support[o] <= cand)
+            if covered >= max(MEMO_MIN_STEPS, MEMO_MIN_SHARE * total):
+                chosen = cand
+                break
+        inside = [st for st in plan.steps if chosen is not None and support[st[1]] <= chosen]
+        self.rest = [st for st in plan.steps if not (chosen is not None and support[st[1]] <= chosen)]
+        self.region = _Part(chosen or frozenset(), inside)
+        self.region.memoised = chosen is not None
+        mine = {o for _fn, o, _a, _b in inside}
+        exports = [r for _fn, _o, a, b in self.rest for r in (a, b) if r in mine]
+        if plan.out in mine:
+            exports.append(plan.out)
+        self.region.exports = list(dict.fromkeys(exports))
+        self.parts = [self.region]
+        self.rows = 0  # rows evaluated through the memo (operation counts: benchmarks/plan_ops.py)
 
     def replay(self, p: Mapping[str, Any]) -> Any:
         try:
             return self._replay(p)
         except _NoMemoError:
-            for part in self.parts:
-                part.clear()
+            self.region.clear()
             return self.plan.replay(p)
 
     def _replay(self, p: Mapping[str, Any]) -> Any:
-        plan = self.plan
+        plan, part = self.plan, self.region
+        if not part.memoised:
+            return plan.replay(p)
         leaves = [p[name] for name in plan.leaves]
         n = leaves[0].lo.shape[0]
         reg = list(plan.registers)
-        rows_of: dict[int, np.ndarray] = {}  # memoised part: store position of every row
-        full: dict[int, Any] = {}  # exports of parts computed on every row
-
-        def value(r: int, rows: np.ndarray | None) -> Any:
-            src = self.owner[r]
-            if src.memoised:
-                at = rows_of[id(src)] if rows is None else rows_of[id(src)][rows]
-                lo, hi = src.store[r]
-                return Interval._make(lo[at], hi[at])
-            return full[r] if rows is None else full[r][rows]
-
-        for part in self.parts:
-            if not part.memoised:
-                for i in part.support:
-                    reg[i] = leaves[i]
-                for r in part.imports:
-                    reg[r] = value(r, None)
-                for fn, o, a, b in part.steps:
-                    reg[o] = fn(reg[a]) if b < 0 else fn(reg[a], reg[b])
-                for r in part.exports:
-                    full[r] = reg[r]
-                part.computed += n
-                continue
-            if part.count + n > MEMO_MAX_ROWS:
-                part.clear()
-            bits = np.empty((n, 2 * len(part.support)), dtype=np.int64)
-            for j, i in enumerate(part.support):
-                bits[:, 2 * j] = leaves[i].lo.view(np.int64)
-                bits[:, 2 * j + 1] = leaves[i].hi.view(np.int64)
-            at, rows, tentative = part.lookup(bits)
-            rows_of[id(part)] = at
-            part.seen += n
-            part.hits += n - rows.size
-            part.computed += rows.size
-            if rows.size:
-                for i in part.support:
-                    reg[i] = Interval._make(leaves[i].lo[rows], leaves[i].hi[rows])
-                for r in part.imports:
-                    reg[r] = value(r, rows)
-                for fn, o, a, b in part.steps:
-                    reg[o] = fn(reg[a]) if b < 0 else fn(reg[a], reg[b])
-                for r in part.exports:
-                    part.put(r, part.count, reg[r])
-                part.add(tentative)
-        if self.out_part is None:  # pragma: no cover - a plan's output is one of its steps
-            raise _NoMemoError
-        out = value(plan.out, None)
-        for part in self.parts:  # a part whose rows rarely repeat: computed on every row
-            if part.memoised and part.seen >= MEMO_TRIAL_ROWS and part.hits < MEMO_MIN_HITS * part.seen:
-                part.memoised = False
-                part.clear()
-        return out
+        if part.count + n > MEMO_MAX_ROWS:
+            part.clear()
+        bits = np.empty((n, 2 * len(part.support)), dtype=np.int64)
+        for j, i in enumerate(part.support):
+            bits[:, 2 * j] = leaves[i].lo.view(np.int64)
+            bits[:, 2 * j + 1] = leaves[i].hi.view(np.int64)
+        at, rows, tentative = part.lookup(bits)
+        part.seen += n
+        part.hits += n - rows.size
+        part.computed += rows.size
+        if rows.size:
+            for i in part.support:
+                reg[i] = Interval._make(leaves[i].lo[rows], leaves[i].hi[rows])
+            for fn, o, a, b in part.steps:
+                reg[o] = fn(reg[a]) if b < 0 else fn(reg[a], reg[b])
+            for r in part.exports:
+                part.put(r, part.count, reg[r])
+            part.add(tentative)
+        for r in part.exports:  # the region's results, back on every row
+            lo, hi = part.store[r]
+            reg[r] = Interval._make(lo[at], hi[at])
+        for i, leaf in enumerate(leaves):
+            reg[i] = leaf
+        for fn, o, a, b in self.rest:
+            reg[o] = fn(reg[a]) if b < 0 else fn(reg[a], reg[b])
+        self.rows += n
+        if part.seen >= MEMO_TRIAL_ROWS and part.hits < MEMO_MIN_HITS * part.seen:
+            part.memoised = False  # rows that rarely repeat: replayed plainly from now on
+            part.clear()
+        return reg[plan.out]
 
 
 def record(
