@@ -68,11 +68,12 @@ Rows seen before (:class:`_RowMemo`)
 Folding alone saves little on a design query: the design variables (the thicknesses)
 enter nearly every node of the stack's formulas (2-D plain query: 65 operations per
 evaluation directly, 57 planned). What repeats is the rows: the faces and corners of
-neighbouring boxes, and of a box and its children, share their bounds. The nodes are
-grouped by the leaves they depend on; a group holding most of the work keeps the rows
-it computed (keyed by the bits of the rows' bounds) and computes only rows not seen
-before: on the 2-D plain query 7.9 operations per evaluated row instead of 65
-(``benchmarks/plan_ops.py``), with the same bits (the kernel is elementwise).
+neighbouring boxes, and of a box and its children, share their bounds. The nodes whose
+leaves all lie in a small set (the thicknesses: the stack's rigidity and lever arms) are
+a region that keeps the rows it computed (keyed by the bits of the rows' bounds) and
+computes only rows not seen before: on the 2-D plain query 7.9 operations per evaluated
+row instead of 65 (``benchmarks/plan_ops.py``), with the same bits (the kernel is
+elementwise). Interval AD numbers (the derivative enclosures) are replayed plainly.
 
 Why a recorded plan and not a second formula: the physics stays written once, and the
 plan runs its operations, so the rounding argument stays the kernel's. ``identities=True``
