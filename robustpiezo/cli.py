@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
@@ -81,6 +82,11 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``robustpiezo`` script; returns the exit status."""
+    if sys.stderr is None:
+        # started with stderr closed (2>&-): Python sets sys.stderr to None, and print(...,
+        # file=None) writes to stdout, so messages and progress lines would land in a JSON
+        # written there; they go nowhere instead (the exit status still says what happened)
+        sys.stderr = open(os.devnull, "w")
     try:
         parser = _parser()  # imports every command's module
         args = parser.parse_args(argv)

@@ -40,6 +40,7 @@ and ``robustpiezo design`` prints its Pareto front (:func:`robustpiezo.tolerance
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -48,7 +49,7 @@ from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -80,11 +81,13 @@ __all__ = [
     "paving_coverage",
     "paving_result",
     "paving_result_compact",
+    "paving_result_inline_parts",
     "quantities",
     "requirement_text",
     "run",
     "solve",
     "summary_lines",
+    "write_paving_json",
     "write_paving_result",
 ]
 
@@ -836,6 +839,47 @@ def paving_result_compact(
     return make_result("paving", payload=payload, **head), arrays
 
 
+def paving_result_inline_parts(
+    spec: DesignSpec, pv: paving.Paving, progress: Any = None
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The envelope of :func:`paving_result` without its box arrays, and the arrays, for
+    :func:`robustpiezo.paving.storage.write_inline`, which writes the same text as
+    :func:`paving_result` would give (the arrays as lists, the same hash) in pieces. The
+    envelope's own ``sha256`` is not the result's: the writer computes that one.
+    ``progress(f)``: the fraction of the outside proofs done."""
+    from .results import make_result
+
+    head, payload, arrays = _paving_parts(spec, pv, progress)
+    return make_result("paving", payload=payload, **head), arrays
+
+
+def write_paving_json(
+    write: Any,
+    envelope: Mapping[str, Any],
+    arrays: Mapping[str, np.ndarray],
+    *,
+    indent: int | None = None,
+    label: str = "",
+) -> str:
+    """Write a paving result with its boxes inline through ``write(text)``, streamed
+    (:func:`robustpiezo.paving.storage.write_inline`), then a newline; the content hash.
+    ``label``: a progress line on stderr (rows written, time left) under that name."""
+    from .paving.storage import write_inline
+    from .progress import Progress
+
+    line = Progress(label) if label else None
+
+    def report(done: int, total: int) -> None:
+        if line is not None:
+            line.count(done, total, "rows", force=done == total)
+
+    digest = write_inline(write, envelope, arrays, indent=indent, progress=report)
+    write("\n")
+    if line is not None:
+        line.close()
+    return digest
+
+
 def _paving_parts(
     spec: DesignSpec, pv: paving.Paving, progress: Any = None
 ) -> tuple[dict[str, Any], dict[str, Any], dict[str, np.ndarray]]:
@@ -1374,6 +1418,8 @@ def _check_arguments(args: argparse.Namespace, spec: DesignSpec) -> float | None
         raise InputError("--json-boxes", boxes, "", "needs --json FILE (where the result goes)")
     if boxes == "side" and args.json == "-":
         raise InputError("--json-boxes", boxes, "", "needs --json FILE: a side file cannot go to stdout")
+    if args.json == "-" and _stdout_closed():
+        raise InputError("--json", "-", "", "stdout is closed: nowhere to write the JSON")
     for option, path in (("--json", args.json), ("--json side file", None), ("--npz", args.npz), ("--plot", args.plot)):
         if option == "--json side file":
             path = _side_path(args)  # once --json is known to be a file name
@@ -1385,6 +1431,14 @@ def _check_arguments(args: argparse.Namespace, spec: DesignSpec) -> float | None
     if args.plot is not None:
         check_figure_format(args.plot)
     return max_seconds
+
+
+def _stdout_closed() -> bool:
+    """Whether stdout is closed (``>&-``: Python then sets ``sys.stdout`` to None)."""
+    try:
+        return sys.stdout is None or sys.stdout.closed
+    except (AttributeError, ValueError):
+        return True
 
 
 def _side_path(args: argparse.Namespace) -> str | None:
@@ -1426,13 +1480,23 @@ def write_paving_result(
     :mod:`robustpiezo.paving.storage`), both files or neither; ``"auto"``: the side file
     above :data:`~robustpiezo.paving.storage.SIDE_THRESHOLD` numbers. ``progress``: lines
     on stderr for the outside proofs and the side file (fraction, time left)."""
-    from .files import transaction
+    from .files import transaction, write_stream
     from .paving.storage import side_file_path, write_side_file
     from .progress import Progress
     from .results import write_result
 
     if not _use_side_file(boxes, pv):
-        write_result(path, paving_result(spec, pv))
+        with transaction():
+            proofs = Progress("writing: outside proofs") if progress else None
+            envelope, arrays = paving_result_inline_parts(spec, pv, None if proofs is None else proofs.update)
+            if proofs is not None:
+                proofs.close()
+
+            def write(fh: IO[bytes]) -> None:  # write_result's text (indent=1), streamed
+                label = f"writing: {path}" if progress else ""
+                write_paving_json(lambda text: fh.write(text.encode()), envelope, arrays, indent=1, label=label)
+
+            write_stream(path, write)
         return (Path(path),)
     side = side_file_path(path)
     with transaction():  # the side file first: renamed before the JSON that names it
@@ -1467,6 +1531,7 @@ def run(args: argparse.Namespace) -> int:
     ``--allow-partial``; after Ctrl-C the exit status is 130.
     """
     from .files import transaction
+    from .progress import Progress, wanted
 
     spec = load(args.spec)
     if not isinstance(spec, DesignSpec):  # a [synthesis] spec: the tolerance front
@@ -1497,7 +1562,7 @@ def run(args: argparse.Namespace) -> int:
             spec.param_splits,
         )
     max_seconds = _check_arguments(args, spec)
-    show_progress = bool(args.progress or sys.stderr.isatty())
+    show_progress = wanted(args.progress)
     pv = solve(
         spec,
         max_seconds=max_seconds,
@@ -1534,9 +1599,13 @@ def run(args: argparse.Namespace) -> int:
         )
         return 130
     notes: list[tuple[str, Any]] = []
+    to_stdout = None
     with transaction():  # every file or none; nothing before the paving is done
-        if args.json == "-":
-            notes.append((json.dumps(paving_result(spec, pv), sort_keys=True, allow_nan=False), sys.stdout))
+        if args.json == "-":  # the claims proved now; the text streamed once the files are in place
+            proofs = Progress("writing: outside proofs") if show_progress else None
+            to_stdout = paving_result_inline_parts(spec, pv, None if proofs is None else proofs.update)
+            if proofs is not None:
+                proofs.close()
         elif args.json:
             from .results import verify_hint
 
@@ -1553,9 +1622,40 @@ def run(args: argparse.Namespace) -> int:
             axes = args.axes.split(",") if args.axes else [None, None]
             pv.plot(args.plot, x=axes[0], y=axes[1] if len(axes) > 1 else None)
             notes.append((f"  plot: {args.plot}", out))
+    if to_stdout is not None and not _stream_to_stdout(*to_stdout, label="writing: stdout" if show_progress else ""):
+        return 130
     for note, stream in notes:
         print(note, file=stream)
     return 130 if interrupted else 0
+
+
+def _stream_to_stdout(envelope: Mapping[str, Any], arrays: Mapping[str, np.ndarray], label: str) -> bool:
+    """``--json -``: the inline result streamed to stdout (:func:`write_paving_json`: the
+    text of ``json.dumps(paving_result(...), sort_keys=True)`` and a newline). Once the
+    first piece is out, an error cannot take it back: Ctrl-C or a reader that goes away
+    (broken pipe) ends with a message saying that stdout holds an incomplete JSON.
+    Returns False after Ctrl-C (exit status 130)."""
+    from .files import OutputError
+
+    try:
+        write_paving_json(sys.stdout.write, envelope, arrays, label=label)
+        sys.stdout.flush()
+        return True
+    except BrokenPipeError:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            # Python's advice (signal module, "Note on SIGPIPE"): point stdout at
+            # /dev/null, so that the flush at exit does not fail a second time
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        raise OutputError(
+            "--json -: stdout was closed by its reader (broken pipe); the JSON it got is incomplete"
+        ) from None
+    except KeyboardInterrupt:
+        print(
+            "robustpiezo design: interrupted while writing the JSON to stdout; what it holds is incomplete",
+            file=sys.stderr,
+        )
+        return False
 
 
 # ---------------------------------------------------------------------------------

@@ -17,7 +17,8 @@ Estimates (all labelled "about": they extrapolate, they do not bound):
   last level's time per box.
 
 Progress goes to stderr only (never into a JSON written to stdout); ``robustpiezo design``
-shows it when stderr is a terminal or with ``--progress``.
+and ``robustpiezo verify`` show it when stderr is a terminal or with ``--progress``
+(:func:`wanted`). A closed stderr ends the lines, never the command.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from typing import TextIO
 
 import numpy as np
 
-__all__ = ["Progress", "format_duration", "levels_left", "linear_left", "remaining_bisections"]
+__all__ = ["Progress", "format_duration", "levels_left", "linear_left", "remaining_bisections", "wanted"]
 
 
 def format_duration(seconds: float | None) -> str:
@@ -88,10 +89,22 @@ def levels_left(
     return boxes, boxes * seconds_per_box
 
 
+def wanted(asked: bool) -> bool:
+    """Whether a command shows progress lines: ``asked`` (``--progress``), or stderr is a
+    terminal (a closed or missing stderr is not one)."""
+    if asked:
+        return True
+    try:
+        return bool(sys.stderr is not None and sys.stderr.isatty())
+    except (OSError, ValueError):
+        return False
+
+
 class Progress:
     """One stage's progress line: ``label: 42.0 %  detail  about 1 min 05 s left  (12.3 s)``.
 
-    ``stream``: where the line goes (default ``sys.stderr``, looked up at each write);
+    ``stream``: where the line goes (default ``sys.stderr``, looked up at each write; a
+    stream that is closed or fails ends the lines, never the command);
     ``clock``: seconds (default :func:`time.monotonic`); ``every``: the least time between
     two lines (the first update and :meth:`close` always show).
     """
@@ -111,10 +124,11 @@ class Progress:
         self.start = clock()
         self._last: float | None = None
         self._width = 0
+        self._broken = False
         self.lines: list[str] = []  # every line shown (what a test reads)
 
     @property
-    def stream(self) -> TextIO:
+    def stream(self) -> TextIO | None:
         return self._stream if self._stream is not None else sys.stderr
 
     @property
@@ -125,7 +139,15 @@ class Progress:
         pad = " " * max(0, self._width - len(text))
         self._width = len(text)
         self.lines.append(text)
-        print("\r" + text + pad, end=end, file=self.stream, flush=True)
+        stream = self.stream
+        if stream is None or self._broken:  # stderr closed at start (sys.stderr is None)
+            return
+        try:
+            print("\r" + text + pad, end=end, file=stream, flush=True)
+        except (OSError, ValueError):
+            # a closed stderr (EBADF, EPIPE, a closed file object): the lines are
+            # informative, the command goes on without them
+            self._broken = True
 
     def update(self, fraction: float, detail: str = "", left: float | None = None, *, force: bool = False) -> bool:
         """Show ``fraction`` (0..1) of the stage done; ``left``: seconds left when the

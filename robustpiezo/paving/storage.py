@@ -34,14 +34,26 @@ refused everywhere. The side file's name is a plain file name in the JSON's dire
 
 Writing is streamed (each array goes to the file in pieces, with a progress line) and
 all-or-none with the JSON (:func:`robustpiezo.files.transaction`: both files or none).
+
+The inline form, streamed
+-------------------------
+A result with its boxes inline (``--json -`` on stdout, ``--json FILE --json-boxes
+inline``) is one JSON text of ~22 bytes per number; :func:`write_inline` writes it in
+pieces of :data:`INLINE_ROWS` rows as the boxes are encoded, never holding the text or
+the arrays as Python lists, with the same bytes as ``json.dumps`` of the whole envelope
+(``sort_keys=True``, the given ``indent``) and the same content hash
+(:func:`robustpiezo.results.content_hash`). A side file cannot go to stdout:
+``design --json - --json-boxes side`` is refused (exit 2) and stdout is always inline.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import re
+import secrets
 import stat
 import zipfile
 from collections.abc import Callable, Mapping
@@ -63,6 +75,7 @@ __all__ = [
     "read_side_file",
     "side_file_path",
     "side_references",
+    "write_inline",
     "write_side_file",
 ]
 
@@ -72,6 +85,8 @@ SIDE_VERSION = 1
 #: this (as JSON text about 11 MB; written inline it costs about 1 s per 2 MB).
 SIDE_THRESHOLD = 500_000
 _MARKER = "robustpiezo.json"
+#: rows of a box array encoded at a time by :func:`write_inline` (~0.4 MB of 2-D boxes as text)
+INLINE_ROWS = 4096
 _PIECE = 1 << 22  # bytes written or hashed at a time
 #: the payload fields that may live in the side file (``outside_proof_i``: any i)
 ARRAY_FIELDS = ("inside", "boundary", "outside", "nominal_inside", "nominal_boundary", "inside_margin")
@@ -371,3 +386,118 @@ def _check_values(a: np.ndarray, key: str, shown: str) -> None:
     if a.size and (a[:, :, 0] > a[:, :, 1]).any():
         row = int(np.flatnonzero((a[:, :, 0] > a[:, :, 1]).any(axis=1))[0])
         raise SideFileError(f"{field}: box {row} has lo > hi")
+
+
+# ---------------------------------------------------------------------------------
+# the inline form, streamed
+# ---------------------------------------------------------------------------------
+
+
+def _json_rows(rows: np.ndarray, key: str) -> list[Any]:
+    """Rows of an array as the JSON values the inline form stores: a float is itself
+    (``repr``, exact), ``inf`` the string ``"inf"`` (:func:`robustpiezo.results.jsonable`)
+    except in ``inside_margin``, where a margin without bound is ``null``."""
+    if key == "inside_margin":
+        return [m if math.isfinite(m) else None for m in rows.tolist()]
+    if np.isfinite(rows).all():
+        return rows.tolist()
+    from ..results import jsonable
+
+    return jsonable(rows.tolist(), f"payload.{key}")
+
+
+def _list_text(indent: int | None, pad: str) -> tuple[str, str, str]:
+    """(opening, item separator, closing) of a non-empty JSON list as ``json.dumps``
+    writes it at the indentation ``pad`` of its key's line."""
+    if indent is None:
+        return "[", ", ", "]"
+    return "[\n", ",\n", "\n" + pad + "]"
+
+
+def write_inline(
+    write: Callable[[str], Any],
+    envelope: Mapping[str, Any],
+    arrays: Mapping[str, np.ndarray],
+    *,
+    indent: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> str:
+    """Write the result ``envelope`` with ``arrays`` as JSON lists in its payload, piece
+    by piece through ``write(text)``; returns the content hash written as its ``sha256``.
+
+    ``envelope``: a result (:func:`robustpiezo.results.make_result`) whose payload holds
+    none of ``arrays``' fields; its ``sha256``, if any, is replaced. The text is the same
+    as ``json.dumps(full, sort_keys=True, allow_nan=False, indent=indent)`` of the full
+    envelope (the arrays as lists, ``inside_margin``'s infinities as ``null``), and the
+    hash the same as ``content_hash(full)``: the envelope without the arrays is dumped
+    once, both ways, with a unique placeholder string where each array goes, and each
+    array is encoded in chunks of :data:`INLINE_ROWS` rows into both texts where its
+    placeholder stood. Why the pieces join to the whole text: ``json.dumps`` writes a
+    list as its items joined by the item separator (``", "``; ``",\\n"`` and the
+    indentation of the list's depth with ``indent``), and a chunk's items are the
+    list's items. ``sha256`` sorts after ``payload``, so the hash is complete before it
+    is written. NaN is refused (``ValueError`` naming the field) before the first byte;
+    ``progress(rows_done, rows_total)`` after each chunk."""
+    data = {k: np.asarray(a) for k, a in arrays.items()}
+    payload = dict(envelope["payload"])
+    clash = sorted(set(payload) & set(data))
+    if clash:
+        raise ValueError(f"write_inline: payload already holds {clash}")
+    for key, a in data.items():
+        if a.dtype.kind == "f" and np.isnan(a).any():
+            raise ValueError(f"payload.{key} holds NaN; a result stores no NaN")
+    tag = secrets.token_hex(16)  # a placeholder no result text holds by chance
+    token = {key: f"@robustpiezo-inline-{tag}-{key}@" for key in data}
+    sha_token = f"@robustpiezo-inline-{tag}-sha256@"
+    payload.update(token)
+    skeleton = {k: v for k, v in envelope.items() if k != "sha256"}
+    skeleton["payload"] = payload
+    canonical = json.dumps(skeleton, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False)
+    shown = json.dumps({**skeleton, "sha256": sha_token}, sort_keys=True, allow_nan=False, indent=indent)
+    pattern = re.compile('"@robustpiezo-inline-' + tag + r'-(\w+)@"')
+    canon_parts, shown_parts = pattern.split(canonical), pattern.split(shown)
+    # [text, key, text, key, ...]: each array once, in the same order in both texts, then sha256
+    canon_keys, shown_keys = canon_parts[1::2], shown_parts[1::2]
+    if sorted(canon_keys) != sorted(data) or shown_keys != [*canon_keys, "sha256"]:
+        raise ValueError("write_inline: the arrays must sit before sha256 in the envelope, each once")
+    h = hashlib.sha256()
+    total = sum(int(a.shape[0]) for a in data.values())
+    done = 0
+    for i, key in enumerate(canon_keys):
+        before, canon_before = shown_parts[2 * i], canon_parts[2 * i]
+        write(before)
+        h.update(canon_before.encode())
+        line = before[before.rfind("\n") + 1 :]
+        pad = " " * (len(line) - len(line.lstrip(" ")))  # the indentation of the key's line
+        a = data[key]
+        if a.shape[0] == 0:
+            write("[]")
+            h.update(b"[]")
+            continue
+        opening, sep, closing = _list_text(indent, pad)
+        write(opening)
+        h.update(b"[")
+        for start in range(0, a.shape[0], INLINE_ROWS):
+            rows = _json_rows(a[start : start + INLINE_ROWS], key)
+            if indent is None:
+                text = json.dumps(rows, allow_nan=False)[1:-1]
+            else:  # "[\n" + items + "\n]" at depth 0, moved to the list's depth
+                inner = json.dumps(rows, allow_nan=False, indent=indent)[2:-2]
+                text = pad + inner.replace("\n", "\n" + pad)
+            canon = json.dumps(rows, separators=(",", ":"), ensure_ascii=True, allow_nan=False)[1:-1]
+            if start:
+                write(sep)
+                h.update(b",")
+            write(text)
+            h.update(canon.encode())
+            done += len(rows)
+            if progress is not None:
+                progress(done, total)
+        write(closing)
+        h.update(b"]")
+    h.update(canon_parts[-1].encode())
+    digest = h.hexdigest()
+    write(shown_parts[-3] + json.dumps(digest) + shown_parts[-1])
+    if progress is not None and total == 0:
+        progress(0, 0)
+    return digest
