@@ -27,11 +27,11 @@ import math
 import sys
 import time
 from collections.abc import Callable
-from typing import TextIO
+from typing import Any, TextIO
 
 import numpy as np
 
-__all__ = ["Progress", "format_duration", "levels_left", "linear_left", "remaining_bisections", "wanted"]
+__all__ = ["Progress", "counter", "format_duration", "levels_left", "linear_left", "remaining_bisections", "wanted"]
 
 
 def format_duration(seconds: float | None) -> str:
@@ -125,6 +125,7 @@ class Progress:
         self._last: float | None = None
         self._width = 0
         self._broken = False
+        self.closed = False
         self.lines: list[str] = []  # every line shown (what a test reads)
 
     @property
@@ -175,4 +176,22 @@ class Progress:
     def close(self, detail: str = "") -> None:
         """End the line: the stage's total time."""
         text = f"{self.label}: done in {self.elapsed:.1f} s" + (f"  {detail}" if detail else "")
+        self.closed = True
         self._show(text, end="\n")
+
+
+def counter(label: str, unit: str = "", **kw: Any) -> Callable[[int, int], None]:
+    """A ``progress(done, total)`` callback drawing one :class:`Progress` line (``kw``:
+    its ``stream``, ``clock``, ``every``), ended when ``done`` reaches ``total``. The
+    :class:`Progress` is the callback's ``line`` attribute (what a test reads)."""
+    line = Progress(label, **kw)
+
+    def report(done: int, total: int) -> None:
+        if line.closed:
+            return
+        line.count(done, total, unit, force=done >= total)
+        if done >= total:
+            line.close()
+
+    report.line = line  # type: ignore[attr-defined]
+    return report

@@ -1352,7 +1352,12 @@ def prove_rows(
 
 
 def _verify_rows(
-    func: Any, claim: Claim, base: Mapping[str, Interval], arr: np.ndarray, max_evaluations: int
+    func: Any,
+    claim: Claim,
+    base: Mapping[str, Interval],
+    arr: np.ndarray,
+    max_evaluations: int,
+    progress: Callable[[int], None] | None = None,
 ) -> ClaimVerdict:
     """Every row of ``arr`` (a box of the claim's columns): batch first, then row by row.
 
@@ -1361,7 +1366,8 @@ def _verify_rows(
     3. what is still open, row by row (:func:`verify_claim`, counterexample search).
     Only the open rows of one chunk are ever expanded into per-row mappings. The claim
     stands for one claim per row: its budget is ``max_evaluations`` per row, every stage
-    counted against it (a chunk may use what earlier chunks left)."""
+    counted against it (a chunk may use what earlier chunks left).
+    ``progress(rows)``: the rows done, after each chunk."""
     from .bounds import bound_many
 
     wlo, whi = float(claim.target.lo), float(claim.target.hi)
@@ -1422,6 +1428,8 @@ def _verify_rows(
                     break
             if first_bad:
                 break
+            if progress is not None:
+                progress(min(start + chunk, n))
     key = claim.rows[0]
     if first_bad:
         return ClaimVerdict(
@@ -1805,12 +1813,15 @@ def verify(
     max_evaluations: int = 4096,
     where: str = "result",
     arrays: Mapping[str, np.ndarray] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> VerifyReport:
     """Check the content hash, the coverage of the payload and every claim (module docstring);
     a format-1 result: :func:`verify_format1`.
 
     ``arrays``: the payload's box arrays kept in a side file (compact paving results,
-    :func:`robustpiezo.paving.storage.read_side_file`), by payload field."""
+    :func:`robustpiezo.paving.storage.read_side_file`), by payload field.
+    ``progress(done, total)``: the work proved so far, in boxes (each row of a rows claim
+    counts one, any other claim one), after each chunk of rows and each claim."""
     data = dict(result)
     if isinstance(data.get("format_version"), int) and data.get("format_version") in LEGACY_VERSIONS:
         return verify_format1(data, max_evaluations=max_evaluations, where=where)
@@ -1853,7 +1864,12 @@ def verify(
     # differ in their label alone get one proof (a file repeating one costly claim a
     # thousand times must not cost a thousand proofs).
     proved: dict[str, ClaimVerdict] = {}
-    for claim, prep in zip(env.claims, prepared, strict=True):
+    weights = [_weight(env, claim, prep) for claim, prep in zip(env.claims, prepared, strict=True)]
+    total, done = sum(weights), 0
+    for claim, prep, weight in zip(env.claims, prepared, weights, strict=True):
+        if progress is not None:
+            progress(done, total)
+        done += weight
         if isinstance(prep, ClaimVerdict):
             report.verdicts.append(prep)
             continue
@@ -1867,7 +1883,8 @@ def verify(
         if claim.row_targets is not None:
             verdict = _verify_cells(func, claim, box, env, max_evaluations)
         elif claim.rows is not None:
-            verdict = _verify_rows(func, claim, box, _rows_array(env, claim), max_evaluations)
+            rows_done = None if progress is None else (lambda n, d=done - weight: progress(d + n, total))
+            verdict = _verify_rows(func, claim, box, _rows_array(env, claim), max_evaluations, rows_done)
         else:
             engine, cost = engines.get(claim.index, (None, 0))
             status, detail, n = verify_claim(
@@ -1883,8 +1900,20 @@ def verify(
             verdict = ClaimVerdict(claim.index, claim.label, claim.quantity, status, detail, n)
         proved[same] = verdict
         report.verdicts.append(verdict)
+    if progress is not None:
+        progress(done, total)
     _check_given(env.claims, report.verdicts)
     return report
+
+
+def _weight(env: Envelope, claim: Claim, prep: Any) -> int:
+    """The work of a claim for ``verify``'s progress: its rows (a rows claim), else 1."""
+    if isinstance(prep, ClaimVerdict) or claim.rows is None or claim.row_targets is not None:
+        return 1
+    try:
+        return max(1, int(env.boxes(claim.rows[0]).shape[0]))
+    except ResultError:
+        return 1  # reported by the proof itself
 
 
 def _number_pair(v: Any) -> tuple[float, float] | None:
@@ -2124,6 +2153,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--max-bytes", type=int, default=MAX_BYTES, help=f"largest result file read (default {MAX_BYTES} bytes)"
     )
     parser.add_argument("--all", action="store_true", help="print every claim (default: only those that fail)")
+    parser.add_argument(
+        "--progress",
+        action="store_true",
+        help="progress lines on stderr (boxes proved, time left; default: when stderr is a terminal)",
+    )
 
 
 def _side_file(data: Mapping[str, Any], args: argparse.Namespace) -> Any:
@@ -2139,6 +2173,8 @@ def run(args: argparse.Namespace) -> int:
         raise ResultError(f"--max-evaluations = {args.max_evaluations}: must be > 0")
     data = load_result(args.result, check_hash=False, max_bytes=args.max_bytes)
     side = _side_file(data, args)
+    from .progress import counter, wanted
+
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         report = verify(
@@ -2146,6 +2182,7 @@ def run(args: argparse.Namespace) -> int:
             max_evaluations=args.max_evaluations,
             where=str(args.result),
             arrays=None if side is None else side.arrays,
+            progress=counter("verify", "boxes") if wanted(getattr(args, "progress", False)) else None,
         )
     print(f"{args.result}: {data['kind']} result, robustpiezo {data['robustpiezo_version']}")
     # the model's warnings (e.g. a drive field beyond the coercive field) hold for the

@@ -559,7 +559,7 @@ def test_ctrl_c_while_the_result_is_built_exits_130_and_keeps_the_file(tmp_path,
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(design, "paving_result", interrupted)
+    monkeypatch.setattr(design, "_paving_parts", interrupted)  # what every result form builds first
     argv = ["design", "--eps", "L=5e-3", "--eps", "h=50e-6", "--workers", "1", "--json", str(out)]
     assert cli.main(argv) == 130
     err = capsys.readouterr().err

@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import io
 import json
 import math
 import os
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -27,6 +30,7 @@ from robustpiezo.paving import storage
 pytestmark = pytest.mark.filterwarnings("ignore::robustpiezo.errors.DepolarizationWarning")
 
 COARSE = ["design", "--eps", "L=0.4e-3", "--eps", "h=2e-6", "--workers", "1"]
+ROOT = Path(__file__).resolve().parents[1]
 BOX_FIELDS = ("inside", "boundary", "outside", "nominal_inside", "nominal_boundary")
 
 
@@ -316,7 +320,6 @@ def test_a_failing_side_file_leaves_both_old_files(tmp_path, monkeypatch, capsys
     def broken(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-
     def failing(side, arrays, progress=None):  # fails halfway through the array data
         def write(fh):
             fh.write(b"PK partial")
@@ -388,3 +391,155 @@ def test_a_json_written_through_a_symlink_has_its_side_file_next_to_the_target(t
     for path in (link, real / "target.json"):  # verify finds it by either name
         status, out, err = _verify(path, capsys)
         assert status == 0 and "target.boxes.npz" in out and "VERIFIED" in out, out + err
+
+
+# ------------------------------------------------------------------ the inline form, streamed
+def _coarse_spec() -> design.DesignSpec:
+    """The default query at COARSE's resolution, as the API builds it."""
+    spec = design.load(None)
+    eps = {"L": 0.4e-3, "h": 2e-6}
+    variables = tuple(
+        design.VariableSpec(v.name, v.range, eps.get(v.name, v.eps), v.choices, v.display, v.sets)
+        for v in spec.variables
+    )
+    return design.DesignSpec(spec.name, variables, spec.requirements, spec.tolerances, spec.source, spec.param_splits)
+
+
+def _whole(envelope: dict, arrays: dict) -> dict:
+    """The envelope with the arrays as the lists the inline form stores, built as
+    ``make_result`` builds a payload (no streaming), and its content hash."""
+    full = copy.deepcopy(envelope)
+    for key, a in arrays.items():
+        if key == "inside_margin":
+            full["payload"][key] = [m if math.isfinite(m) else None for m in a.tolist()]
+        else:
+            full["payload"][key] = results.jsonable(a, key)
+    full["sha256"] = results.content_hash(full)
+    return full
+
+
+@pytest.mark.parametrize("indent", [None, 1, 2])
+def test_streamed_inline_text_is_json_dumps_of_the_whole_envelope(indent, monkeypatch):
+    monkeypatch.setattr(storage, "INLINE_ROWS", 7)  # many chunks, a short last one
+    rng = np.random.default_rng(3)
+    lo = rng.normal(size=(50, 2)) * np.array([1e-3, 1e-6])
+    inside = np.stack([lo, lo + rng.random((50, 2)) * 1e-7], axis=-1)
+    inside[0, 0] = [-0.0, 5e-324]  # a negative zero and a subnormal keep their text
+    outside = inside[:9].copy()
+    outside[3, 1, 1] = np.inf  # stored as the string "inf" (the generic path of jsonable)
+    margin = np.where(rng.random(50) < 0.2, np.inf, rng.random(50))
+    arrays = {
+        "inside": inside,
+        "boundary": inside[:0],  # empty: []
+        "outside": outside,
+        "inside_margin": margin,  # inf: null
+        "outside_proof_0": np.concatenate([inside[:23], inside[:23, :1]], axis=1),
+    }
+    envelope = results.make_result(
+        "paving",
+        parameters={"L": "20e-3"},
+        tolerances={"d31a": ("-352e-12", "-288e-12")},
+        payload={"counts": {"inside": 50}, "nominal_inside": None, "zeta": "after the arrays"},
+    )
+    pieces: list[str] = []
+    digest = storage.write_inline(pieces.append, envelope, arrays, indent=indent)
+    whole = _whole(envelope, arrays)
+    assert digest == whole["sha256"]
+    assert "".join(pieces) == json.dumps(whole, sort_keys=True, allow_nan=False, indent=indent)
+    assert len(pieces) > 15  # written in pieces, not built whole
+
+
+def test_streamed_inline_refuses_nan_before_the_first_byte():
+    envelope = results.make_result("paving", parameters={}, tolerances={}, payload={})
+    good = np.array([[[1.0, 2.0]]])
+    pieces: list[str] = []
+    with pytest.raises(ValueError, match=r"payload\.boundary holds NaN"):
+        storage.write_inline(pieces.append, envelope, {"inside": good, "boundary": np.array([[[np.nan, 1.0]]])})
+    assert pieces == []
+
+
+@pytest.mark.parametrize("indent", [None, 1])
+def test_paving_streamed_is_the_text_of_paving_result(indent, monkeypatch):
+    """The stdout text (indent None) and the inline file's (indent 1, ``write_result``) are
+    those of the whole ``paving_result``, with its hash."""
+    monkeypatch.setattr(storage, "INLINE_ROWS", 100)
+    spec = _coarse_spec()
+    pv = design.solve(spec, workers=1)
+    envelope, arrays = design.paving_result_inline_parts(spec, pv)
+    out = io.StringIO()
+    digest = design.write_paving_json(out.write, envelope, arrays, indent=indent)
+    ref = design.paving_result(spec, pv)
+    ref["created"] = envelope["created"]  # built a moment later: the same second or not
+    ref["sha256"] = results.content_hash(ref)
+    assert digest == ref["sha256"]
+    assert out.getvalue() == json.dumps(ref, sort_keys=True, allow_nan=False, indent=indent) + "\n"
+
+
+def test_json_to_stdout_verifies(tmp_path, capsys):
+    assert cli.main([*COARSE, "--json", "-"]) == 0
+    text = capsys.readouterr().out
+    data = json.loads(text)  # nothing but the JSON on stdout
+    assert text == json.dumps(data, sort_keys=True, allow_nan=False) + "\n"
+    assert isinstance(data["payload"]["inside"], list) and data["sha256"] == results.content_hash(data)
+    (tmp_path / "s.json").write_text(text)
+    status, out, err = _verify(tmp_path / "s.json", capsys)
+    assert status == 0 and "  VERIFIED" in out and "6 claims: 6 hold" in out, out + err
+
+
+def test_closed_stdout_is_refused_before_the_paving(monkeypatch, capsys):
+    monkeypatch.setattr(design, "solve", lambda *a, **k: pytest.fail("paved before refusing the output"))
+    monkeypatch.setattr(sys, "stdout", None)  # what Python sets when started with >&-
+    assert cli.main([*COARSE, "--json", "-"]) == 2
+    err = capsys.readouterr().err
+    assert "--json = '-': stdout is closed" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_reader_that_goes_away_is_one_line(tmp_path):
+    """``design --json - | head -c 100``: exit 2, one line saying the JSON is incomplete."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "robustpiezo.cli", *COARSE, "--json", "-"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        assert len(proc.stdout.read(100)) == 100
+        proc.stdout.close()  # the reader goes away after 100 of ~480 kB
+        err = proc.stderr.read().decode()
+        assert proc.wait(timeout=300) == 2
+    finally:
+        proc.kill()
+        proc.wait()
+    last = err.strip().splitlines()[-1]
+    assert last == (
+        "robustpiezo design: error: --json -: stdout was closed by its reader (broken pipe); "
+        "the JSON it got is incomplete"
+    )
+    assert "Traceback" not in err and "Exception ignored" not in err
+
+
+@pytest.mark.parametrize("command", ["design", "verify"])
+def test_progress_with_stderr_closed_does_not_crash(command, tmp_path):
+    """``--progress 2>&-``: the command runs, stdout holds only its own output."""
+    if command == "design":
+        argv = [*COARSE, "--json", "-", "--progress"]
+    else:
+        path = tmp_path / "c.json"
+        assert cli.main([*COARSE, "--json", str(path), "--json-boxes", "side"]) == 0
+        argv = ["verify", str(path), "--progress"]
+    proc = subprocess.run(
+        [sys.executable, "-m", "robustpiezo.cli", *argv],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=None,
+        pass_fds=(),
+        preexec_fn=lambda: os.close(2),  # the child starts with fd 2 closed, as after 2>&-
+        timeout=300,
+        check=False,
+    )
+    out = proc.stdout.decode()
+    assert proc.returncode == 0 and "\r" not in out and "about" not in out
+    if command == "design":
+        assert json.loads(out)["kind"] == "paving"
+    else:
+        assert out.rstrip().endswith("VERIFIED")

@@ -155,3 +155,71 @@ def test_design_shows_progress_only_on_a_terminal_unless_asked(monkeypatch):
         monkeypatch.setattr(sys, "stdout", io.StringIO())
         assert cli.main([*argv, *extra]) == 0
         assert ("robust paving: done in" in stream.getvalue()) == shown, (extra, stream.getvalue()[:200])
+
+
+def test_a_closed_stream_ends_the_lines_not_the_command():
+    closed = io.StringIO()
+    closed.close()
+    p = Progress("writing", stream=closed, clock=Clock(), every=0.0)
+    assert p.update(0.5, force=True)  # no ValueError: the line is dropped, the work goes on
+    p.close()
+    assert p.lines[-1].startswith("writing: done in")
+
+
+def test_verify_reports_the_boxes_proved_with_a_fake_clock(tmp_path):
+    from robustpiezo import cli, results
+    from robustpiezo.paving import storage
+    from robustpiezo.progress import counter
+
+    path = tmp_path / "c.json"
+    assert cli.main(["design", "--eps", "L=0.4e-3", "--eps", "h=2e-6", "--workers", "1", "--json", str(path)]) == 0
+    data = results.load_result(path)
+    side = storage.read_side_file(data, path)
+    arrays = side.arrays if side is not None else {}
+    clock = Clock()
+    line = counter("verify", "boxes", stream=io.StringIO(), clock=clock, every=0.0)
+    calls: list[tuple[int, int]] = []
+
+    def report(done: int, total: int) -> None:
+        clock.t += 1.0  # a second per report
+        calls.append((done, total))
+        line(done, total)
+
+    assert results.verify(data, where=str(path), arrays=arrays, progress=report).ok
+    # the work, counted here from the stored result: a row of a rows claim is a box, any other claim one
+    boxes = [
+        len(arrays[c["rows"]["payload"]] if c["rows"]["payload"] in arrays else data["payload"][c["rows"]["payload"]])
+        if "rows" in c
+        else 1
+        for c in data["claims"]
+    ]
+    total = sum(boxes)
+    assert {t for _, t in calls} == {total} and total > len(data["claims"])
+    done = [d for d, _ in calls]
+    assert done[0] == 0 and done[-1] == total and done == sorted(done)
+    assert len(set(done)) > len(data["claims"])  # inside a claim too (chunks of rows), not only between
+    shown = line.line.lines
+    assert shown[-1].startswith("verify: done in") and shown[-2].startswith("verify: 100.0 %")
+    assert f"{total}/{total} boxes" in shown[-2] and "about 0 s left" in shown[-2]
+
+
+def test_verify_shows_progress_only_on_a_terminal_unless_asked(monkeypatch, tmp_path):
+    from robustpiezo import cli
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    path = tmp_path / "c.json"
+    assert cli.main(["design", "--eps", "L=0.4e-3", "--eps", "h=2e-6", "--workers", "1", "--json", str(path)]) == 0
+    for stream, extra, shown in (
+        (Terminal(), [], True),
+        (io.StringIO(), [], False),
+        (io.StringIO(), ["--progress"], True),
+    ):
+        monkeypatch.setattr(sys, "stderr", stream)
+        out = io.StringIO()
+        monkeypatch.setattr(sys, "stdout", out)
+        assert cli.main(["verify", str(path), *extra]) == 0
+        assert ("verify: done in" in stream.getvalue()) == shown, (extra, stream.getvalue()[:200])
+        assert "\r" not in out.getvalue() and "VERIFIED" in out.getvalue()  # stdout: the report only
