@@ -1,15 +1,24 @@
 """Writing and reading a paving result: one JSON with every box, or the compact form.
 
-Run:  .venv/bin/python benchmarks/bench_paving_io.py [--eps L=0.002e-3 --eps h=0.01e-6] [--verify]
+Run:  .venv/bin/python benchmarks/bench_paving_io.py [--eps L=0.002e-3 --eps h=0.01e-6]
+          [--repo CHECKOUT] [--workers 1] [--in-process [--verify]]
 
-Paves the default design query at the given resolution once (every core), then writes
-its result both ways with :func:`robustpiezo.design.write_paving_result` and reads it
-back as ``robustpiezo verify`` does (``load_result``, plus the side file for the compact
-form); ``--verify`` also re-proves every claim of both (about a minute each on the fine
-query). Prints one table: file sizes, write time (the outside proofs included: the same
-work in both forms), read time, and the process's peak RSS after each stage
-(``ru_maxrss``: it only grows, so the compact form runs first). Wall times of one run;
-the machine's load is printed with them.
+Default: the commands users run, each in its own process, on the fine query (a paving
+of 320489 boxes): ``robustpiezo design`` without output (the paving alone), with
+``--json -`` to stdout (redirected to a file), ``--json FILE --json-boxes inline`` and
+``--json FILE`` (the compact form), then ``robustpiezo verify`` of the stdout result and
+of the compact one. Prints one table: the output's size, wall time, CPU time (user +
+sys) and peak RSS of each command, from the ``rusage`` the kernel returns with its exit
+status (``os.wait4``: what ``/usr/bin/time -v`` reports). ``--repo`` runs the CLI of
+another checkout (a "before" column); ``--workers 1`` (default) keeps the paving in one
+process, so CPU and peak memory are the command's own. One run each: the machine is
+shared, so wall times are loose, CPU time and memory firmer; its load is printed.
+
+``--in-process``: paves once in this process, writes the result both ways with
+:func:`robustpiezo.design.write_paving_result` and reads it back as ``verify`` does
+(``load_result``, plus the side file; ``--verify``: also re-proves every claim), with
+this process's peak RSS after each stage (``ru_maxrss`` only grows: the compact form
+runs first).
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ from __future__ import annotations
 import argparse
 import os
 import resource
+import subprocess
 import sys
 import tempfile
 import time
@@ -30,18 +40,85 @@ def _peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def _command(argv: list[str], repo: str, stdout: str | None) -> tuple[int, float, float, float]:
+    """Run ``robustpiezo ARGV`` from ``repo`` (stdout to the file ``stdout`` or nowhere):
+    (exit status, wall s, CPU s (user + sys), peak RSS MB) of that process."""
+    t = time.perf_counter()
+    with open(stdout or os.devnull, "wb") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "robustpiezo.cli", *argv], cwd=repo, stdout=out, stderr=subprocess.DEVNULL
+        )
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.perf_counter() - t
+    return proc.returncode, wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0
+
+
+def cli_rows(args: argparse.Namespace, eps: list[str]) -> int:
+    """The table of commands (module docstring)."""
+    repo = os.path.abspath(args.repo or os.path.dirname(HERE))
+    rev = subprocess.run(["git", "-C", repo, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    print(f"robustpiezo of {repo} ({rev.stdout.strip() or 'not a git checkout'}); {sys.executable}")
+    design = ["design", *(x for e in eps for x in ("--eps", e)), "--workers", str(args.workers)]
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        stdout_json, inline, compact = (os.path.join(d, n) for n in ("stdout.json", "inline.json", "compact.json"))
+        commands = [
+            ("`design` (the paving alone)", design, None, []),
+            ("`design --json -` (stdout)", [*design, "--json", "-"], stdout_json, [stdout_json]),
+            (
+                "`design --json FILE --json-boxes inline`",
+                [*design, "--json", inline, "--json-boxes", "inline"],
+                None,
+                [inline],
+            ),
+            (
+                "`design --json FILE` (compact)",
+                [*design, "--json", compact],
+                None,
+                [compact, compact[: -len(".json")] + ".boxes.npz"],
+            ),
+            ("`verify` of the stdout result", ["verify", stdout_json], None, []),
+            ("`verify FILE` (compact)", ["verify", compact], None, []),
+        ]
+        for name, argv, out, files in commands:
+            load = os.getloadavg()[0]
+            status, wall, cpu, peak = _command(argv, repo, out)
+            size = sum(os.path.getsize(f) for f in files if os.path.exists(f))
+            rows.append((name, status, size, wall, cpu, peak, load))
+            print(f"  {name}: exit {status}, {wall:.1f} s", flush=True)
+    print()
+    print("| command | exit | output | wall | CPU (user + sys) | peak RSS | load before |")
+    print("|---|---|---|---|---|---|---|")
+    for name, status, size, wall, cpu, peak, load in rows:
+        shown = f"{size / 1e6:.1f} MB" if size else "-"
+        print(f"| {name} | {status} | {shown} | {wall:.1f} s | {cpu:.1f} s | {peak:.0f} MB | {load:.1f} |")
+    return 0 if all(r[1] == 0 for r in rows) else 1
+
+
 def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--eps", action="append", default=None, metavar="NAME=VALUE")
+    ap.add_argument("--workers", type=int, default=None, help="paving processes (default: 1; --in-process: all)")
+    ap.add_argument("--repo", help="the checkout whose CLI runs (default: this one)")
+    ap.add_argument("--in-process", action="store_true", help="the in-process table (module docstring)")
+    ap.add_argument("--verify", action="store_true", help="--in-process: also re-prove every claim of both results")
+    args = ap.parse_args(argv)
+    eps_items = args.eps or ["L=0.002e-3", "h=0.01e-6"]
+    if not args.in_process:
+        args.workers = 1 if args.workers is None else args.workers
+        return cli_rows(args, eps_items)
+    return in_process(args, eps_items)
+
+
+def in_process(args: argparse.Namespace, eps_items: list[str]) -> int:
+    """The in-process table (module docstring)."""
     from robustpiezo import design, results
     from robustpiezo.design import DesignSpec, VariableSpec
     from robustpiezo.errors import DepolarizationWarning
     from robustpiezo.paving import storage
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--eps", action="append", default=None, metavar="NAME=VALUE")
-    ap.add_argument("--workers", type=int, default=None)
-    ap.add_argument("--verify", action="store_true", help="also re-prove every claim of both results")
-    args = ap.parse_args(argv)
-    eps = dict(item.split("=", 1) for item in (args.eps or ["L=0.002e-3", "h=0.01e-6"]))
+    eps = dict(item.split("=", 1) for item in eps_items)
     warnings.simplefilter("ignore", DepolarizationWarning)
     spec = design.load(None)
     spec = DesignSpec(
