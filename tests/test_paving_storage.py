@@ -543,3 +543,27 @@ def test_progress_with_stderr_closed_does_not_crash(command, tmp_path):
         assert json.loads(out)["kind"] == "paving"
     else:
         assert out.rstrip().endswith("VERIFIED")
+
+
+@pytest.mark.parametrize("option", ["--npz", "--plot"])
+def test_an_unwritable_output_beside_stdout_is_refused_before_the_paving(option, tmp_path, monkeypatch, capsys):
+    """``--json -`` is streamed after the files are written: the files are still checked first."""
+    monkeypatch.setattr(design, "solve", lambda *a, **k: pytest.fail("paved before refusing the output"))
+    assert cli.main([*COARSE, "--json", "-", option, str(tmp_path / "no" / "out.png")]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and f"{option} = " in out.err and "does not exist" in out.err
+    assert len(out.err.strip().splitlines()) == 1
+
+
+def test_an_output_failing_at_the_end_leaves_stdout_empty(tmp_path, monkeypatch, capsys):
+    """The files are written (all or none) before the first byte goes to stdout: a failed
+    file leaves no half a result anywhere."""
+    from robustpiezo import files as files_module
+
+    def full(*args, **kwargs):
+        raise files_module.OutputError("out.npz: not written (disk full); the previous file, if any, is unchanged")
+
+    monkeypatch.setattr(files_module, "_write_temporary", full)
+    assert cli.main([*COARSE, "--json", "-", "--npz", str(tmp_path / "out.npz")]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and "disk full" in out.err and not any(tmp_path.iterdir())
