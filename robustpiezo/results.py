@@ -1864,7 +1864,9 @@ def verify(
     # differ in their label alone get one proof (a file repeating one costly claim a
     # thousand times must not cost a thousand proofs).
     proved: dict[str, ClaimVerdict] = {}
-    weights = [_weight(env, claim, prep) for claim, prep in zip(env.claims, prepared, strict=True)]
+    weights = [
+        1 if progress is None else _weight(env, claim, prep) for claim, prep in zip(env.claims, prepared, strict=True)
+    ]
     total, done = sum(weights), 0
     for claim, prep, weight in zip(env.claims, prepared, weights, strict=True):
         if progress is not None:
@@ -2171,10 +2173,10 @@ def run(args: argparse.Namespace) -> int:
     """``robustpiezo verify RESULT.json``: hash, coverage, then every claim re-evaluated."""
     if args.max_evaluations <= 0:
         raise ResultError(f"--max-evaluations = {args.max_evaluations}: must be > 0")
-    data = load_result(args.result, check_hash=False, max_bytes=args.max_bytes)
-    side = _side_file(data, args)
     from .progress import counter, wanted
 
+    data = load_result(args.result, check_hash=False, max_bytes=args.max_bytes)
+    side = _side_file(data, args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         report = verify(
