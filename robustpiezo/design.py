@@ -1358,7 +1358,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="where --json FILE puts the box arrays: in the JSON (inline), in the side file FILE.boxes.npz next "
         "to it (side: a compact result, written and read fast; verify finds it), or auto (default: side above "
-        "500000 numbers)",
+        "500000 numbers); --json - (stdout) is always inline, streamed",
     )
     parser.add_argument("--npz", metavar="PATH", help="write the box arrays as .npz")
     parser.add_argument("--plot", metavar="PNG", nargs="?", const="design.png", help="draw the paving")
