@@ -1,7 +1,7 @@
 """Writing and reading a paving result: one JSON with every box, or the compact form.
 
 Run:  .venv/bin/python benchmarks/bench_paving_io.py [--eps L=0.002e-3 --eps h=0.01e-6]
-          [--repo CHECKOUT] [--workers 1] [--in-process [--verify]]
+          [--repo CHECKOUT] [--workers 1] [--in-process [--verify | --stdout-text]]
 
 Default: the commands users run, each in its own process, on the fine query (a paving
 of 320489 boxes): ``robustpiezo design`` without output (the paving alone), with
@@ -18,7 +18,8 @@ shared, so wall times are loose, CPU time and memory firmer; its load is printed
 :func:`robustpiezo.design.write_paving_result` and reads it back as ``verify`` does
 (``load_result``, plus the side file; ``--verify``: also re-proves every claim), with
 this process's peak RSS after each stage (``ru_maxrss`` only grows: the compact form
-runs first).
+runs first). ``--in-process --stdout-text``: the writing of ``--json -`` alone, streamed
+and as the whole text built before the streaming (CPU s, peak RSS).
 """
 
 from __future__ import annotations
@@ -103,12 +104,47 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repo", help="the checkout whose CLI runs (default: this one)")
     ap.add_argument("--in-process", action="store_true", help="the in-process table (module docstring)")
     ap.add_argument("--verify", action="store_true", help="--in-process: also re-prove every claim of both results")
+    ap.add_argument(
+        "--stdout-text", action="store_true", help="--in-process: the writing of --json - alone, streamed and whole"
+    )
     args = ap.parse_args(argv)
     eps_items = args.eps or ["L=0.002e-3", "h=0.01e-6"]
     if not args.in_process:
         args.workers = 1 if args.workers is None else args.workers
         return cli_rows(args, eps_items)
     return in_process(args, eps_items)
+
+
+def _stdout_text(spec: object, pv: object) -> None:
+    """The writing of ``--json -`` alone (the outside proofs done first), to a sink that
+    counts the characters: streamed (:func:`robustpiezo.paving.storage.write_inline`),
+    then the whole text built as before the streaming (the arrays as lists,
+    ``make_result``, ``json.dumps``); CPU seconds and this process's peak RSS after each."""
+    import json
+    import math
+
+    from robustpiezo import design, results
+    from robustpiezo.paving import storage
+
+    envelope, arrays = design.paving_result_inline_parts(spec, pv)
+    print(f"outside proofs done; peak RSS {_peak_mb():.0f} MB")
+    size = [0]
+
+    def sink(text: str) -> None:
+        size[0] += len(text)
+
+    t = time.process_time()
+    storage.write_inline(sink, envelope, arrays)
+    print(
+        f"streamed: {size[0] / 1e6:.1f} MB of text, {time.process_time() - t:.1f} s CPU; peak RSS {_peak_mb():.0f} MB"
+    )
+    t = time.process_time()
+    payload = dict(envelope["payload"])
+    for k, a in arrays.items():
+        payload[k] = [m if math.isfinite(m) else None for m in a.tolist()] if k == "inside_margin" else a.tolist()
+    head = {k: envelope[k] for k in ("parameters", "tolerances", "resolution", "claims")}
+    text = json.dumps(results.make_result("paving", payload=payload, **head), sort_keys=True, allow_nan=False)
+    print(f"whole text: {len(text) / 1e6:.1f} MB, {time.process_time() - t:.1f} s CPU; peak RSS {_peak_mb():.0f} MB")
 
 
 def in_process(args: argparse.Namespace, eps_items: list[str]) -> int:
@@ -136,6 +172,9 @@ def in_process(args: argparse.Namespace, eps_items: list[str]) -> int:
     pv = design.solve(spec, workers=args.workers)
     print(f"paving {pv.counts} in {time.perf_counter() - t:.1f} s; peak RSS {_peak_mb():.0f} MB")
     print(f"load average {os.getloadavg()[0]:.1f} (2 cores shared)")
+    if args.stdout_text:
+        _stdout_text(spec, pv)
+        return 0
     rows = []
     with tempfile.TemporaryDirectory() as d:
         for form in ("side", "inline"):
