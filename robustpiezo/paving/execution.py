@@ -664,18 +664,19 @@ def _run(
                     give_up_at=None if deadline is None else deadline + max(5.0, 0.1 * max_seconds),
                     report=report_task if progress else None,
                 )
-                done = [r for r in results if r is not None]
-                levels += max((r.levels for r in done), default=0)
+                finished = [r for r in results if r is not None]
+                levels += max((r.levels for r in finished), default=0)
                 if stop is not None:
                     complete, reason = False, stop
-                elif len(done) < len(results):
+                elif len(finished) < len(results):
                     complete, reason = False, "worker lost (its boxes reported as boundary)"
                 else:
-                    first = next((r for r in done if not r.complete or "cut short" in r.reason), None)
+                    first = next((r for r in finished if not r.complete or "cut short" in r.reason), None)
                     if first is not None:
                         complete, reason = first.complete, first.reason
                         if reason.startswith("box limit"):  # a task's share: name the caller's limit
                             reason = f"box limit {max_boxes}"
+                finished = first = None  # _merge releases each result once copied: no other reference
             if complete:
                 if part.finals:
                     stage("final refinement")
@@ -692,24 +693,52 @@ def _run(
         reason = reason.replace("time limit", f"time limit {max_seconds} s", 1)
     reason = reason.replace("at the time limit", f"at {max_seconds} s")
     out, evals = part.collect()
-    pieces: dict[str, list[np.ndarray]] = {k: [out[k]] for k in ("inside", "boundary", "outside", "margin")}
-    times = []
-    for task, r in zip(shares, results or [None] * len(shares), strict=True):
-        if r is None:  # unfinished: its boxes (they cover all its output) as boundary
-            pieces["boundary"].append(np.stack([task.lo, task.hi], -1))
-            continue
-        for k in pieces:
-            pieces[k].append(getattr(r, k))
-        evals += r.evals
-        times.append((r.seconds, r.cpu_seconds))
+    results = results or [None] * len(shares)
+    times = tuple((r.seconds, r.cpu_seconds) for r in results if r is not None)
+    evals += sum(r.evals for r in results if r is not None)
     return {
-        **_joined(pieces, d),
+        **_merge(out, shares, results),
         "complete": complete,
         "reason": reason,
         "levels": levels,
         "evals": evals,
-        "task_times": tuple(times),
+        "task_times": times,
     }
+
+
+def _merge(first: dict[str, np.ndarray], shares: list[Task], results: list[SubPaving | None]) -> dict[str, np.ndarray]:
+    """The boxes of the driver's own part (``first``) and then of each task, in task order,
+    as one array per status; a task not finished (None) gives its boxes as boundary (they
+    cover all that came out of it).
+
+    Each piece is copied into its final array and released at once (``results`` is
+    emptied): the paving is held once plus one task's piece, not twice as a concatenation
+    of the held results would be (the parent's peak RSS of the 5-D benchmark query was at
+    this merge). The final arrays are allocated untouched, so their pages count only as
+    they are filled.
+    """
+    pieces: dict[str, list[np.ndarray | None]] = {k: [v] for k, v in first.items()}
+    first.clear()
+    for i, task in enumerate(shares):
+        r, results[i] = results[i], None
+        if r is None:
+            pieces["boundary"].append(np.stack([task.lo, task.hi], -1))
+            continue
+        for key, held in pieces.items():
+            held.append(getattr(r, key))
+        del r  # its arrays are now referenced by the lists only
+    merged = {}
+    for key, held in pieces.items():
+        tail = held[0].shape[1:]  # the driver's part always has its (possibly empty) array
+        whole = np.empty((sum(len(a) for a in held), *tail), dtype=np.float64)
+        at = 0
+        for j, a in enumerate(held):
+            held[j] = None  # the list's reference gone: the piece is freed after its copy
+            whole[at : at + len(a)] = a
+            at += len(a)
+            del a
+        merged[key] = whole
+    return merged
 
 
 def _make_runner(

@@ -15,8 +15,9 @@ decides where they run, so the paving holds the same boxes whatever runs it.
   0.5 s). A lost worker breaks the pool: the tasks in flight run again in a new pool
   (twice at most per paving), then their boxes are reported as boundary.
 * :class:`Cluster`: a ``dask.distributed`` cluster (a ``Client``, or a scheduler address).
-  The problem is scattered once to every worker; the tasks go through
-  ``Client.get_executor()``. The scheduler re-runs the task of a lost worker on another
+  The problem is scattered once to every worker; each task is a ``Client.submit`` whose
+  result is gathered straight from its worker where the driver can reach the workers
+  (:func:`gathers_direct`). The scheduler re-runs the task of a lost worker on another
   one (its ``allowed-failures``); past that the task's sub-box is reported as boundary.
   A problem sent to a cluster must pickle (cloudpickle, as dask does): a constraint's
   ``func`` must be a module-level function, a :class:`~robustpiezo.paving.ModelQuantity`,
@@ -314,8 +315,55 @@ def _abandon(client: Any) -> None:
         client._loop_runner.stop()
 
 
+async def _workers_answer(addresses: Sequence[str], timeout: float) -> bool:
+    """Whether a dask connection (with its handshake) to every worker address opens from
+    here within ``timeout`` s each (run on the client's event loop)."""
+    from distributed.comm import connect as dask_connect
+
+    for address in addresses:
+        try:
+            comm = await dask_connect(address, timeout=timeout)
+        except Exception:
+            return False
+        with contextlib.suppress(Exception):
+            await comm.close()
+    return True
+
+
+def gathers_direct(client: Any, timeout: float = 1.0) -> bool:
+    """Whether results should come straight from the workers rather than through the scheduler.
+
+    The client's own ``direct_to_workers`` when it was set (True/False); else True when every
+    worker answers a connection from this process within ``timeout`` s (a ``LocalCluster``,
+    or a cluster on a network the driver is part of). Through the scheduler, each result
+    crosses the network twice and the scheduler's event loop copies every byte: measured
+    on a ``LocalCluster`` (scheduler, nannies and client in the driver process), the
+    driver's CPU per MB of results falls by about a third when gathered directly (see
+    benchmarks/bench_dask_overhead.py). A worker that joins later and does not answer is
+    no loss: dask then falls back to the scheduler for its keys.
+    """
+    setting = getattr(client, "direct_to_workers", None)
+    if setting is not None:
+        return bool(setting)
+    workers = list(client.scheduler_info().get("workers", {}))
+    if not workers:
+        return False
+    try:
+        return bool(client.sync(_workers_answer, workers, timeout))
+    except Exception:
+        return False
+
+
 class Cluster:
-    """Tasks on a dask cluster through ``client.get_executor()``; the problems scattered once."""
+    """Tasks on a dask cluster; the problems scattered once to every worker.
+
+    Each task is one ``client.submit`` whose argument is the scattered problem (no
+    transfer: every worker holds it) and the task's boxes; its result, a
+    :class:`~robustpiezo.paving.execution.SubPaving` of a few contiguous arrays (pickled
+    out of band: no copy into a pickle stream), is gathered once, straight from the
+    worker when :func:`gathers_direct` allows, and handed to the driver through a
+    ``concurrent.futures`` future. Cancelling that future cancels the dask task.
+    """
 
     def __init__(self, problems: Sequence[Problem], client: Any, own: bool = False) -> None:
         import cloudpickle
@@ -323,14 +371,40 @@ class Cluster:
         check_serialisable(problems, cloudpickle.dumps)
         self.client, self.own = client, own
         self.refs = [client.scatter(p, broadcast=True, hash=False) for p in problems]
-        self.executor = client.get_executor(pure=False)
+        self.direct = gathers_direct(client)
+        self.pending: set[Any] = set()  # dask futures of the tasks not gathered yet
         workers = len(client.scheduler_info().get("workers", {})) or 1
         self.slots = 4 * workers
 
     def submit(self, which: int, task: Any) -> cf.Future:
         from .execution import subpave
 
-        return self.executor.submit(subpave, self.refs[which], task)
+        remote = self.client.submit(subpave, self.refs[which], task, pure=False)
+        self.pending.add(remote)
+        out: cf.Future = cf.Future()
+
+        def cancel_remote(f: cf.Future) -> None:
+            if f.cancelled():
+                self.pending.discard(remote)
+                remote.cancel()
+
+        out.add_done_callback(cancel_remote)
+        self.client.loop.add_callback(self._deliver, remote, out)
+        return out
+
+    async def _deliver(self, remote: Any, out: cf.Future) -> None:
+        """On the client's event loop: wait for the task, gather its result, pass it on
+        (the task's own exception, a ``KilledWorker`` included, passes on as it is)."""
+        try:
+            result = await self.client.gather(remote, direct=self.direct, asynchronous=True)
+        except BaseException as exc:  # every outcome goes to the driver's future
+            with contextlib.suppress(cf.InvalidStateError):
+                out.set_exception(exc)
+        else:
+            with contextlib.suppress(cf.InvalidStateError):  # cancelled by the driver meanwhile
+                out.set_result(result)
+        finally:
+            self.pending.discard(remote)  # the last reference: the workers free the result
 
     def lost(self, exc: BaseException) -> bool:
         try:
@@ -343,11 +417,14 @@ class Cluster:
         return False  # the scheduler has retried already
 
     def abandon(self) -> None:
-        pass  # the driver cancelled the futures in flight; the scheduler drops their tasks
+        """Cancel every task not gathered yet (the driver has cancelled their futures)."""
+        pending, self.pending = list(self.pending), set()
+        if pending:
+            with contextlib.suppress(Exception):
+                self.client.cancel(pending)
 
     def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self.executor.shutdown(wait=False)
+        self.abandon()
         with contextlib.suppress(Exception):
             self.client.cancel(self.refs)
         if self.own:
