@@ -7,9 +7,10 @@ Run:  .venv/bin/python benchmarks/bench_sivia.py [--codac-python .venv-codac/bin
 codac 2.1 (PyPI ``codac``, an optional bench dependency: install it in its own venv,
 e.g. ``python -m venv /tmp/venv-codac && /tmp/venv-codac/bin/pip install codac``) runs in
 its own subprocess: importing codac switches the process to upward rounding. Every run
-(codac and robustpiezo) is a fresh subprocess, so peak memory (max RSS) is per run; for
-robustpiezo with worker processes it is the run's own plus its largest worker's (for the
-dask rows: the largest dask worker's, asked with ``Client.run``).
+(codac and robustpiezo) is a fresh subprocess, so peak memory (max RSS) is per run: the
+"RSS MB" column is the run's own process (for dask: the driver, which also holds the
+LocalCluster's scheduler and nannies), "wRSS MB" its largest worker process's (local
+processes: the largest child; dask: the largest worker's, asked with ``Client.run``).
 robustpiezo runs with pave's default, every core, except the "1 process" rows; the 4-D
 query also runs on 2 local processes and on a dask LocalCluster of 2 worker processes
 over TCP (robustpiezo[distributed]; the cluster's start is not timed, the tasks' transfer is).
@@ -236,21 +237,13 @@ RP = (
     kw = {}
     if q.get("dask"):  # a LocalCluster of worker processes over TCP; its start is not timed
         import dask
+        import yaml
         from distributed import Client, LocalCluster
-        # dask's workers return freed memory above 64 kB to the system at once: the paving's
-        # short-lived arrays then cost page faults (measured on one 4-D task: 0.27 s system
-        # time against 0.0 s in a plain process, 0.05-0.13 s with this threshold)
-        dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": str(2**30)})
-        # setting the trim threshold also freezes glibc's mmap threshold at 128 kB, so every
-        # larger temporary array is mapped and unmapped again (page faults; in a plain
-        # process the threshold adapts): fixed at its 32 MB ceiling (measured on the 4-D
-        # query, 2 workers: 0.33-0.38e5 minor faults and 0.15-0.23 s system time per
-        # worker against 3.1-3.3e5 and 0.62-0.64 s without; task CPU 8.16 s against 8.45 s)
-        dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": str(2**25)})
-        # dask's statistical profiler samples every worker's threads every 10 ms (measured
-        # on the 4-D query, 2 workers, load 8-10: 13.5 s of worker CPU with it, 10.6 s
-        # without, for 9-10 s of task CPU): off, as in examples/dask/robustpiezo.yaml
-        dask.config.set({"distributed.worker.profile.enabled": False})
+        # examples/dask/robustpiezo.yaml, the config the README gives dask's workers and
+        # scheduler (each setting's measured cost is in the file): loaded before the
+        # cluster starts, so that its scheduler, nannies and workers all read it
+        with open(q["dask_config"]) as fh:
+            dask.config.update(dask.config.config, yaml.safe_load(fh), priority="new")
         cluster = LocalCluster(n_workers=q["dask"], threads_per_worker=1, processes=True, dashboard_address=None,
                                protocol="tcp")
         kw["executor"] = Client(cluster)
@@ -276,8 +269,8 @@ RP = (
     print(json.dumps({"time": t, "inside": pv.inside_volume / scale, "boundary": pv.boundary_volume / scale,
                       "n_inside": len(pv.inside), "n_boundary": len(pv.boundary), "complete": pv.complete,
                       "cpu": cpu, "workers_cpu": wcpu, "tasks": pv.task_times, "load": os.getloadavg()[0],
-                      "rss_mb": (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-                                 + max(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, worker_rss)) / 1024}))
+                      "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      "worker_rss_mb": max(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, worker_rss) / 1024}))
     """
     )
 )
@@ -447,7 +440,13 @@ def main() -> int:
             except ImportError:
                 pass
             else:
-                variants.append(("robustpiezo closed, dask 2 workers", dict(model="closed", nominal=False, dask=2)))
+                dask_config = os.path.join(ROOT, "examples", "dask", "robustpiezo.yaml")
+                variants.append(
+                    (
+                        "robustpiezo closed, dask 2 workers",
+                        dict(model="closed", nominal=False, dask=2, dask_config=dask_config),
+                    )
+                )
         for label, extra in variants:
             rows.append((name, label, _median_run(sys.executable, RP, {**q, **extra}, args.timeout, args.repeats)))
     # after the runs: a child's max RSS on Linux starts from the parent's at fork time
@@ -456,7 +455,7 @@ def main() -> int:
     print()
     hdr = (
         f"{'query':10s} {'engine':30s} {'time s':>8s} {'inside':>9s} {'boundary':>9s} {'#inside':>8s} "
-        f"{'#bound':>8s} {'RSS MB':>7s} {'codac/x':>8s}  [min, max] s"
+        f"{'#bound':>8s} {'RSS MB':>7s} {'wRSS MB':>7s} {'codac/x':>8s}  [min, max] s"
     )
     print(hdr)
     print("-" * len(hdr))
@@ -468,9 +467,12 @@ def main() -> int:
         if label == "codac.sivia":
             codac_time[name] = r["time"]
         ratio = codac_time.get(name, float("nan")) / r["time"] if label != "codac.sivia" else float("nan")
+        # peak RSS of the run's own process, and of its largest worker process (none: "-")
+        worker_rss = f"{r['worker_rss_mb']:.0f}" if r.get("worker_rss_mb") and r.get("tasks") else "-"
         print(
             f"{name:10s} {label:30s} {r['time']:8.3f} {r['inside']:9.1f} {r['boundary']:9.2f} {r['n_inside']:8d} "
-            f"{r['n_boundary']:8d} {r['rss_mb']:7.0f} {ratio:8.1f}  [{r['spread'][0]:.3f}, {r['spread'][1]:.3f}]"
+            f"{r['n_boundary']:8d} {r['rss_mb']:7.0f} {worker_rss:>7s} {ratio:8.1f}  "
+            f"[{r['spread'][0]:.3f}, {r['spread'][1]:.3f}]"
         )
     print()
     _print_accounting(rows)

@@ -340,6 +340,70 @@ def test_dask_worker_killed_mid_run(cluster, tmp_path, splits):
     _assert_identical(pv, pave(_ring_problem(), workers=1, **SPLIT, nominal=False))
 
 
+def test_dask_results_come_straight_from_reachable_workers(cluster):
+    # the fixture's workers answer this process: results skip the scheduler; a client
+    # that says otherwise is obeyed; an address where no worker listens is not reachable
+    distributed = pytest.importorskip("distributed")
+    assert executors.gathers_direct(cluster)
+    with distributed.Client(cluster.scheduler.address, direct_to_workers=False) as via_scheduler:
+        assert not executors.gathers_direct(via_scheduler)
+        there = pave(_ring_problem(), executor=via_scheduler, **SPLIT, nominal=False)
+    _assert_identical(pave(_ring_problem(), workers=1, **SPLIT, nominal=False), there)
+    assert not cluster.sync(executors._workers_answer, [f"tcp://127.0.0.1:{_free_port()}"], 0.5)
+
+
+def sleeps(seconds: float) -> float:
+    time.sleep(seconds)
+    return seconds
+
+
+def test_dask_cancelled_task_is_cancelled_on_the_cluster(cluster, monkeypatch):
+    # the driver gives up a task (a stop, Ctrl-C, the time limit): cancelling its future
+    # cancels the dask task, and the runner keeps no reference to it
+    monkeypatch.setattr(execution_module, "subpave", lambda problem, task: sleeps(task))
+    runner = executors.Cluster([_ring_problem()], cluster)
+    try:
+        fut = runner.submit(0, 30.0)
+        (remote,) = runner.pending
+        assert fut.cancel()
+        t = time.perf_counter()
+        while remote.status != "cancelled" and time.perf_counter() - t < 10:
+            time.sleep(0.05)
+        assert remote.status == "cancelled" and not runner.pending
+    finally:
+        runner.close()
+
+
+def test_merge_holds_each_piece_once():
+    # the driver's part first, then the tasks in order (an unfinished task as boundary);
+    # each task's arrays released once copied
+    rng = np.random.default_rng(1)
+
+    def boxes(n):
+        return rng.random((n, 2, 2))
+
+    first = {"inside": boxes(2), "boundary": boxes(1), "outside": boxes(0), "margin": rng.random(2)}
+    subs = [
+        execution_module.SubPaving(boxes(3), boxes(2), boxes(1), rng.random(3), 1, 1, 1, True, ""),
+        None,
+        execution_module.SubPaving(boxes(0), boxes(4), boxes(2), rng.random(0), 1, 1, 1, True, ""),
+    ]
+    unfinished = boxes(5)
+    shares = [
+        execution_module.Task(i, unfinished[:, :, 0], unfinished[:, :, 1], None, None) for i in range(3)
+    ]
+    expect = {
+        key: np.concatenate([first[key]] + [getattr(r, key) for r in subs if r is not None])
+        for key in ("inside", "outside", "margin")
+    }
+    expect["boundary"] = np.concatenate([first["boundary"], subs[0].boundary, unfinished, subs[2].boundary])
+    results = list(subs)
+    merged = execution_module._merge(dict(first), shares, results)
+    assert results == [None, None, None]
+    for key, want in expect.items():
+        assert merged[key].shape == want.shape and np.array_equal(merged[key], want), key
+
+
 # ------------------------------------------------------------ no orphan processes
 def _children(pid: int) -> list[int]:
     out = []
