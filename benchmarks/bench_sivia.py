@@ -29,7 +29,9 @@ Queries (units of the table: L, w in mm, thicknesses in um, areas in mm*um):
   infinite on large boxes, and no interval engine decided anything in 60 s with it.
 * 5-D robust (``--only 5d-robust``, the scaling query): the 4-D query with the film
   thickness hs in [20, 100] um as a fifth design variable (no longer a tolerance),
-  eps = 4; rows on 1 and 2 local processes and a dask LocalCluster of 2 workers.
+  eps = 3.5 (the boundary, and so the work, grows like eps^-4: about 1.7x the 52.7 s that
+  eps = 4 took in one process on 575675a); rows on 1 and 2 local processes and a dask
+  LocalCluster of 2 workers.
 The exact robust area of the 2-D query is computed independently on a fine grid at the
 parameter box's corners (y and f_r are monotone in d31a and s11a).
 """
@@ -117,7 +119,7 @@ QUERIES = {
             ("hs", 20, 100, 1e-6),
         ],
         "full",
-        4.0,
+        3.5,  # sized for >= 60 s in one process (issue 15): 52.7 s at eps 4 on 575675a, ~eps^-4
     ),
 }
 

@@ -189,6 +189,13 @@ def test_model_quantities_pickle():
         assert (a.lo, a.hi) == (b.lo, b.hi)
 
 
+def test_executor_that_is_not_a_dask_client_is_refused():
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1) as pool, pytest.raises(TypeError, match="must be a distributed.Client"):
+        pave(_ring_problem(), executor=pool)
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -841,7 +841,7 @@ def pave(
         raise ValueError(f"tasks = {tasks!r} must be an integer >= 1")
     if executor is not None and scheduler is not None:
         raise ValueError("pave: give executor (a dask Client) or scheduler (its address), not both")
-    if executor is not None and not (hasattr(executor, "get_executor") and hasattr(executor, "scatter")):
+    if executor is not None and not all(hasattr(executor, a) for a in ("submit", "scatter", "gather", "loop")):
         raise TypeError(f"executor = {executor!r} must be a distributed.Client (local processes: workers=N)")
     _check_memory(problem, chunk, max_memory)
     nominal_problem = problem.nominal() if nominal and problem.uncertain else None
