@@ -317,17 +317,21 @@ def _abandon(client: Any) -> None:
 
 async def _workers_answer(addresses: Sequence[str], timeout: float) -> bool:
     """Whether a dask connection (with its handshake) to every worker address opens from
-    here within ``timeout`` s each (run on the client's event loop)."""
+    here within ``timeout`` s (all tried at once, on the client's event loop)."""
+    import asyncio
+
     from distributed.comm import connect as dask_connect
 
-    for address in addresses:
+    async def answers(address: str) -> bool:
         try:
             comm = await dask_connect(address, timeout=timeout)
         except Exception:
             return False
         with contextlib.suppress(Exception):
             await comm.close()
-    return True
+        return True
+
+    return all(await asyncio.gather(*(answers(a) for a in addresses)))
 
 
 def gathers_direct(client: Any, timeout: float = 1.0) -> bool:
@@ -336,10 +340,11 @@ def gathers_direct(client: Any, timeout: float = 1.0) -> bool:
     The client's own ``direct_to_workers`` when it was set (True/False); else True when every
     worker answers a connection from this process within ``timeout`` s (a ``LocalCluster``,
     or a cluster on a network the driver is part of). Through the scheduler, each result
-    crosses the network twice and the scheduler's event loop copies every byte: measured
-    on a ``LocalCluster`` (scheduler, nannies and client in the driver process), the
-    driver's CPU per MB of results falls by about a third when gathered directly (see
-    benchmarks/bench_dask_overhead.py). A worker that joins later and does not answer is
+    crosses the network twice and the scheduler's event loop relays every byte: measured
+    on a ``LocalCluster`` (scheduler, nannies and client in the driver process;
+    ``benchmarks/bench_dask_overhead.py transfer``, load 8.5), 1.0 ms of driver CPU and
+    0.5 ms of worker CPU per MB of results gathered directly, against 4.3 and 3.1 ms
+    through the scheduler. A worker that joins later and does not answer is
     no loss: dask then falls back to the scheduler for its keys.
     """
     setting = getattr(client, "direct_to_workers", None)
