@@ -409,7 +409,7 @@ class Cluster:
             with contextlib.suppress(cf.InvalidStateError):  # cancelled by the driver meanwhile
                 out.set_result(result)
         finally:
-            self.pending.discard(remote)  # the last reference: the workers free the result
+            self.pending.discard(remote)  # once the driver drops its future, the worker frees the result
 
     def lost(self, exc: BaseException) -> bool:
         try:
