@@ -259,6 +259,8 @@ RP = (
     pv = pave(prob, nominal=q["nominal"], workers=q.get("workers"), refine_slices=q.get("refine", 8), **kw)
     t = time.perf_counter() - t
     cpu, ch1 = time.process_time() - c0, resource.getrusage(resource.RUSAGE_CHILDREN)
+    # the paving's peak, before the volumes below add their temporaries
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     # local workers are reaped when pave closes its pool, so they count as children here
     wcpu = workers_cpu() - w0 + (ch1.ru_utime + ch1.ru_stime) - (ch0.ru_utime + ch0.ru_stime)
     worker_rss = 0
@@ -271,7 +273,7 @@ RP = (
     print(json.dumps({"time": t, "inside": pv.inside_volume / scale, "boundary": pv.boundary_volume / scale,
                       "n_inside": len(pv.inside), "n_boundary": len(pv.boundary), "complete": pv.complete,
                       "cpu": cpu, "workers_cpu": wcpu, "tasks": pv.task_times, "load": os.getloadavg()[0],
-                      "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      "rss_mb": rss / 1024,
                       "worker_rss_mb": max(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, worker_rss) / 1024}))
     """
     )

@@ -711,34 +711,68 @@ def _merge(first: dict[str, np.ndarray], shares: list[Task], results: list[SubPa
     as one array per status; a task not finished (None) gives its boxes as boundary (they
     cover all that came out of it).
 
-    Each piece is copied into its final array and released at once (``results`` is
-    emptied): the paving is held once plus one task's piece, not twice as a concatenation
-    of the held results would be (the parent's peak RSS of the 5-D benchmark query was at
-    this merge). The final arrays are allocated untouched, so their pages count only as
-    they are filled.
+    Each task's arrays are copied into the final ones and released at once (``results`` is
+    emptied), and the memory they held handed back to the system (:func:`_trim_heap`):
+    the paving is held once plus one task's share, not twice as a concatenation of the
+    held results was (the parent's peak RSS of the 5-D benchmark query was at this
+    merge). The final arrays are allocated untouched, so their pages count only as they
+    are filled.
     """
-    pieces: dict[str, list[np.ndarray | None]] = {k: [v] for k, v in first.items()}
-    first.clear()
+    keys = ("inside", "boundary", "outside", "margin")
+
+    def size(i: int, key: str) -> int:
+        r = results[i]
+        if r is None:
+            return len(shares[i].lo) if key == "boundary" else 0
+        return len(getattr(r, key))
+
+    merged = {
+        key: np.empty(
+            (len(first[key]) + sum(size(i, key) for i in range(len(shares))), *first[key].shape[1:]),
+            dtype=np.float64,
+        )
+        for key in keys
+    }
+    at = dict.fromkeys(keys, 0)
+
+    def put(key: str, piece: np.ndarray) -> None:
+        merged[key][at[key] : at[key] + len(piece)] = piece
+        at[key] += len(piece)
+
+    for key in keys:
+        put(key, first.pop(key))
     for i, task in enumerate(shares):
         r, results[i] = results[i], None
         if r is None:
-            pieces["boundary"].append(np.stack([task.lo, task.hi], -1))
+            put("boundary", np.stack([task.lo, task.hi], -1))
             continue
-        for key, held in pieces.items():
-            held.append(getattr(r, key))
-        del r  # its arrays are now referenced by the lists only
-    merged = {}
-    for key, held in pieces.items():
-        tail = held[0].shape[1:]  # the driver's part always has its (possibly empty) array
-        whole = np.empty((sum(len(a) for a in held), *tail), dtype=np.float64)
-        at = 0
-        for j, a in enumerate(held):
-            held[j] = None  # the list's reference gone: the piece is freed after its copy
-            whole[at : at + len(a)] = a
-            at += len(a)
-            del a
-        merged[key] = whole
+        for key in keys:
+            put(key, getattr(r, key))
+        del r  # the last reference: its arrays are freed here
+        _trim_heap()
     return merged
+
+
+_MALLOC_TRIM: list[Any] = []  # glibc's malloc_trim, once looked up ([None] where there is none)
+
+
+def _trim_heap() -> None:
+    """Hand the free pages of the C heap back to the system (glibc's ``malloc_trim(0)``;
+    nothing elsewhere). Arrays below glibc's mmap threshold (up to 32 MB once it has
+    adapted) live in the heap, whose freed pages stay resident otherwise: measured on the
+    5-D query at eps 6 (2 local processes, 148 MB of task results), the merge raised the
+    parent's RSS by 108 MB without the trims."""
+    if not _MALLOC_TRIM:
+        import ctypes
+
+        try:
+            trim = ctypes.CDLL(None).malloc_trim
+            trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
+        except (OSError, AttributeError):
+            trim = None
+        _MALLOC_TRIM.append(trim)
+    if _MALLOC_TRIM[0] is not None:
+        _MALLOC_TRIM[0](0)
 
 
 def _make_runner(
