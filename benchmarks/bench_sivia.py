@@ -124,7 +124,11 @@ QUERIES = {
 }
 
 # the 4-D query also asks for a blocking force (N), so that the width w matters
-EXTRA = {"4d-robust": {"fb": 0.05}, "5d-robust": {"fb": 0.05}}
+# The 5-D query's up-front memory estimate (pave's check: 4 boundary boxes per constraint
+# and eps cell, ~500 bytes each) is 13.0 GB at eps 3.5, over half of this machine's memory,
+# while the run's peak is about 1 GB (at eps 4: 0.9 GB, 2.5e6 boxes against 1.6e7
+# estimated): the query passes its own budget, 16 GiB (max_memory, bytes).
+EXTRA = {"4d-robust": {"fb": 0.05}, "5d-robust": {"fb": 0.05, "max_memory": 2**34}}
 
 # The symmetric closed form has s11a twice (in m and in D): the sign of dy/ds11a is then
 # unknown on the whole tolerance interval, so robustpiezo splits it into 4 pieces there.
@@ -256,7 +260,8 @@ RP = (
         return sum(kw["executor"].run(own).values()) if q.get("dask") else 0.0
     w0, c0, ch0 = workers_cpu(), time.process_time(), resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    pv = pave(prob, nominal=q["nominal"], workers=q.get("workers"), refine_slices=q.get("refine", 8), **kw)
+    pv = pave(prob, nominal=q["nominal"], workers=q.get("workers"), refine_slices=q.get("refine", 8),
+              max_memory=q.get("max_memory"), **kw)
     t = time.perf_counter() - t
     cpu, ch1 = time.process_time() - c0, resource.getrusage(resource.RUSAGE_CHILDREN)
     # the paving's peak, before the volumes below add their temporaries
