@@ -192,7 +192,7 @@ def test_model_quantities_pickle():
 def test_executor_that_is_not_a_dask_client_is_refused():
     from concurrent.futures import ThreadPoolExecutor
 
-    with ThreadPoolExecutor(1) as pool, pytest.raises(TypeError, match="must be a distributed.Client"):
+    with ThreadPoolExecutor(1) as pool, pytest.raises(TypeError, match=r"must be a distributed\.Client"):
         pave(_ring_problem(), executor=pool)
 
 
