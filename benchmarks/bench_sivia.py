@@ -29,9 +29,9 @@ Queries (units of the table: L, w in mm, thicknesses in um, areas in mm*um):
   infinite on large boxes, and no interval engine decided anything in 60 s with it.
 * 5-D robust (``--only 5d-robust``, the scaling query): the 4-D query with the film
   thickness hs in [20, 100] um as a fifth design variable (no longer a tolerance),
-  eps = 3.5 (the boundary, and so the work, grows like eps^-4: about 1.7x the 52.7 s that
-  eps = 4 took in one process on 575675a); rows on 1 and 2 local processes and a dask
-  LocalCluster of 2 workers.
+  eps = 4, hah's 3.85 (one bisection more than at 4: the 52.7 s that eps = 4 took in one
+  process on 575675a were under the 60 s asked); rows on 1 and 2 local processes and a
+  dask LocalCluster of 2 workers.
 The exact robust area of the 2-D query is computed independently on a fine grid at the
 parameter box's corners (y and f_r are monotone in d31a and s11a).
 """
@@ -119,7 +119,11 @@ QUERIES = {
             ("hs", 20, 100, 1e-6),
         ],
         "full",
-        3.5,  # sized for >= 60 s in one process (issue 15): 52.7 s at eps 4 on 575675a, ~eps^-4
+        # sized for >= 60 s in one process (issue 15; eps 4 took 52.7 s on 575675a). Boxes are
+        # halved, so the work changes only where an eps crosses a width range/2^k: hah's
+        # 3.85 gives it one bisection more (250/64 = 3.906 um); eps 3.85 for all (hah and hal
+        # one more) and 3.5 (w too) took over 158 and 334 s of CPU, unfinished
+        {"*": 4.0, "hah": 3.85},
     ),
 }
 
@@ -168,7 +172,7 @@ CODAC = (
         Y = IntervalVector([[100, oo], [400, oo]])
     X = IntervalVector([[a, b] for (_, a, b, _) in q["vars"]])
     t = time.perf_counter()
-    p = sivia(X, f, Y, q["eps"])
+    p = sivia(X, f, Y, min(q["eps"].values()) if isinstance(q["eps"], dict) else q["eps"])
     t = time.perf_counter() - t
     def area(boxes):
         s = 0.0
@@ -220,7 +224,8 @@ RP = (
         def quantity(which):  # noqa: F811 - the library's model, as robustpiezo design builds it
             return ModelQuantity({"y": "y", "fr": "f_r", "fb": "F_b"}[which], sets=tied)
         warnings.simplefilter("ignore")
-    vs = tuple(Variable(n, a * s, b * s, q["eps"] * s) for (n, a, b, s) in q["vars"])
+    eps = q["eps"] if isinstance(q["eps"], dict) else {}  # per variable, "*" for the others
+    vs = tuple(Variable(n, a * s, b * s, eps.get(n, eps.get("*", q["eps"])) * s) for (n, a, b, s) in q["vars"])
     fixed = {k: interval(v) for k, v in q["fixed"].items()}
     if q["model"] == "library":
         from robustpiezo.parameters import PARAMETERS
