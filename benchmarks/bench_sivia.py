@@ -122,7 +122,8 @@ QUERIES = {
         # sized for >= 60 s in one process (issue 15; eps 4 took 52.7 s on 575675a). Boxes are
         # halved, so the work changes only where an eps crosses a width range/2^k: hah's
         # 3.85 gives it one bisection more (250/64 = 3.906 um); eps 3.85 for all (hah and hal
-        # one more) and 3.5 (w too) took over 158 and 334 s of CPU, unfinished
+        # one more) and 3.5 (w too) took over 158 and 334 s of CPU, unfinished; this one
+        # 146.3 s in one process (144.0 s CPU, load 2.1), 2.05e6 inside, 3.06e6 boundary boxes
         {"*": 4.0, "hah": 3.85},
     ),
 }
