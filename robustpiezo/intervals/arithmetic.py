@@ -35,6 +35,7 @@ from .rounding import (
     _pred_pos,
     _product_bounds_plain,
     _round_out,
+    _step_out_positive,
     _succ,
     _succ_pos,
     _up,
@@ -154,6 +155,100 @@ def _pow_nonneg_bounds(a: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _operands(a: Any, b: Any) -> tuple[Interval, Interval]:
     return _as_interval(a), _as_interval(b)
+
+
+# ---------------------------------------------------------------------------------
+# positive fast paths: both bounds in one buffer, one reduction for every range test
+# ---------------------------------------------------------------------------------
+# Most quantities of the model are positive, so most operations take the positive
+# shortcuts of add/sub/mul/div below (a float result and its one-float outward step as
+# a bit pattern). These paths give those shortcuts' floats in fewer numpy calls: the
+# rounded lower and upper values go into the rows of one fresh (2, ...) array (one call
+# over both rows when both operands are themselves stacked: ``Interval._b``), and
+# :func:`~.rounding._step_out_positive` tests the shortcut's range conditions in one
+# reduction and steps outward. When a test fails they return None and the operation runs
+# its general code from the start, so every result is the general code's.
+
+
+def _rows_of(ufunc: np.ufunc, a: Interval, b: Interval, cross: bool) -> np.ndarray | None:
+    """A fresh ``(2, *shape)`` array: row 0 ``ufunc(a_lo, b_lo)`` and row 1 ``ufunc(a_hi,
+    b_hi)`` (``cross``: ``b_hi`` and ``b_lo`` swapped), correctly rounded to nearest; None
+    for shapes other than equal or one scalar, or no elements (the general code then)."""
+    sa, sb = a._lo.shape, b._lo.shape
+    if sa == sb:
+        shape = sa
+    elif not sa:
+        shape = sb
+    elif not sb:
+        shape = sa
+    else:
+        return None
+    c = np.empty((2, *shape))
+    if not c.size:
+        return None
+    ab, bb = a._b, b._b
+    # IEEE flags are the general code's business: it runs whenever a test below fails
+    with np.errstate(all="ignore"):
+        if sa == sb and ab is not None and bb is not None:
+            ufunc(ab, bb[::-1] if cross else bb, out=c)  # both rows in one call
+        else:
+            ufunc(a._lo, b._hi if cross else b._lo, out=c[0, ...])
+            ufunc(a._hi, b._lo if cross else b._hi, out=c[1, ...])
+    return c
+
+
+def _nonneg(a: Interval) -> bool:
+    """Every lower bound of ``a`` is ``>= 0`` (False for an empty element: NaN fails)."""
+    return bool(np.minimum.reduce(a._lo if a._b is None else a._b, axis=None) >= 0)
+
+
+def _add_pos(a: Interval, b: Interval) -> Interval | None:
+    """:func:`add` where every rounded lower sum is ``> 0`` and every upper sum finite:
+    then the general code (the whole-array :func:`_small_sum_bounds` and, above
+    ``_SMALL``, the positive shortcut or the blockwise kernel, whose :func:`_round_out`
+    sees every sum ``> 0`` and none infinite) steps each sum one float outward, as here."""
+    c = _rows_of(np.add, a, b, False)
+    if c is None or not _step_out_positive(c):
+        return None
+    return Interval._from_stack(c)
+
+
+def _sub_pos(a: Interval, b: Interval) -> Interval | None:
+    """:func:`sub` where every rounded ``a_lo - b_hi`` is ``> 0`` and every ``a_hi - b_lo``
+    finite: one float outward, as the general code steps them (see :func:`_add_pos`)."""
+    c = _rows_of(np.subtract, a, b, True)
+    if c is None or not _step_out_positive(c):
+        return None
+    return Interval._from_stack(c)
+
+
+def _mul_pos(a: Interval, b: Interval) -> Interval | None:
+    """:func:`mul` where ``a >= 0`` and every rounded ``a_lo*b_lo`` is ``> 0`` and every
+    ``a_hi*b_hi`` finite. A positive ``a_lo*b_lo`` with ``a_lo >= 0`` means ``b_lo > 0``
+    (elementwise, a scalar operand broadcast), so both operands are ``>= 0`` and the
+    general code takes its shortcut: ``[a_lo*b_lo, a_hi*b_hi]``, one float outward."""
+    if not _nonneg(a):
+        if not _nonneg(b):
+            return None
+        a, b = b, a  # x*y == y*x, and the shortcut is symmetric
+    c = _rows_of(np.multiply, a, b, False)
+    if c is None or not _step_out_positive(c):
+        return None
+    return Interval._from_stack(c)
+
+
+def _div_pos(a: Interval, b: Interval) -> Interval | None:
+    """:func:`div` where ``a >= 0``, every rounded ``a_lo/b_hi`` is ``> 0`` and every
+    ``a_hi/b_lo`` finite and ``>= +0``. Then ``a_lo > 0``, so ``a_hi > 0`` (``lo <= hi``,
+    the type's invariant) and ``b_lo > 0`` (a non-negative ``a_hi/b_lo``; ``b_lo = +inf``
+    would make ``a_lo/b_hi`` zero): the general code takes its shortcut
+    ``[a_lo/b_hi, a_hi/b_lo]``, one float outward."""
+    if not _nonneg(a):
+        return None
+    c = _rows_of(np.divide, a, b, True)
+    if c is None or not _step_out_positive(c):
+        return None
+    return Interval._from_stack(c)
 
 
 # ---------------------------------------------------------------------------------
@@ -423,6 +518,10 @@ def _is_small(a: Interval, b: Interval | None = None) -> bool:
 def add(a: Any, b: Any) -> Interval:
     """``a + b`` (IEEE 1788 ``add``)."""
     a, b = _operands(a, b)
+    if _SMALL >= 0:  # (_SMALL < 0: tests force the blockwise kernels)
+        fast = _add_pos(a, b)
+        if fast is not None:
+            return fast
     if _is_small(a, b):
         with np.errstate(over="ignore"):  # one context for the sums and the steps
             s, t = a._lo + b._lo, a._hi + b._hi
@@ -466,6 +565,10 @@ def _small_sum_bounds(s: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndar
 def sub(a: Any, b: Any) -> Interval:
     """``a - b`` (IEEE 1788 ``sub``)."""
     a, b = _operands(a, b)
+    if _SMALL >= 0:
+        fast = _sub_pos(a, b)
+        if fast is not None:
+            return fast
     if _is_small(a, b):
         with np.errstate(over="ignore"):
             s, t = a._lo - b._hi, a._hi - b._lo  # t >= s as for sums
@@ -499,6 +602,10 @@ def mul(a: Any, b: Any) -> Interval:
     (see :func:`_mul_special`).
     """
     a, b = _operands(a, b)
+    if _SMALL >= 0:
+        fast = _mul_pos(a, b)
+        if fast is not None:
+            return fast
     small = _is_small(a, b)
     a_pos = b_pos = False  # a >= 0 (b >= 0) throughout; False for NaN (empty)
     if (small or _SMALL >= 0) and a._lo.size and b._lo.size:  # _SMALL < 0: tests force the kernel
@@ -588,6 +695,10 @@ def div(a: Any, b: Any) -> Interval:
     ``b == [0, 0]`` gives the empty interval; ``[0, 0] / b`` is ``[0, 0]`` otherwise.
     """
     a, b = _operands(a, b)
+    if _SMALL >= 0:
+        fast = _div_pos(a, b)
+        if fast is not None:
+            return fast
     small = _is_small(a, b)
     # _SMALL < 0: tests force the blockwise kernel
     if small or (_SMALL >= 0 and _may_be_nonneg(a._lo) and _may_be_nonneg(b._lo)):

@@ -31,13 +31,19 @@ class Interval(NDArrayOperatorsMixin):
     or ``hi = -inf``, shapes that do not broadcast, non-numeric types.
     """
 
-    __slots__ = ("_hi", "_lo")
+    __slots__ = ("_b", "_hi", "_lo")
     __array_priority__ = 20
 
     # the bounds, always float64 arrays (0-d for a scalar interval); the kernel works on
     # these, the public ``lo``/``hi`` hand out floats for scalars
     _lo: np.ndarray
     _hi: np.ndarray
+    #: the bounds stacked, shape ``(2, *shape)``, when ``_lo`` and ``_hi`` are exactly its
+    #: rows 0 and 1 (views: in-place changes of either are changes of it); else None.
+    #: Only :meth:`_from_stack` sets it; every other constructor clears it, so it never
+    #: outlives the arrays it stacks (the positive fast paths of the arithmetic read it
+    #: to run one numpy call over both bounds)
+    _b: np.ndarray | None
 
     def __init__(self, lo: Any, hi: Any = None) -> None:
         lo_lo, lo_hi = _bounds_of(lo, "lo")
@@ -57,6 +63,7 @@ class Interval(NDArrayOperatorsMixin):
             raise ValueError("an interval bound lo = +inf or hi = -inf encloses no real number")
         self._lo = np.array(a, dtype=np.float64)
         self._hi = np.array(b, dtype=np.float64)
+        self._b = None
 
     # -- construction without checks (internal) --------------------------------------
     @classmethod
@@ -64,7 +71,23 @@ class Interval(NDArrayOperatorsMixin):
         self = object.__new__(cls)
         self._lo = np.asarray(lo, dtype=np.float64)
         self._hi = np.asarray(hi, dtype=np.float64)
+        self._b = None
         return self
+
+    @classmethod
+    def _from_stack(cls, b: np.ndarray) -> Interval:
+        """The interval array whose bounds are the rows of the fresh float64 array ``b``
+        of shape ``(2, *shape)`` (row 0: lower, row 1: upper bounds; owned from now on)."""
+        self = object.__new__(cls)
+        self._b = b
+        self._lo = b[0, ...]  # views (0-d arrays for a scalar interval, not floats)
+        self._hi = b[1, ...]
+        return self
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # pickled (and copied) as its two bounds: a stacked ``_b`` would come back as a
+        # separate copy of ``_lo`` and ``_hi``, no longer their storage
+        return (Interval._make, (self._lo, self._hi))
 
     @classmethod
     def empty(cls, shape: int | tuple[int, ...] = ()) -> Interval:

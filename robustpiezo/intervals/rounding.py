@@ -178,6 +178,36 @@ def _diff_upper(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 _I64 = np.int64
+_U64 = np.uint64
+_MAX_BITS = np.uint64(0x7FEFFFFFFFFFFFFF)  # the bit pattern of MAX, the largest finite float
+
+
+def _step_out_positive(c: np.ndarray) -> bool:
+    """``c[0] = pred(c[0])``, ``c[1] = succ(c[1])`` in place when every ``c[0]`` is in
+    ``(0, +inf]`` and every ``c[1]`` in ``[+0, MAX]``; else False (``c`` is then spoilt).
+
+    ``c``: a fresh ``(2, ...)`` array whose rows are correctly rounded lower and upper
+    values (positive fast paths of :mod:`.arithmetic`). One reduction decides both
+    conditions: after subtracting 1 from the int64 patterns of row 0, every pattern of
+    ``c``, read as an unsigned integer, is at most that of MAX exactly when they hold.
+    Row 0: a pattern ``i`` with ``i - 1`` in ``[0, MAX bits]`` is one of ``[1, +inf
+    bits]``, the floats of ``(0, +inf]`` (``+0`` wraps to ``2**64 - 1``; every negative
+    float, ``-0`` included, has a pattern ``>= 2**63`` and NaNs lie above ``+inf``'s).
+    Row 1: unstepped, ``[0, MAX bits]`` are the floats of ``[+0, MAX]``. There, as in
+    :func:`_pred_pos`/:func:`_succ_pos`, binary64 is ordered like its patterns, so the
+    next float down of a positive float (``+inf`` included) is its pattern minus one,
+    and the next float up of a finite non-negative float its pattern plus one, which is
+    bit for bit ``np.nextafter(x, -+inf)``: a correctly rounded value lies within one
+    ulp of the exact one, so one float outward bounds it. No assumption on NaN payloads.
+    """
+    ci = c.view(_I64)
+    lo_i = ci[0, ...]
+    np.subtract(lo_i, 1, out=lo_i)
+    if not np.maximum.reduce(c.view(_U64), axis=None) <= _MAX_BITS:
+        return False
+    hi_i = ci[1, ...]
+    np.add(hi_i, 1, out=hi_i)
+    return True
 
 
 def _round_out(
