@@ -30,10 +30,13 @@ from .rounding import (
     _SPLITTER,
     _dekker,
     _dekker_sides,
+    _FP_STATE,
+    _IGNORE_ALL,
     _down,
     _pred,
     _pred_pos,
     _product_bounds_plain,
+    _quiet,
     _round_out,
     _step_out_positive,
     _succ,
@@ -187,14 +190,26 @@ def _rows_of(ufunc: np.ufunc, a: Interval, b: Interval, cross: bool) -> np.ndarr
     if not c.size:
         return None
     ab, bb = a._b, b._b
-    # IEEE flags are the general code's business: it runs whenever a test below fails
-    with np.errstate(all="ignore"):
-        if sa == sb and ab is not None and bb is not None:
-            ufunc(ab, bb[::-1] if cross else bb, out=c)  # both rows in one call
-        else:
-            ufunc(a._lo, b._hi if cross else b._lo, out=c[0, ...])
-            ufunc(a._hi, b._lo if cross else b._hi, out=c[1, ...])
+    # IEEE flags are the general code's business: it runs whenever a test below fails.
+    # np.errstate(all="ignore"), cheaper (see rounding._IGNORE_ALL)
+    if _FP_STATE is None:  # pragma: no cover - other numpy layouts
+        with np.errstate(all="ignore"):
+            _rows_into(c, ufunc, a, b, ab, bb, cross)
+        return c
+    token = _FP_STATE.set(_IGNORE_ALL)
+    try:
+        _rows_into(c, ufunc, a, b, ab, bb, cross)
+    finally:
+        _FP_STATE.reset(token)
     return c
+
+
+def _rows_into(c, ufunc, a, b, ab, bb, cross) -> None:
+    if ab is not None and bb is not None and ab.shape == bb.shape:
+        ufunc(ab, bb[::-1] if cross else bb, out=c)  # both rows in one call
+    else:
+        ufunc(a._lo, b._hi if cross else b._lo, out=c[0, ...])
+        ufunc(a._hi, b._lo if cross else b._hi, out=c[1, ...])
 
 
 def _nonneg(a: Interval) -> bool:
@@ -778,12 +793,14 @@ def _stacked_fast(a: Interval, fn: Callable[[np.ndarray], np.ndarray | None]) ->
     lo, hi = a._lo, a._hi
     if _SMALL < 0 or lo.shape != hi.shape or not lo.size:
         return None
-    with np.errstate(over="ignore", invalid="ignore", under="ignore", divide="ignore"):
+    with _quiet():  # = np.errstate(all="ignore"): nothing is reported
         if lo.size <= _STACK_BLOCK:
-            x = np.empty((2, *lo.shape))
-            x[0], x[1] = lo, hi
+            x = a._b  # the bounds already stacked (fn only reads x)
+            if x is None:
+                x = np.empty((2, *lo.shape))
+                x[0], x[1] = lo, hi
             r = fn(x)
-            return None if r is None else Interval._make(r[0], r[1])
+            return None if r is None else Interval._from_stack(r)  # r: fn's fresh array
         size = lo.size
         flo, fhi = lo.ravel(), hi.ravel()
         out = np.empty((2, size))

@@ -180,6 +180,41 @@ def _diff_upper(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 _I64 = np.int64
 _U64 = np.uint64
 _MAX_BITS = np.uint64(0x7FEFFFFFFFFFFFFF)  # the bit pattern of MAX, the largest finite float
+_ONE_U64 = np.uint64(1)
+
+# Entering ``np.errstate(all="ignore")`` costs about as much as a numpy call on 2000
+# elements (it builds numpy's error-state object anew each time). The fast paths instead
+# set the context variable that numpy's errstate sets to one error-state object built
+# once here with the same arguments, and reset it after: the same state for the same
+# operations (no warning, no exception), at a fraction of the cost. numpy >= 2 keeps its
+# error state in this context variable; without it the fast paths use np.errstate.
+try:
+    from numpy._core._ufunc_config import _extobj_contextvar as _FP_STATE
+    from numpy._core._ufunc_config import _make_extobj
+
+    _IGNORE_ALL: Any = _make_extobj(all="ignore")
+except ImportError:  # pragma: no cover - other numpy layouts
+    _FP_STATE = None
+    _IGNORE_ALL = None
+
+
+class _quiet:  # noqa: N801 - used like np.errstate
+    """``with _quiet():`` is ``with np.errstate(all="ignore"):``, cheaper (see above)."""
+
+    __slots__ = ("_cm", "_token")
+
+    def __enter__(self) -> None:
+        if _FP_STATE is None:  # pragma: no cover - other numpy layouts
+            self._cm = np.errstate(all="ignore")
+            self._cm.__enter__()
+        else:
+            self._token = _FP_STATE.set(_IGNORE_ALL)
+
+    def __exit__(self, *exc: object) -> None:
+        if _FP_STATE is None:  # pragma: no cover
+            self._cm.__exit__(*exc)
+        else:
+            _FP_STATE.reset(self._token)
 
 
 def _step_out_positive(c: np.ndarray) -> bool:
@@ -200,13 +235,13 @@ def _step_out_positive(c: np.ndarray) -> bool:
     bit for bit ``np.nextafter(x, -+inf)``: a correctly rounded value lies within one
     ulp of the exact one, so one float outward bounds it. No assumption on NaN payloads.
     """
-    ci = c.view(_I64)
-    lo_i = ci[0, ...]
-    np.subtract(lo_i, 1, out=lo_i)
-    if not np.maximum.reduce(c.view(_U64), axis=None) <= _MAX_BITS:
+    cu = c.view(_U64)  # (unsigned arithmetic wraps like int64's: the same patterns)
+    lo_u = cu[0, ...]
+    np.subtract(lo_u, _ONE_U64, out=lo_u)
+    if not np.maximum.reduce(cu, axis=None) <= _MAX_BITS:
         return False
-    hi_i = ci[1, ...]
-    np.add(hi_i, 1, out=hi_i)
+    hi_u = cu[1, ...]
+    np.add(hi_u, _ONE_U64, out=hi_u)
     return True
 
 
