@@ -194,3 +194,34 @@ def test_pickled_and_copied_intervals_hold_their_bounds(clone) -> None:
     c[0] = Interval(-1.0, 1.0)
     assert c._lo[0] == -1.0
     assert _same(c + 0.0, Interval._make(c._lo.copy(), c._hi.copy()) + 0.0)
+
+
+_SPECIAL = [0.0, -0.0, _TINY, -_TINY, 2.0**-1022, -(2.0**-1022), 1.0, -1.0, _MAX, -_MAX, np.inf, -np.inf]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    values=st.lists(st.one_of(st.floats(), st.sampled_from(_SPECIAL)), min_size=64, max_size=200),
+    direction=st.sampled_from([-1, 1]),
+    nan=st.booleans(),
+)
+def test_next_float_is_nextafter_bit_for_bit(values, direction, nan) -> None:
+    """The bit-pattern step of ``_down``/``_up``/``_pred``/``_succ`` on arrays (zeros of
+    both signs, subnormals, +-MAX, infinities, NaN) is ``np.nextafter`` exactly."""
+    from robustpiezo.intervals.rounding import _down, _next_float, _pred, _succ, _up
+
+    x = np.array(values, dtype=np.float64)
+    if not nan:
+        x = x[~np.isnan(x)]
+        if x.size < 64:
+            x = np.resize(np.array(_SPECIAL), 64)
+    with np.errstate(over="ignore"):
+        ref = np.nextafter(x, direction * np.inf)
+    for got in (_next_float(x, direction), (_down if direction < 0 else _up)(x)):
+        if np.isnan(x).any():
+            assert np.array_equal(got, ref, equal_nan=True)
+        else:
+            assert np.array_equal(got.view(np.int64), ref.view(np.int64))
+    with np.errstate(over="ignore"):
+        got = (_pred if direction < 0 else _succ)(x.reshape(-1, 1)[::2])
+    assert np.array_equal(got, ref.reshape(-1, 1)[::2], equal_nan=True)

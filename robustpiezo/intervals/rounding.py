@@ -47,12 +47,16 @@ def _down(x: np.ndarray) -> np.ndarray:
     ``x``, so the next float towards -inf is a lower bound. If ``x`` overflowed to +inf,
     the exact value is finite and above the largest float, which nextafter returns.
     """
+    if np.size(x) >= _BIT_STEP_MIN:
+        return _next_float(x, -1)
     with np.errstate(over="ignore"):  # nextafter(MAX, inf) = inf "overflows": intended
         return np.nextafter(x, -_INF)
 
 
 def _up(x: np.ndarray) -> np.ndarray:
     """A float >= the exact value whose round-to-nearest is ``x`` (see :func:`_down`)."""
+    if np.size(x) >= _BIT_STEP_MIN:
+        return _next_float(x, 1)
     with np.errstate(over="ignore"):
         return np.nextafter(x, _INF)
 
@@ -64,12 +68,55 @@ def _up(x: np.ndarray) -> np.ndarray:
 
 def _pred(x: np.ndarray) -> np.ndarray:
     """:func:`_down` for a caller that already ignores overflow (same result)."""
+    if np.size(x) >= _BIT_STEP_MIN:
+        return _next_float(x, -1)
     return np.nextafter(x, -_INF)
 
 
 def _succ(x: np.ndarray) -> np.ndarray:
     """:func:`_up` for a caller that already ignores overflow (same result)."""
+    if np.size(x) >= _BIT_STEP_MIN:
+        return _next_float(x, 1)
     return np.nextafter(x, _INF)
+
+
+#: from this many elements :func:`_next_float` (a few integer numpy calls) is cheaper
+#: than ``np.nextafter`` (a libm call per element, ~100 instructions each)
+_BIT_STEP_MIN = 64
+
+
+def _next_float(x: Any, direction: int) -> np.ndarray:
+    """``np.nextafter(x, direction * inf)`` (``direction`` -1 or +1), bit for bit, as a fresh
+    float64 array: the neighbouring bit pattern, with the reference call where it is not.
+
+    Binary64 is sign-magnitude: with ``i`` the int64 pattern of ``x`` and ``s = (i >> 63)
+    | 1`` (+1 for a clear sign bit, -1 for a set one), the next float down is ``i - s``
+    and the next float up ``i + s`` (so pred(+inf) = MAX, pred(-MAX) = -inf, pred(-0) =
+    -tiny, succ(-tiny) = -0, succ(MAX) = +inf, as nextafter gives). The formula is wrong
+    exactly for pred(+0), pred(-inf), succ(-0), succ(+inf), and there it yields a NaN
+    pattern (the integer steps into the NaN range or wraps to it); these elements (found
+    by one sum: a sum is NaN iff an element is NaN, or +inf meets -inf, a harmless false
+    alarm) are recomputed with ``np.nextafter``. An input holding a NaN (an empty
+    interval) takes ``np.nextafter`` for the whole array: a NaN's pattern plus or minus
+    one need not be a NaN, whatever its payload.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    toward = direction * _INF
+    with np.errstate(over="ignore", invalid="ignore"):  # nextafter(MAX, inf) = inf: intended
+        if np.isnan(np.add.reduce(x, axis=None)):
+            return np.nextafter(x, toward)
+        i = x.view(_I64)
+        s = np.right_shift(i, 63)
+        np.bitwise_or(s, 1, out=s)
+        if direction < 0:
+            np.subtract(i, s, out=s)
+        else:
+            np.add(i, s, out=s)
+        out = s.view(np.float64)
+        if np.isnan(np.add.reduce(out, axis=None)):
+            bad = np.isnan(out)
+            out[bad] = np.nextafter(x[bad], toward)
+    return out
 
 
 def _pred_pos(x: Any) -> np.ndarray:
