@@ -23,15 +23,15 @@ import numpy as np
 
 from .core import Interval, _as_interval
 from .rounding import (
+    _FP_STATE,
     _I64,
+    _IGNORE_ALL,
     _INF,
     _SAFE_HI,
     _SAFE_LO,
     _SPLITTER,
     _dekker,
     _dekker_sides,
-    _FP_STATE,
-    _IGNORE_ALL,
     _down,
     _pred,
     _pred_pos,

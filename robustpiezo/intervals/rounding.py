@@ -236,7 +236,7 @@ _ONE_U64 = np.uint64(1)
 # operations (no warning, no exception), at a fraction of the cost. numpy >= 2 keeps its
 # error state in this context variable; without it the fast paths use np.errstate.
 try:
-    from numpy._core._ufunc_config import _extobj_contextvar as _FP_STATE
+    from numpy._core._ufunc_config import _extobj_contextvar as _FP_STATE  # noqa: N812
     from numpy._core._ufunc_config import _make_extobj
 
     _IGNORE_ALL: Any = _make_extobj(all="ignore")

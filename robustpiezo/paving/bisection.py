@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from .classify import _classify, _Prepared, _State
+from .classify import _classify, _Prepared, _State, _take
 from .problem import BOUNDARY, INSIDE, OUTSIDE, Variable
 
 __all__: list[str] = []  # internal steps of the engine (initial boxes, bisection, final refinement)
@@ -38,18 +38,19 @@ def _bisect(lo: np.ndarray, hi: np.ndarray, state: _State, j: np.ndarray) -> tup
     (derivative enclosures on a containing box stay valid).
     """
     rows = np.arange(lo.shape[0])
-    a, b = lo[rows, j], hi[rows, j]
+    d = lo.shape[1]
+    hi1 = np.array(hi, order="C")  # copies: the flat views below index them element-wise
+    lo2 = np.array(lo, order="C")
+    at = rows * d + j  # flat index of (row, j[row]): 1-D indexing, cheaper than [rows, j]
+    a, b = lo2.reshape(-1)[at], hi1.reshape(-1)[at]
     mid = np.clip(0.5 * a + 0.5 * b, a, b)
-    hi1 = hi.copy()
-    hi1[rows, j] = mid
-    lo2 = lo.copy()
-    lo2[rows, j] = mid
+    hi1.reshape(-1)[at] = mid
+    lo2.reshape(-1)[at] = mid
     both = _State.concat([state, state])
     # the faces known on the parent (classify._known_faces) that each half shares: the
     # lower half keeps the faces at lo_j (bound face where the record's sign is > 0, the
     # p* face where it is < 0), the upper half those at hi_j; a face spanning the cut
     # variable (sign 0) is no half's
-    d = lo.shape[1]
     for k, f in enumerate(state.faces):
         fj, bits = f[rows, j], f[:, d]
         low = (bits & np.where(fj > 0, 1, 0)) | (bits & np.where(fj < 0, 2, 0))
@@ -148,11 +149,11 @@ def _refine(
         for key, status in (("inside", INSIDE), ("outside", OUTSIDE)):
             sel = (st == status) & keep
             if sel.any():
-                parts[key].append(np.stack([lo[sel], hi[sel]], -1))
+                parts[key].append(np.stack([_take(lo, sel), _take(hi, sel)], -1))
                 if status == INSIDE:
                     parts["margin"].append(mg[sel])
         und = np.flatnonzero((st == BOUNDARY) & keep)
-        lo, hi, state, j = lo[und], hi[und], state.take(und), j[und]
+        lo, hi, state, j = _take(lo, und), _take(hi, und), state.take(und), j[und]
         if not und.size:
             break
     parts["boundary"].append(np.stack([lo, hi], -1))

@@ -37,6 +37,17 @@ def _as_bounds(x: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     return a, a
 
 
+def _take(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``a[rows]`` (row indices, or a boolean mask of every row), the same new array:
+    ``np.take``/``np.compress`` copy whole rows, several times cheaper than indexing a 2-D
+    array (which copies row by row)."""
+    if rows.dtype == np.bool_:
+        if rows.shape != a.shape[:1]:  # a[mask] refuses this; compress would not
+            raise IndexError(f"row mask of shape {rows.shape} for an array of shape {a.shape}")
+        return np.compress(rows, a, axis=0)
+    return np.take(a, rows, axis=0)
+
+
 def _signs(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """+1 where ``[lo, hi] >= 0``, -1 where ``<= 0``, 0 where it straddles 0 or is unknown (NaN)."""
     with np.errstate(invalid="ignore"):
@@ -218,9 +229,9 @@ def _refresh_derivatives(pc: _Prepared, rw: _Rows) -> tuple[np.ndarray, np.ndarr
         return nat_lo, nat_hi, 0
     box = dict(pc.fixed)
     for i, name in enumerate(pc.var_names):
-        box[name] = Interval._make(rw.lo[idx, i], rw.hi[idx, i])
+        box[name] = Interval._make(np.take(rw.lo[:, i], idx), np.take(rw.hi[:, i], idx))
     for j, u in enumerate(pc.unc):
-        box[u.name] = Interval._make(rw.plo[idx, j], rw.phi[idx, j])
+        box[u.name] = Interval._make(np.take(rw.plo[:, j], idx), np.take(rw.phi[:, j], idx))
     names = [pc.var_names[i] for i in pc.cont] + [pc.unc[j].name for j in rw.wide]
     todo = [t for t in range(len(rw.cols)) if not known[idx, t].all()]
     ucols = [rw.cols[t] for t in todo]
@@ -239,9 +250,10 @@ def _refresh_derivatives(pc: _Prepared, rw: _Rows) -> tuple[np.ndarray, np.ndarr
             continue
         gl, gh = _as_bounds(grads[name], idx.size)
         ok = ~(np.isnan(gl) | np.isnan(gh))
-        old_l, old_h = rw.glo[idx, col], rw.ghi[idx, col]
-        rw.glo[idx, col] = np.where(ok, np.fmax(gl, old_l), old_l)
-        rw.ghi[idx, col] = np.where(ok, np.fmin(gh, old_h), old_h)
+        glo_c, ghi_c = rw.glo[:, col], rw.ghi[:, col]  # views: written through below
+        old_l, old_h = np.take(glo_c, idx), np.take(ghi_c, idx)
+        glo_c[idx] = np.where(ok, np.fmax(gl, old_l), old_l)
+        ghi_c[idx] = np.where(ok, np.fmin(gh, old_h), old_h)
     rw.age[idx] = 0
     return nat_lo, nat_hi, idx.size
 
@@ -605,7 +617,9 @@ def _classify_pieces(
         rows = np.flatnonzero(group.ravel() == gi)
         qs = np.flatnonzero(need[rows[0]])
         sub = replace(pc, pieces=[pc.pieces[q] for q in qs])
-        r = _classify_constraint(sub, lo[rows], hi[rows], [tuple(a[rows] for a in cache[q]) for q in qs])
+        r = _classify_constraint(
+            sub, _take(lo, rows), _take(hi, rows), [tuple(_take(a, rows) for a in cache[q]) for q in qs]
+        )
         ins[rows], out[rows], margin[rows] = r[0], r[1], r[2]
         evals += r[3]
         for q, ck in zip(qs, r[4], strict=True):  # in place, like _classify (disjoint rows)
@@ -640,7 +654,10 @@ def _faces_on_rows(
 def _restrict(faces: list[Any], sel: np.ndarray, n: int, mu: int) -> list[Any]:
     """The ``(x-face, p-face)`` pairs of ``faces`` on the rows ``sel`` only."""
     return [
-        ((xf[0][sel], xf[1][sel]), (np.broadcast_to(pf[0], (n, mu))[sel], np.broadcast_to(pf[1], (n, mu))[sel]))
+        (
+            (_take(xf[0], sel), _take(xf[1], sel)),
+            (_take(np.broadcast_to(pf[0], (n, mu)), sel), _take(np.broadcast_to(pf[1], (n, mu)), sel)),
+        )
         for xf, pf in faces
     ]
 
@@ -660,7 +677,8 @@ def _face_rows(faces: list[Any], n: int, mu: int) -> list[_FaceRow]:
         wide_row = (xf[0] < xf[1]).any(axis=1) | (pfl < pfh).any(axis=1)
         ridx = np.flatnonzero(wide_row)
         if ridx.size:
-            cx, cp = _centre(xf[0][ridx], xf[1][ridx]), _centre(pfl[ridx], pfh[ridx])
+            cx = _centre(_take(xf[0], ridx), _take(xf[1], ridx))
+            cp = _centre(_take(pfl, ridx), _take(pfh, ridx))
             rows.append((k, ridx, cx, cx, cp, cp, True))
     return rows
 
@@ -710,7 +728,9 @@ def _face_derivatives(
     def stacked(side: int) -> np.ndarray:
         return np.concatenate(
             [
-                np.concatenate([faces[k][0][side][ridx], np.broadcast_to(faces[k][1][side], (n, mu))[ridx]], axis=1)
+                np.concatenate(
+                    [_take(faces[k][0][side], ridx), _take(np.broadcast_to(faces[k][1][side], (n, mu)), ridx)], axis=1
+                )
                 for k, ridx in reqs
             ]
         )
@@ -773,8 +793,8 @@ def _face_enclosures(
             continue
         assert ridx is not None
         (xf, pf) = faces[k]
-        zlo = np.concatenate([xf[0][ridx], np.broadcast_to(pf[0], (n, mu))[ridx]], axis=1)
-        zhi = np.concatenate([xf[1][ridx], np.broadcast_to(pf[1], (n, mu))[ridx]], axis=1)
+        zlo = np.concatenate([_take(xf[0], ridx), _take(np.broadcast_to(pf[0], (n, mu)), ridx)], axis=1)
+        zhi = np.concatenate([_take(xf[1], ridx), _take(np.broadcast_to(pf[1], (n, mu)), ridx)], axis=1)
         zc = np.concatenate([cxl, cpl], axis=1)
         grads_k = face_g.get(k) or [g[ridx] for g in gall]
         g_lo = np.stack([g.lo for g in grads_k], axis=1)
@@ -816,10 +836,10 @@ class _State:
 
     def take(self, idx: np.ndarray) -> _State:
         return _State(
-            self.done[idx],
+            _take(self.done, idx),
             self.margin[idx],
-            [[(a[idx], b[idx], c[idx]) for (a, b, c) in ck] for ck in self.cache],
-            [f[idx] for f in self.faces],
+            [[(_take(a, idx), _take(b, idx), c[idx]) for (a, b, c) in ck] for ck in self.cache],
+            [_take(f, idx) for f in self.faces],
         )
 
     def forget_faces(self) -> _State:
@@ -865,8 +885,8 @@ def _classify(
         if idx.size == 0:
             continue
         every = idx.size == n  # no gather / scatter of the cache
-        sub = cache[k] if every else [(a[idx], b[idx], c[idx]) for (a, b, c) in cache[k]]
-        ins, out, mg, ev, sub, record = _classify_pieces(pc, lo[idx], hi[idx], sub, faces[k][idx])
+        sub = cache[k] if every else [(_take(a, idx), _take(b, idx), c[idx]) for (a, b, c) in cache[k]]
+        ins, out, mg, ev, sub, record = _classify_pieces(pc, _take(lo, idx), _take(hi, idx), sub, _take(faces[k], idx))
         if record is not None:
             faces[k][idx] = record
         evals += ev

@@ -16,7 +16,7 @@ import numpy as np
 from ..files import deferred_interrupt as _deferred_interrupt
 from ..progress import Progress, levels_left, remaining_bisections
 from .bisection import _bisect, _bisection_plan, _initial_boxes, _joined, _refine
-from .classify import _classify, _prepare, _Prepared, _State
+from .classify import _classify, _prepare, _Prepared, _State, _take
 from .problem import BOUNDARY, INSIDE, OUTSIDE, Problem, Variable
 from .result import Paving
 
@@ -207,22 +207,22 @@ class _Part:
             j_all, small = _bisection_plan(self.prepared, lo, hi, state, self.eps)
             fin = np.flatnonzero(und & small)
             split = np.flatnonzero(und & ~small)
-            nxt = _bisect(lo[split], hi[split], state.take(split), j_all[split])
+            nxt = _bisect(_take(lo, split), _take(hi, split), state.take(split), j_all[split])
         with _deferred_interrupt():
             self.evals += sum(r[2] for r in res)
-            self._emit("inside", lo[ins], hi[ins], margin[ins])
-            self._emit("outside", lo[outs], hi[outs])
+            self._emit("inside", _take(lo, ins), _take(hi, ins), margin[ins])
+            self._emit("outside", _take(lo, outs), _take(hi, outs))
             if cut is not None:
-                self._emit("boundary", lo[und], hi[und])
+                self._emit("boundary", _take(lo, und), _take(hi, und))
                 self._emit("boundary", self.lo[cut:], self.hi[cut:])
                 self._take(np.zeros(0, dtype=np.intp))
                 self.drop_finals()
                 return True, dict(self.counts), 0
             if fin.size:
                 if self.refine_slices > 1:
-                    self.finals.append((lo[fin], hi[fin], state.take(fin)))
+                    self.finals.append((_take(lo, fin), _take(hi, fin), state.take(fin)))
                 else:
-                    self._emit("boundary", lo[fin], hi[fin])
+                    self._emit("boundary", _take(lo, fin), _take(hi, fin))
             self.lo, self.hi, self.state = nxt
         return False, dict(self.counts), self.size()
 
