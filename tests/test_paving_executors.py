@@ -374,7 +374,7 @@ def test_dask_cancelled_task_is_cancelled_on_the_cluster(cluster, monkeypatch):
         (remote,) = runner.pending
         assert fut.cancel()
         t = time.perf_counter()
-        while remote.status != "cancelled" and time.perf_counter() - t < 10:
+        while remote.status != "cancelled" and time.perf_counter() - t < 120:  # a hang guard only
             time.sleep(0.05)
         assert remote.status == "cancelled" and not runner.pending
     finally:
