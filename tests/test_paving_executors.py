@@ -26,8 +26,10 @@ from robustpiezo.paving import ClusterError, Constraint, Problem, Uncertain, exe
 from robustpiezo.paving import execution as execution_module
 
 ROOT = Path(__file__).resolve().parents[1]
-#: the default design query at a resolution that keeps two workers busy for ~10 s
-FINE_QUERY = ("--eps", "L=0.002e-3", "--eps", "h=0.01e-6")
+#: the default design query at a resolution that keeps two workers busy for over 10 s
+# fine enough that the driver is still at work when it is signalled (session 6: the
+# 0.002e-3 / 0.01e-6 grid now completes in under 3 s, this one runs for over 10 s)
+FINE_QUERY = ("--eps", "L=0.0005e-3", "--eps", "h=0.0025e-6")
 #: split the frontier early, into a few tasks, so that small queries run as tasks
 SPLIT = {"parallel_threshold": 256, "tasks": 4}
 
