@@ -1368,6 +1368,21 @@ def _reads(name: str) -> set[str]:
     return modal if name in ("K", "f_r") else modal | {"zeta"}
 
 
+def _provable_line(tube: Tube, unit: str, what: str) -> str:
+    """The summary line for the tube the JSON claims (``tube.provable``, in ``unit``): its
+    hull rounded outward and its cell ratios (claimed width / attained width)."""
+    from .formatting import format_enclosure
+
+    p = tube.provable
+    pr = (p.hi - p.lo) / (tube.attained.hi - tube.attained.lo)
+    hull = Interval(float(np.min(p.lo)), float(np.max(p.hi)))
+    return (
+        f"  the JSON claims {what}: guaranteed "
+        f"{format_enclosure(hull, unit, kind='outer', with_unit=True)}; "
+        f"ratio worst {pr.max():.4f}, median {np.median(pr):.4f}"
+    )
+
+
 def summary_lines(report: DynamicsReport) -> list[str]:
     """The printed summary: every enclosure outward, every attained range inward
     (:mod:`robustpiezo.formatting`), ratios as plain numbers (no claim)."""
@@ -1401,14 +1416,7 @@ def summary_lines(report: DynamicsReport) -> list[str]:
         ]
         if tube.provable is not None:
             # the JSON claims the looser tube verify can re-prove: say how much looser
-            p = tube.provable
-            pr = (p.hi - p.lo) / (tube.attained.hi - tube.attained.lo)
-            hull = Interval(float(np.min(p.lo)), float(np.max(p.hi)))
-            lines.append(
-                f"  the JSON claims the tube verify re-proves: guaranteed "
-                f"{format_enclosure(hull, unit, kind='outer', with_unit=True)}; "
-                f"ratio worst {pr.max():.4f}, median {np.median(pr):.4f}"
-            )
+            lines.append(_provable_line(tube, unit, "the tube verify re-proves"))
     worst = float(np.max(report.gain.codomain.hi))
     lines.append(f"  worst-case gain over the band <= {format_upper(worst, 'dB', digits=6)} dB re 1 µm/V")
     for tube, unit in zip(report.sine, ("V", "µm"), strict=False):
@@ -1422,14 +1430,7 @@ def summary_lines(report: DynamicsReport) -> list[str]:
             f"ratio worst {r.max():.4f}, median {np.median(r):.4f}",
         ]
         if tube.provable is not None:
-            p = tube.provable
-            pr = (p.hi - p.lo) / (tube.attained.hi - tube.attained.lo)
-            hull = Interval(float(np.min(p.lo)), float(np.max(p.hi)))
-            lines.append(
-                f"  the JSON claims (verify re-proves it): guaranteed "
-                f"{format_enclosure(hull, unit, kind='outer', with_unit=True)}; "
-                f"ratio worst {pr.max():.4f}, median {np.median(pr):.4f}"
-            )
+            lines.append(_provable_line(tube, unit, "(verify re-proves it)"))
     return lines
 
 
