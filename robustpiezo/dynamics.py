@@ -1125,7 +1125,7 @@ def sine_tube(
     all 16 variables stops at 1.15 x the attained width at a point ``t`` and 1.44 x over
     a cell (README "Dynamics"). Method: the quantity is affine in the deflection,
     ``q = y_sine dq/dy + q|_{y=0}`` with ``y_sine = K u eta`` (:func:`robustpiezo.model.sine_form`,
-    ``eta`` the :func:`~robustpiezo.model.normalised_sine_response` of
+    ``eta`` the :func:`~robustpiezo.physics.dynamics.normalised_sine_response` of
     ``(W t, W/wr, zeta, wr t)``); ``eta`` is the one part that depends on the time at the
     scale of a cell, and it depends on the parameters only through ``wr`` (weakly: ``W/wr``
     ~2e-3, a transient that decays as ``exp(-zeta wr t)``). So ``q(p, t) = F(p, t, eta)``,
@@ -1166,7 +1166,7 @@ def sine_tube(
     wr = bound(model.QUANTITIES["omega_r"].func, modal, local=False).outer
     w = 2 * numeric.constant("pi", b["f"]) * b["f"]  # rad/s, enclosed
     with np.errstate(all="ignore"):
-        eta = model.normalised_sine_response(w * sub, w / wr, b["zeta"], wr * sub)
+        eta = dynamics.normalised_sine_response(w * sub, w / wr, b["zeta"], wr * sub)
     boxes = [b | {"t": sub[j], SHAPE: Interval(float(eta.lo[j]), float(eta.hi[j]))} for j in range(owner.size)]
     encs = bound_many(
         _sine_form(name), boxes, ratio_goal=1.0005, max_iter=SINE_ITERATIONS, samples=16, batch=16, local=False

@@ -334,25 +334,14 @@ def _y_sine(p: Mapping[str, Any]) -> Any:
 # by 1 - t/tau_p, Eqs. 13-14 make uo affine in the charge and Eq. 15 makes yhat affine in
 # uo: q(p) = y dq/dy + q|_{y=0} for q = uo and e = yhat - y, the slope and the value at
 # rest functions of the parameters and t only. Under the sine drive y = K u eta with eta
-# the normalised response (normalised_sine_response). The quantities are written in
+# the normalised response (physics.dynamics.normalised_sine_response). The quantities are written in
 # that form, q = u eta (K dq/dy) + q|_{y=0}: the same value (tests/test_model.py checks
 # it against the composition yhat(uo(y_sine)) - y_sine at 50 digits), each parameter
 # entering through one gain, so that interval evaluations lose little to dependency
 # (the tubes of robustpiezo.dynamics and their re-proof by robustpiezo verify).
-def normalised_sine_response(wt: Any, x: Any, zeta: Any, theta: Any) -> Any:
-    """``y/(K U)`` (dimensionless) under ``u = U sin(W t)`` from rest, at ``W t = wt`` (rad),
-    ``W/wr = x`` and ``wr t = theta`` (rad): :func:`physics.dynamics.sine_response` in
-    normalised time. The steady state is ``M sin(W t + phi)`` with ``M = |G|/K`` and
-    ``phi`` the phase at ``w/wr = x`` (``A = M cos phi``, ``B = M sin phi`` there), the
-    transient the free response from ``y0 = -B``, ``v0 = -A W``: ``y0 eC + (v0 + a y0) eS``
-    with the free pair of ``wr = 1`` at ``theta`` (``eS`` scales as ``1/wr``, ``v0 + a y0``
-    as ``wr``). ``W t`` is an argument of its own: an enclosure of it is not widened by
-    one of ``wr`` (``x theta`` would be)."""
-    m = dynamics.magnitude(1.0, 1.0, zeta, x)
-    phi = dynamics.phase(1.0, zeta, x)
-    e_c, e_s = dynamics.free_response_pair(1.0, zeta, theta)
-    sin_phi = numeric.sin(phi)
-    return m * numeric.sin(wt + phi) - m * sin_phi * e_c - m * (x * numeric.cos(phi) + zeta * sin_phi) * e_s
+#: The normalised sine response ``y_sine/(K U)``: a formula of the oscillator, so it lives in
+#: :mod:`robustpiezo.physics.dynamics`; the name stays public here (``sine_form``'s ``eta``).
+normalised_sine_response = dynamics.normalised_sine_response
 
 
 def _charge_slope(p: Mapping[str, Any], beam: Any) -> Any:
@@ -405,7 +394,7 @@ def _sine_quantity(name: str) -> Callable[[Mapping[str, Any]], Any]:
         require_nonnegative("t", p["t"], "s")
         wr = _omega_r(p)
         w = 2 * numeric.constant("pi", p["f"], wr) * p["f"]
-        return sine_form(name, p, normalised_sine_response(w * p["t"], w / wr, p["zeta"], wr * p["t"]))
+        return sine_form(name, p, dynamics.normalised_sine_response(w * p["t"], w / wr, p["zeta"], wr * p["t"]))
 
     return quantity
 

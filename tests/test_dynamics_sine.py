@@ -1,4 +1,3 @@
-# ruff: noqa: N806 - K keeps its usual name
 """The sine tubes (``uo_sine``, ``yhat_error_sine`` under the Sec. 4.2 drive): the
 quantities' affine form equals the composition ``yhat(uo(y_sine)) - y_sine`` at 50
 digits, real points of the box (corner-biased, the closest calls at 50 digits) stay in
@@ -13,7 +12,7 @@ import numpy as np
 import pytest
 
 from robustpiezo import dynamics as D  # noqa: N812 - short name for the module under test
-from robustpiezo import interval, model, numeric, results
+from robustpiezo import interval, model, results
 from robustpiezo.bounds import bound
 from robustpiezo.errors import InputError
 from robustpiezo.physics import dynamics as physics_dynamics
@@ -85,21 +84,10 @@ def test_affine_form_equals_the_composition_at_50_digits(drive, name):
             assert abs(model.QUANTITIES[name].func(q) - _composition(name, q)) <= 1e-12 * SIZE[name]
 
 
-@pytest.mark.parametrize("zeta", [0.01, 0.3, 1.0, 2.5])
-def test_normalised_sine_response_is_the_response_over_k_u(zeta):
-    # y_sine/(K U) at W t, W/wr, wr t (under-, critically and overdamped), at 50 digits
-    K, wr, U, f = 2.7e-6, 3000.0, 100.0, 1.0
-    for t in (0.0, 3e-4, 2e-3, 0.137, 0.9):
-        point = {"wr": wr, "z": zeta, "f": f, "t": t}
-        exact = reference_value(lambda p: physics_dynamics.sine_response(K, p["wr"], p["z"], U, p["f"], p["t"]), point)
-
-        def shape(p):
-            w = 2 * numeric.constant("pi", p["f"]) * p["f"]
-            return model.normalised_sine_response(w * p["t"], w / p["wr"], p["z"], p["wr"] * p["t"]) * (K * U)
-
-        ours = reference_value(shape, point)
-        # to ~1e-17 of K U: the kit's pi enters the phase (see above)
-        assert classify(ours - exact, -1e-14 * K * U, 1e-14 * K * U) == "inside", (zeta, t, ours, exact)
+def test_the_normalised_response_stays_public_in_model():
+    # the formula lives with the oscillator (physics.dynamics, tested there); model keeps the name
+    assert model.normalised_sine_response is physics_dynamics.normalised_sine_response
+    assert "normalised_sine_response" in model.__all__
 
 
 def _greedy_extremes(f, box, pts, ts, side, sweeps=2):

@@ -45,6 +45,8 @@ Responses (``K U`` times a dimensionless shape), all from rest at ``t = 0``:
   ``y = K U (A sin Wt + B cos Wt + eC y0 + (v0 + a y0) eS)`` with the steady-state
   coefficients ``A = wr^2 (wr^2 - W^2)/Den``, ``B = -2 a W wr^2/Den``,
   ``Den = (wr^2 - W^2)^2 + (2 a W)^2``, and ``y0 = -B``, ``v0 = -A W`` (rest at 0);
+  the same divided by ``K U`` in normalised time (``W t``, ``W/wr``, ``wr t``) is
+  :func:`normalised_sine_response`, the ``eta`` of the sine tubes;
 - piecewise-linear drives: a step of ``u(0)`` plus the ramps of every change of slope
   (superposition; :class:`PiecewiseLinearDrive`).
 
@@ -78,6 +80,7 @@ __all__ = [
     "gain_db",
     "magnitude",
     "natural_angular_frequency",
+    "normalised_sine_response",
     "peak_angular_frequency",
     "peak_magnification",
     "phase",
@@ -189,6 +192,22 @@ def sine_response(K: Any, wr: Any, zeta: Any, U: Any, f: Any, t: Any) -> Any:
     B = -2 * a * w * w2 / den
     phase_t = w * t
     return K * U * (A * numeric.sin(phase_t) + B * numeric.cos(phase_t) - B * e_c - (A * w + a * B) * e_s)
+
+
+def normalised_sine_response(wt: Any, x: Any, zeta: Any, theta: Any) -> Any:
+    """``y/(K U)`` (dimensionless) under ``u = U sin(W t)`` from rest, at ``W t = wt`` (rad),
+    ``W/wr = x`` and ``wr t = theta`` (rad): :func:`sine_response` in
+    normalised time. The steady state is ``M sin(W t + phi)`` with ``M = |G|/K`` and
+    ``phi`` the phase at ``w/wr = x`` (``A = M cos phi``, ``B = M sin phi`` there), the
+    transient the free response from ``y0 = -B``, ``v0 = -A W``: ``y0 eC + (v0 + a y0) eS``
+    with the free pair of ``wr = 1`` at ``theta`` (``eS`` scales as ``1/wr``, ``v0 + a y0``
+    as ``wr``). ``W t`` is an argument of its own: an enclosure of it is not widened by
+    one of ``wr`` (``x theta`` would be)."""
+    m = magnitude(1.0, 1.0, zeta, x)
+    phi = phase(1.0, zeta, x)
+    e_c, e_s = free_response_pair(1.0, zeta, theta)
+    sin_phi = numeric.sin(phi)
+    return m * numeric.sin(wt + phi) - m * sin_phi * e_c - m * (x * numeric.cos(phi) + zeta * sin_phi) * e_s
 
 
 @dataclass(frozen=True)

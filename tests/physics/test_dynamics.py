@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from scipy import integrate, optimize, signal
 
-from robustpiezo import interval, model, parameters
+from robustpiezo import interval, model, numeric, parameters
 from robustpiezo.errors import InputError
 from robustpiezo.intervals import Interval
 from robustpiezo.physics import actuation, dynamics
 from robustpiezo.physics.stack import cantilever_from_parameters
-from robustpiezo.testing import assert_encloses, tolerance_box
+from robustpiezo.testing import assert_encloses, classify, reference_value, tolerance_box
 
 K, WR = 2.1e-6, 3000.0  # m/V, rad/s: the order of the paper's stack (f_r ~ 480 Hz)
 ZETAS = [0.02, 0.3, 1.0, 2.5]  # lightly damped (default), moderately, critical, overdamped
@@ -142,6 +142,23 @@ def test_sine_response_is_quasi_static_at_1_hz():
     t = np.linspace(0.5, 1.0, 11)
     y = dynamics.sine_response(K, WR, 0.02, 100.0, 1.0, t)
     np.testing.assert_allclose(y, K * 100.0 * np.sin(2 * math.pi * (t - 2 * 0.02 / WR)), rtol=0, atol=1e-5 * K * 100)
+
+
+@pytest.mark.parametrize("zeta", [0.01, 0.3, 1.0, 2.5])
+def test_normalised_sine_response_is_the_response_over_k_u(zeta):
+    # y_sine/(K U) at W t, W/wr, wr t (under-, critically and overdamped), at 50 digits
+    K, wr, U, f = 2.7e-6, 3000.0, 100.0, 1.0
+    for t in (0.0, 3e-4, 2e-3, 0.137, 0.9):
+        point = {"wr": wr, "z": zeta, "f": f, "t": t}
+        exact = reference_value(lambda p: dynamics.sine_response(K, p["wr"], p["z"], U, p["f"], p["t"]), point)
+
+        def shape(p):
+            w = 2 * numeric.constant("pi", p["f"]) * p["f"]
+            return dynamics.normalised_sine_response(w * p["t"], w / p["wr"], p["z"], p["wr"] * p["t"]) * (K * U)
+
+        ours = reference_value(shape, point)
+        # to ~1e-17 of K U: the kit's pi enters the phase (-pi/2) as well as W
+        assert classify(ours - exact, -1e-14 * K * U, 1e-14 * K * U) == "inside", (zeta, t, ours, exact)
 
 
 # --------------------------------------------------------------------------- quantities
