@@ -1112,6 +1112,23 @@ def _sine_subcells(t: Interval, subcells: int) -> tuple[Interval, np.ndarray]:
     return Interval(np.concatenate(s_lo), np.concatenate(s_hi)), np.concatenate(owner)
 
 
+def _sine_shape(x: Interval, zeta: Interval, wt: Interval, theta: Interval) -> Interval:
+    """An enclosure of the normalised sine response ``eta`` over the sub-cells (``x = W/wr``,
+    ``W t`` and ``theta = wr t`` enclosed per sub-cell, ``zeta`` the damping box): its interval
+    evaluation intersected with the a-priori bounds ``|eta| <= x theta^3/6`` and, early on,
+    ``eta >= 0`` (:func:`robustpiezo.physics.dynamics.normalised_sine_envelope`). Near
+    ``t = 0`` the evaluation loses ``eta ~ x theta^3/6`` in the cancellation of the steady
+    state and the transient (each ~``2 zeta x`` over the damping box: the first cell of the
+    ``uo`` tube was ~0.026 V below its attained ~0 before), where the bounds are tight.
+    Sound: each of the three is an enclosure of ``eta`` at every real point of the
+    sub-cell and the box (the envelope's upper end rounded up by the interval kernel), so
+    their intersection is one too."""
+    eta = dynamics.normalised_sine_response(wt, x, zeta, theta)
+    env = dynamics.normalised_sine_envelope(x, theta).hi
+    floor = np.where(dynamics.sine_is_nonnegative(x, theta), 0.0, -env)
+    return Interval(np.maximum(eta.lo, floor), np.minimum(eta.hi, env))
+
+
 def sine_tube(
     name: str, box: Mapping[str, Any] | Any, duration: float, cells: int = 10, subcells: int = SINE_SUBCELLS
 ) -> Tube:
@@ -1166,7 +1183,7 @@ def sine_tube(
     wr = bound(model.QUANTITIES["omega_r"].func, modal, local=False).outer
     w = 2 * numeric.constant("pi", b["f"]) * b["f"]  # rad/s, enclosed
     with np.errstate(all="ignore"):
-        eta = dynamics.normalised_sine_response(w * sub, w / wr, b["zeta"], wr * sub)
+        eta = _sine_shape(w / wr, b["zeta"], w * sub, wr * sub)
     boxes = [b | {"t": sub[j], SHAPE: Interval(float(eta.lo[j]), float(eta.hi[j]))} for j in range(owner.size)]
     encs = bound_many(
         _sine_form(name), boxes, ratio_goal=1.0005, max_iter=SINE_ITERATIONS, samples=16, batch=16, local=False

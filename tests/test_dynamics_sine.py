@@ -116,6 +116,8 @@ def test_real_points_stay_in_every_cell_the_closest_at_50_digits(drive, tubes):
         for k in range(len(tube)):
             a, b = float(tube.domain.lo[k]), float(tube.domain.hi[k])
             ts = np.concatenate([np.linspace(a, b, 33), [x for x in (0.25, 0.75) if a <= x <= b]])
+            if a == 0.0:  # the sub-cells halved towards t = 0, where eta's a-priori bounds act
+                ts = np.concatenate([ts, np.geomspace(1e-7, 5e-3, 24)])
             # corner-biased random points, and some of them pushed to each side's extreme
             pts = _corner_points(drive, rng, 200)
             seeds = _corner_points(drive, rng, 3)
@@ -149,6 +151,18 @@ def test_sine_tubes_are_tight_and_their_claims_hold_the_printed_tube(tubes):
         assert np.all(tube.attained.lo >= tube.codomain.lo) and np.all(tube.attained.hi <= tube.codomain.hi)
         p = tube.provable
         assert p is not None and np.all(p.lo <= tube.codomain.lo) and np.all(p.hi >= tube.codomain.hi)
+
+
+def test_the_first_uo_cell_starts_at_its_attained_value(tubes):
+    # uo(0) = 0 from rest; the interval evaluation of eta near t = 0 loses its value in the
+    # cancellation of steady state and transient (the cell's guaranteed lower end was
+    # 0.0265 V below the attained ~-1e-5 V, 1.6e-3 of the cell's width): the bounds
+    # 0 <= eta <= x theta^3/6 there bring it to within 1e-4 of the width
+    tube = tubes["uo_sine"]
+    width = float(tube.attained.hi[0] - tube.attained.lo[0])
+    assert float(tube.domain.lo[0]) == 0.0
+    assert 0.0 <= float(tube.attained.lo[0] - tube.codomain.lo[0]) <= 1e-4 * width
+    assert tube.ratios[0] <= 1.001  # was 1.0024 (the upper end is now the looser one)
 
 
 def test_bad_sine_tube_requests_are_refused(drive):

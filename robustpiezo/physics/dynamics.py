@@ -46,7 +46,8 @@ Responses (``K U`` times a dimensionless shape), all from rest at ``t = 0``:
   coefficients ``A = wr^2 (wr^2 - W^2)/Den``, ``B = -2 a W wr^2/Den``,
   ``Den = (wr^2 - W^2)^2 + (2 a W)^2``, and ``y0 = -B``, ``v0 = -A W`` (rest at 0);
   the same divided by ``K U`` in normalised time (``W t``, ``W/wr``, ``wr t``) is
-  :func:`normalised_sine_response`, the ``eta`` of the sine tubes;
+  :func:`normalised_sine_response`, the ``eta`` of the sine tubes, with the bound
+  ``|eta| <= (W/wr) (wr t)^3/6`` and ``eta >= 0`` early on (:func:`normalised_sine_envelope`);
 - piecewise-linear drives: a step of ``u(0)`` plus the ramps of every change of slope
   (superposition; :class:`PiecewiseLinearDrive`).
 
@@ -80,6 +81,7 @@ __all__ = [
     "gain_db",
     "magnitude",
     "natural_angular_frequency",
+    "normalised_sine_envelope",
     "normalised_sine_response",
     "peak_angular_frequency",
     "peak_magnification",
@@ -88,6 +90,7 @@ __all__ = [
     "ramp_response",
     "regime",
     "settling_time",
+    "sine_is_nonnegative",
     "sine_response",
     "step_response",
 ]
@@ -208,6 +211,40 @@ def normalised_sine_response(wt: Any, x: Any, zeta: Any, theta: Any) -> Any:
     e_c, e_s = free_response_pair(1.0, zeta, theta)
     sin_phi = numeric.sin(phi)
     return m * numeric.sin(wt + phi) - m * sin_phi * e_c - m * (x * numeric.cos(phi) + zeta * sin_phi) * e_s
+
+
+#: :func:`normalised_sine_response` is proved >= 0 where ``wr t`` and ``W t`` are at most this
+#: (rad): a float below pi (3.14159...) by a margin no rounding of the bounds can cross.
+SINE_NONNEGATIVE_UP_TO = 3.0
+
+
+def normalised_sine_envelope(x: Any, theta: Any) -> Any:
+    """``x theta^3/6`` (dimensionless), with ``x = W/wr >= 0`` and ``theta = wr t >= 0`` (rad):
+    a bound of ``|eta|`` for the :func:`normalised_sine_response` ``eta`` at ``theta``, for
+    every damping ``zeta > 0``, free of the cancellation an interval evaluation of ``eta``
+    suffers near ``t = 0`` (``eta`` is ``W t`` minus its transient there, ~``x theta^3/6``:
+    the bound is the first term of its Taylor series, so it is tight as ``theta -> 0``).
+
+    Why: in normalised time ``eta'' + 2 zeta eta' + eta = sin(x theta)`` from rest, so
+    ``eta(theta) = integral_0^theta g(theta - s) sin(x s) ds`` with ``g`` the free response
+    from ``g(0) = 0``, ``g'(0) = 1`` (``eS`` of ``wr = 1``). ``|g(r)| <= r`` for ``r >= 0`` in
+    every regime (``e^(-zeta r) |sin(d r)|/d <= r``; ``e^(-zeta r) r``; and, overdamped,
+    ``e^(-zeta r) sinh(d r)/d <= r e^((d - zeta) r) <= r`` with ``d < zeta``) and
+    ``|sin(x s)| <= x s``, so ``|eta| <= integral_0^theta (theta - s) x s ds = x theta^3/6``.
+    Also ``eta >= 0`` while ``theta <= pi`` and ``x theta <= pi`` (:func:`sine_is_nonnegative`):
+    ``g >= 0`` on ``[0, pi/sqrt(1 - zeta^2)]`` (underdamped; always otherwise) and
+    ``sin(x s) >= 0`` on ``[0, theta]``."""
+    return x * theta**3 / 6
+
+
+def sine_is_nonnegative(x: Any, theta: Any) -> Any:
+    """Where :func:`normalised_sine_response` is proved ``>= 0`` (a boolean, or boolean array):
+    every value of ``theta = wr t`` (rad) and of ``x theta = W t`` at most
+    :data:`SINE_NONNEGATIVE_UP_TO` (< pi; :func:`normalised_sine_envelope` says why), read
+    from the upper bounds of ``x >= 0`` and ``theta >= 0`` (the float product of the two
+    upper bounds is within an ulp of the exact one, far inside the margin to pi)."""
+    x_hi, theta_hi = bounds(x)[1], bounds(theta)[1]
+    return (theta_hi <= SINE_NONNEGATIVE_UP_TO) & (x_hi * theta_hi <= SINE_NONNEGATIVE_UP_TO)
 
 
 @dataclass(frozen=True)

@@ -161,6 +161,42 @@ def test_normalised_sine_response_is_the_response_over_k_u(zeta):
         assert classify(ours - exact, -1e-14 * K * U, 1e-14 * K * U) == "inside", (zeta, t, ours, exact)
 
 
+def _eta(p):
+    return dynamics.normalised_sine_response(p["x"] * p["theta"], p["x"], p["z"], p["theta"])
+
+
+@pytest.mark.parametrize("zeta", [0.01, 0.3, 1.0, 2.5])
+def test_normalised_sine_envelope_bounds_the_response_at_50_digits(zeta):
+    # |eta| <= x theta^3/6 everywhere, eta >= 0 where sine_is_nonnegative says so; the
+    # bound is the Taylor term, so it is tight as theta -> 0 (what the tubes rely on)
+    big = 1e300
+    for x in (2.1e-3, 0.3, 1.0, 2.0):
+        for theta in (1e-4, 1e-2, 0.5, 1.5, 2.99, 4.5, 20.0):
+            p = {"x": x, "theta": theta, "z": zeta}
+            env = reference_value(lambda q: dynamics.normalised_sine_envelope(q["x"], q["theta"]), p)
+            eta = reference_value(_eta, p)
+            assert classify(env - eta, 0.0, big) == "inside", (p, eta, env)
+            assert classify(env + eta, 0.0, big) == "inside", (p, eta, env)
+            if dynamics.sine_is_nonnegative(x, theta):
+                assert classify(eta, 0.0, big) == "inside", (p, eta)
+        tight = reference_value(lambda q: 1 - _eta(q) / dynamics.normalised_sine_envelope(q["x"], q["theta"]), p | {"theta": 1e-4})
+        assert classify(tight, 0.0, 1e-4 * max(zeta, 1.0)) == "inside", (x, zeta, tight)
+
+
+def test_sine_nonnegativity_needs_its_condition():
+    # at resonance (x = 1) the response from rest dips below 0 at theta = 4.5 > pi:
+    # (sin theta - theta cos theta)/2 undamped; the check must not claim eta >= 0 there
+    p = {"x": 1.0, "theta": 4.5, "z": 0.01}
+    assert classify(reference_value(_eta, p), -1.0, 0.0) == "inside"
+    assert not dynamics.sine_is_nonnegative(1.0, 4.5)
+    assert not dynamics.sine_is_nonnegative(2.0, 2.0)  # x theta = 4 > pi: sin(x s) < 0 late on
+    # on intervals, from the upper bounds, elementwise
+    theta = Interval(np.array([0.0, 2.5, 2.9]), np.array([1e-3, 2.9, 3.2]))
+    np.testing.assert_array_equal(dynamics.sine_is_nonnegative(interval("2e-3"), theta), [True, True, False])
+    env = dynamics.normalised_sine_envelope(Interval(2e-3, 2.2e-3), theta)
+    assert np.all(env.hi >= 2.2e-3 * theta.hi**3 / 6 * (1 - 1e-15))
+
+
 # --------------------------------------------------------------------------- quantities
 def test_modal_quantities_of_the_nominal_stack():
     p = parameters.nominal(hal=150e-6)
