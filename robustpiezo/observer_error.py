@@ -479,17 +479,11 @@ def observer_claims(
             c["parts"] = parts
         claims.append(encode_claim(c, f"claim {label!r}"))
 
-    for name, _ in HEADLINE:
-        box = dict(base)
-        if name in ("y", "f_r", "F_b", "dp"):
-            box.update(t=(1.0, 1.0), y=(0.0, 0.0))
-        if name == "uo":
-            box.update(y=(0.0, 0.0))
-        entry = payload["headline"][name]
-        add(f"{name} enclosure", name, box, "within", tuple(entry["outer"]))
+    def attained(quantity: str, box: Mapping[str, Any], entry: Mapping[str, Any], path: str) -> None:
         # the attained (inner) ends, each at its witness point (the engine's argmin /
         # argmax): the point's enclosure lies at or below inner_lo (at or above
-        # inner_hi), so a part of the declared box attains a value that far out
+        # inner_hi), so a part of the declared box, at a y and t of the claim's box,
+        # attains a value that far out
         inner_lo, inner_hi = (float(x) for x in entry["inner"])
         for key, target in (("argmin", (-math.inf, inner_lo)), ("argmax", (inner_hi, math.inf))):
             point = entry.get(key)
@@ -499,16 +493,20 @@ def observer_claims(
             for k, v in point.items():
                 x = float(v)
                 if k in box and not float(box[k][0]) <= x <= float(box[k][1]):
-                    raise ValueError(f"payload.headline.{name}.{key}.{k} = {v!r}: outside the analysis box")
+                    raise ValueError(f"{path}.{key}.{k} = {v!r}: outside the analysis box")
                 at[k] = (x, x)
-            add(
-                f"{name} attains its {key[3:]} end {target} at payload.headline.{name}.{key}",
-                name,
-                at,
-                "within",
-                target,
-                parts="witness",
-            )
+            label = f"{quantity} attains its {key[3:]} end {target} at {path}.{key}"
+            add(label, quantity, at, "within", target, parts="witness")
+
+    for name, _ in HEADLINE:
+        box = dict(base)
+        if name in ("y", "f_r", "F_b", "dp"):
+            box.update(t=(1.0, 1.0), y=(0.0, 0.0))
+        if name == "uo":
+            box.update(y=(0.0, 0.0))
+        entry = payload["headline"][name]
+        add(f"{name} enclosure", name, box, "within", tuple(entry["outer"]))
+        attained(name, box, entry, f"payload.headline.{name}")
     for a, b in payload["horizon"]["proof_slabs_s"]:
         add(
             f"|e| <= spec on t in [{a!r}, {b!r}] s (horizon proof)",
@@ -518,13 +516,15 @@ def observer_claims(
             (-spec_lo, spec_lo),
         )
     force = exact_value(settings["F"], "resolution.F")
+    force_box = {**base, "y": (0.0, 0.0), "F": exact_bounds(force)}
     add(
         "force_bias enclosure (tip force misread)",
         "force_bias",
-        {**base, "y": (0.0, 0.0), "F": exact_bounds(force)},
+        force_box,
         "within",
         tuple(payload["force_bias_m"]["outer"]),
     )
+    attained("force_bias", force_box, payload["force_bias_m"], "payload.force_bias_m")
     add(
         "leakage_gap enclosure (first-order leakage model)",
         "leakage_gap",
@@ -532,6 +532,7 @@ def observer_claims(
         "within",
         tuple(payload["leakage_gap_m"]["outer"]),
     )
+    attained("leakage_gap", base, payload["leakage_gap_m"], "payload.leakage_gap_m")
     witness = payload["horizon"]["witness"]
     if payload["horizon"]["T_star_upper_s"] is not None:
         point = {k: (v, v) for k, v in witness.items()}
@@ -542,9 +543,11 @@ def observer_claims(
             "outside",
             (-spec_hi, spec_hi),
         )
-    for slab in payload["envelope"]:
+    for i, slab in enumerate(payload["envelope"]):
         a, b = slab["t"]
         add(f"envelope on t in [{a!r}, {b!r}] s", "yhat_error", {**base, "t": (a, b)}, "within", tuple(slab["outer"]))
+        # each slab's attained ends at its witness points, a t inside the slab
+        attained("yhat_error", {**base, "t": (a, b)}, slab, f"payload.envelope[{i}]")
     return claims
 
 
@@ -555,8 +558,10 @@ def observer_coverage(env: Any) -> Any:
     are those the stored parameters give; ``yhat_error_m`` is the headline enclosure and
     its relative form is recomputed; the proof slabs run from 0 to ``T*`` without a gap;
     the witness lies in the declared box, at ``t <= T*`` upper bound; the envelope's
-    slabs tile ``[0, T]``. Informative: inner (attained) ranges, ratios, drivers, the
-    envelope's inner lines.
+    slabs tile ``[0, T]``; every attained (inner) end (headline, force bias, leakage gap,
+    envelope slabs) has its witness point, which sets only declared tolerances and
+    ``t``, ``y``, ``F`` inside the claim's box. Informative: ratios, drivers, natural
+    enclosures, run statistics.
     """
     from .physics.observer import Observer
     from .results import Coverage, ResultError, exact_value
@@ -648,21 +653,29 @@ def observer_coverage(env: Any) -> Any:
         cuts = [float(settings["T"] * i / n) for i in range(n + 1)]
         if envelope != [(cuts[i], cuts[i + 1]) for i in range(n)]:
             cov.problems.append(f"payload.envelope: {len(envelope)} slabs, not the settings' {n} equal slabs of [0, T]")
-    for name in headline:
+    entries = [(f"payload.headline.{name}", headline[name]) for name in headline]
+    entries += [(f"payload.{k}", p.get(k)) for k in ("force_bias_m", "leakage_gap_m")]
+    entries += [(f"payload.envelope[{i}]", slab) for i, slab in enumerate(p["envelope"])]
+    for path, entry in entries:
         for key in ("argmin", "argmax"):
-            point = headline[name].get(key) if isinstance(headline[name], dict) else None
+            point = entry.get(key) if isinstance(entry, dict) else None
             if not isinstance(point, dict) or not point:
-                cov.problems.append(f"payload.headline.{name}.{key}: no witness point for the attained range")
+                cov.problems.append(
+                    f"{path}.{key}: no witness point for the attained range (a result written before"
+                    " attained ends were claimed: write it again)"
+                )
                 continue
-            stray = sorted(set(point) - set(env.tolerances) - {"t", "y"})
+            # (t, y, F: observer_claims refuses a value outside the claim's box)
+            stray = sorted(set(point) - set(env.tolerances) - {"t", "y", "F"})
             if stray:
                 # a witness is a part of the declared box: it may set only what the box varies
-                cov.problems.append(f"payload.headline.{name}.{key} sets {stray}: not declared tolerances nor t, y")
+                cov.problems.append(f"{path}.{key} sets {stray}: not declared tolerances nor t, y, F")
     cov.statement.append(
-        "the headline's attained (inner) ends: each at its witness point (argmin, argmax), a part of the declared box"
+        "the attained (inner) ends of the headline, the force bias, the leakage gap and every envelope slab:"
+        " each at its witness point (argmin, argmax), a part of the declared box (at a t of the slab)"
     )
-    cov.informative.append("the envelope's and other inner (attained) ranges, ratios, drivers, natural, run statistics")
-    cov.informative.append("envelope inner lines; tolerances (text); horizon.searched_up_to_s")
+    cov.informative.append("ratios, drivers, natural enclosures, run statistics")
+    cov.informative.append("tolerances (text); horizon.searched_up_to_s")
     return cov
 
 
@@ -702,6 +715,8 @@ class ObserverReport:
                     "t": [a, b],
                     "outer": [float(e.outer.lo), float(e.outer.hi)],
                     "inner": [float(e.inner.lo), float(e.inner.hi)],
+                    "argmin": dict(e.argmin),
+                    "argmax": dict(e.argmax),
                 }
                 for a, b, e in self.envelope
             ],

@@ -229,7 +229,9 @@ def obs_result(tmp_path_factory):
     d = tmp_path_factory.mktemp("obs")
     (d / "c.toml").write_text("[observer]\nT = 2\nhorizon_max = 40\nslabs = 4\n")
     path = d / "obs.json"
-    assert cli.main(["observer", "--config", str(d / "c.toml"), "--no-plot", "--json", str(path)]) == 0
+    # with the figure: the envelope (4 slabs) is computed for it and stored in the payload
+    args = ["observer", "--config", str(d / "c.toml"), "--plot", str(d / "env.png"), "--json", str(path)]
+    assert cli.main(args) == 0
     return results.load_result(path)
 
 
@@ -245,7 +247,10 @@ def test_the_observer_s_attained_ends_are_claimed_at_their_witness_points(obs_re
     report = results.verify(obs_result)
     assert report.ok, (report.problems, [v for v in report.verdicts if v.status != "holds"])
     witness = [c for c in obs_result["claims"] if c.get("parts") == "witness"]
-    assert len(witness) == 2 * len(obs_result["payload"]["headline"])
+    # the headline, the force bias, the leakage gap and every envelope slab: two ends each
+    payload = obs_result["payload"]
+    assert len(payload["envelope"]) == 4
+    assert len(witness) == 2 * (len(payload["headline"]) + 2 + len(payload["envelope"]))
     # independently: the kernel at each stored argmin (argmax) point lies at or below the
     # attained lower end (at or above the upper end), and the point is in the declared box
     from robustpiezo.intervals import Interval
@@ -271,6 +276,41 @@ def test_an_attained_end_no_part_reaches_is_not_verified(obs_result):
     assert not report.ok
     (bad,) = [v for v in report.verdicts if v.status != "holds"]
     assert "attains its min end" in bad.label and bad.status in ("refuted", "unproved"), bad
+
+
+@pytest.mark.parametrize("where", ["envelope", "force_bias_m", "leakage_gap_m"])
+def test_an_attained_envelope_end_no_part_reaches_is_not_verified(obs_result, where):
+    # attained ends of the envelope slabs, the force bias and the leakage gap were
+    # "informative, not claimed": moved out to the guaranteed end, the result was VERIFIED
+    r = copy.deepcopy(obs_result)
+    entry = r["payload"]["envelope"][2] if where == "envelope" else r["payload"][where]
+    entry["inner"][1] = entry["outer"][1]
+    report = results.verify(_reclaimed(r))
+    assert not report.ok
+    (bad,) = [v for v in report.verdicts if v.status != "holds"]
+    assert "attains its max end" in bad.label and bad.status in ("refuted", "unproved"), bad
+
+
+def test_an_envelope_witness_outside_its_slab_is_refused(obs_result):
+    # the slab's attained end must be reached at a t of that slab, not of another one
+    r = copy.deepcopy(obs_result)
+    slab = r["payload"]["envelope"][0]
+    slab["argmax"]["t"] = r["payload"]["envelope"][3]["t"][1]
+    with pytest.raises(results.ResultError, match=r"envelope\[0\]\.argmax\.t = .*outside the analysis box"):
+        results.verify(_reclaimed_keep(r))
+    # and a stored witness claim that drops it is a missing claim
+    del slab["argmin"]
+    r2 = copy.deepcopy(obs_result)
+    del r2["payload"]["envelope"][1]["argmin"]
+    r2["sha256"] = results.content_hash(r2)
+    report = results.verify(r2)
+    assert any("payload.envelope[1].argmin: no witness point" in p for p in report.problems), report.problems
+
+
+def _reclaimed_keep(r):
+    # the forged payload with the claims it had (observer_claims refuses the forged witness)
+    r["sha256"] = results.content_hash(r)
+    return r
 
 
 def test_a_witness_point_outside_the_declared_box_is_invalid(obs_result):

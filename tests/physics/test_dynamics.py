@@ -179,7 +179,11 @@ def test_normalised_sine_envelope_bounds_the_response_at_50_digits(zeta):
             assert classify(env + eta, 0.0, big) == "inside", (p, eta, env)
             if dynamics.sine_is_nonnegative(x, theta):
                 assert classify(eta, 0.0, big) == "inside", (p, eta)
-        tight = reference_value(lambda q: 1 - _eta(q) / dynamics.normalised_sine_envelope(q["x"], q["theta"]), p | {"theta": 1e-4})
+
+        def gap(q):
+            return 1 - _eta(q) / dynamics.normalised_sine_envelope(q["x"], q["theta"])
+
+        tight = reference_value(gap, p | {"theta": 1e-4})
         assert classify(tight, 0.0, 1e-4 * max(zeta, 1.0)) == "inside", (x, zeta, tight)
 
 
