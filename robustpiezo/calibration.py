@@ -527,6 +527,39 @@ def calibrated_claims(resolution: Mapping[str, Any], payload: Mapping[str, Any])
                 "outside": (-spec_hi, spec_hi),
             }
         )
+    # the attained (inner) ends, each at its witness point (the engine's argmin / argmax):
+    # the point's enclosure lies at or beyond the end, so a part of the declared box (at a
+    # y and t of the analysis box) attains a value that far out (results: parts = "witness")
+    ymax = exact_value(resolution["ymax"], "resolution.ymax")
+    t_end = exact_value(resolution["T"], "resolution.T")
+    limits = {"y": (-ymax, ymax), "t": (Fraction(0), t_end)}
+    entries = [(quantity, "payload.yhat_error_m", payload["yhat_error_m"], limits)]
+    entries += [
+        (f"cal_{k}", f"payload.calibrated.{k}", payload["calibrated"][k], {"y": (0, 0), "t": (0, 0)})
+        for k in ("s0", "g0", "tau0")
+        if k in payload["calibrated"]
+    ]
+    for name, path, entry, allowed in entries:
+        inner_lo, inner_hi = (float(x) for x in entry["inner"])
+        for key, target in (("argmin", (-math.inf, inner_lo)), ("argmax", (inner_hi, math.inf))):
+            point = entry.get(key)
+            if not isinstance(point, dict) or not point:
+                continue  # no witness: the coverage rejects the payload (calibrated_coverage)
+            at = {k: (float(v), float(v)) for k, v in point.items()}
+            for k, (lo, hi) in allowed.items():
+                if k in point and not lo <= Fraction(float(point[k])) <= hi:
+                    raise ValueError(f"{path}.{key}.{k} = {point[k]!r}: outside the analysis box")
+            if name != quantity:
+                at = {**zero, **at}  # the calibrated values are at rest, at the reset
+            claims.append(
+                {
+                    "label": f"{name} attains its {key[3:]} end {target} at {path}.{key}",
+                    "quantity": name,
+                    "box": at,
+                    "parts": "witness",
+                    "within": target,
+                }
+            )
     return [encode_claim(c, f"claims[{i}]") for i, c in enumerate(claims)]
 
 
@@ -538,8 +571,10 @@ def calibrated_coverage(env: Any) -> Any:
     tolerance, its stored value; the calibration's error bounds are the declared
     tolerances of ``cal_*`` and its procedure values their stored values; the budget's
     input boxes are the shared box's; the proof slabs run from 0 to ``T*`` without a gap;
-    the witness lies in the box at ``t <= T*`` upper bound. Informative: the attained
-    (inner) ranges and the budget shares (first-order estimates, no claim), searched_up_to_s.
+    the witness lies in the box at ``t <= T*`` upper bound; every attained (inner) end
+    (the error, ``s0``, ``g0``, ``tau0``) has its witness point, setting only declared
+    tolerances and ``y``, ``t`` inside the analysis box. Informative: the budget shares
+    (first-order estimates, no claim), searched_up_to_s.
     """
     from .results import Coverage, ResultError, decode_interval, exact_value
 
@@ -628,7 +663,27 @@ def calibrated_coverage(env: Any) -> Any:
                     cov.problems.append(f"payload.reset_period.witness.{k} = {v!r} lies outside the declared box")
     elif witness is not None:
         cov.problems.append("payload.reset_period.witness given without T*_upper")
-    cov.informative.append("attained (inner) ranges; the budget's shares (first-order estimates); searched_up_to_s")
+    entries = [("payload.yhat_error_m", p.get("yhat_error_m"))]
+    entries += [(f"payload.calibrated.{k}", e) for k, e in p.get("calibrated", {}).items()]
+    for path, entry in entries:
+        for key in ("argmin", "argmax"):
+            point = entry.get(key) if isinstance(entry, dict) else None
+            if not isinstance(point, dict) or not point:
+                cov.problems.append(
+                    f"{path}.{key}: no witness point for the attained range (a result written before"
+                    " attained ends were claimed: write it again)"
+                )
+                continue
+            # (y, t: calibrated_claims refuses a value outside the analysis box)
+            stray = sorted(set(point) - set(tols) - {"y", "t"})
+            if stray:
+                # a witness is a part of the declared box: it may set only what the box varies
+                cov.problems.append(f"{path}.{key} sets {stray}: not declared tolerances nor y, t")
+    cov.statement.append(
+        "the attained (inner) ends of the error and of the calibrated values: each at its witness point"
+        " (argmin, argmax), a part of the declared box"
+    )
+    cov.informative.append("the budget's shares (first-order estimates); searched_up_to_s")
     return cov
 
 

@@ -108,3 +108,41 @@ def test_uncovered_or_inconsistent_payloads_are_rejected(cal_result, what, edit)
     report = results.verify(_rehashed(r))
     assert report.problems, what
     assert not report.ok
+
+
+def test_the_attained_ends_are_claimed_at_their_witness_points(cal_result):
+    # the error's and the calibrated values' attained ends were "informative, not claimed"
+    witness = [c for c in cal_result["claims"] if c.get("parts") == "witness"]
+    names = sorted({c["quantity"] for c in witness})
+    assert names == sorted(["yhat_error_calibrated", *(f"cal_{k}" for k in cal_result["payload"]["calibrated"])])
+    assert len(witness) == 2 * len(names)
+
+
+@pytest.mark.parametrize("where", ["error", "g0"])
+def test_an_attained_end_no_part_reaches_is_not_verified(cal_result, where):
+    def edit(r):
+        e = r["payload"]["yhat_error_m"] if where == "error" else r["payload"]["calibrated"][where]
+        e["inner"][0] = e["outer"][0]  # still inside the guaranteed range: consistent, but no part gets there
+
+    report = results.verify(_forged(cal_result, edit))
+    assert not report.ok
+    (bad,) = [v for v in report.verdicts if v.status != "holds"]
+    assert "attains its min end" in bad.label and bad.status in ("refuted", "unproved"), bad
+
+
+def test_witness_points_outside_the_analysis_box_or_setting_fixed_values_are_refused(cal_result):
+    r = copy.deepcopy(cal_result)
+    r["payload"]["yhat_error_m"]["argmax"]["t"] = 2.0  # T = 1 s
+    with pytest.raises(results.ResultError, match=r"yhat_error_m\.argmax\.t = 2\.0: outside the analysis box"):
+        results.verify(_rehashed(r))
+
+    def fixed(r):
+        r["payload"]["calibrated"]["s0"]["argmin"]["rail"] = 1.0  # not a declared tolerance
+
+    report = results.verify(_forged(cal_result, fixed))
+    assert any("payload.calibrated.s0.argmin sets ['rail']" in p for p in report.problems), report.problems
+
+    r = copy.deepcopy(cal_result)
+    del r["payload"]["calibrated"]["g0"]["argmax"]
+    report = results.verify(_rehashed(r))
+    assert any("payload.calibrated.g0.argmax: no witness point" in p for p in report.problems), report.problems
