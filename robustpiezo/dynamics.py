@@ -182,6 +182,11 @@ class Tube:
     #: whole-box enclosures of ``K``, ``omega_r``, ``K omega_r``, ``K omega_r^2``, for the
     #: sine tubes the codomain plus :data:`SINE_PROVABLE_MARGIN`, on the quantity itself
     provable: Interval | None = None
+    #: per cell, a real point (every varied parameter of the box and the cell's ``t``)
+    #: where the attained lower end is reached, and one for the upper end (the sine
+    #: tubes: the JSON claims them, ``robustpiezo verify`` re-evaluates them); None: the
+    #: attained ranges come from points not kept (the first-mode tubes)
+    witnesses: tuple[tuple[dict[str, float], ...], tuple[dict[str, float], ...]] | None = None
 
     def __len__(self) -> int:
         return int(self.domain.lo.size)
@@ -1191,10 +1196,18 @@ def sine_tube(
     o_lo, o_hi = np.full(n, np.inf), np.full(n, -np.inf)
     np.minimum.at(o_lo, owner, np.array([float(e.outer.lo) for e in encs]))
     np.maximum.at(o_hi, owner, np.array([float(e.outer.hi) for e in encs]))
-    inner = _sine_attained(q.func, b, t, encs, owner)
-    tube = _assemble(name, q.unit, t, (o_lo, o_hi), inner, start)
+    i_lo, i_hi, argmin, argmax = _sine_attained(q.func, b, t, encs, owner)
+    tube = _assemble(name, q.unit, t, (o_lo, o_hi), (i_lo, i_hi), start)
     margin = SINE_PROVABLE_MARGIN * (tube.attained.hi - tube.attained.lo)
-    return dataclasses.replace(tube, provable=Interval(tube.codomain.lo - margin, tube.codomain.hi + margin))
+    # the witness points reach the attained ends as reported unless _assemble made a cell
+    # thinner than rounding a point (never on the sine tubes: their cells span >= 1e-5 of
+    # the range); there they are dropped and the result's coverage says so
+    kept = np.array_equal(tube.attained.lo, i_lo) and np.array_equal(tube.attained.hi, i_hi)
+    return dataclasses.replace(
+        tube,
+        provable=Interval(tube.codomain.lo - margin, tube.codomain.hi + margin),
+        witnesses=(argmin, argmax) if kept else None,
+    )
 
 
 def _sine_attained(
@@ -1205,18 +1218,21 @@ def _sine_attained(
     owner: np.ndarray,
     grid: int = 33,
     rounds: int = 4,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, tuple[dict[str, float], ...], tuple[dict[str, float], ...]]:
     """Values ``f`` attains in each cell of ``t`` over the box ``b`` (:func:`sine_tube`):
     per cell and side, the engine's extreme points of its sub-cells (``owner``: the cell
     of each enclosure of ``encs``), ``zeta`` also at its ends, ``t`` on a grid of the cell
     zoomed ``rounds`` times (floats choose points), then the best point re-evaluated in
-    interval arithmetic at the real point."""
+    interval arithmetic at the real point. Returns the attained lower and upper ends per
+    cell and the points (varied parameters and ``t``) where they are reached: ``f`` at
+    the point encloses values at or below the lower end (at or above the upper one)."""
     n = int(t.lo.size)
     lo_k, hi_k = t.lo.astype(float), t.hi.astype(float)
     names = [k for k in encs[0].argmax if k not in ("t", SHAPE)]
     consts = {k: float(v.mid()) for k, v in b.items() if k not in names}
     z_ends = _inside_bounds(b["zeta"])
-    out = {}
+    out: dict[int, np.ndarray] = {}
+    points: dict[int, tuple[dict[str, float], ...]] = {}
     for side in (+1, -1):
         # candidate rows: (cell, sub-cell's extreme point, zeta choice)
         rows, pts = [], {k: [] for k in names}
@@ -1255,7 +1271,10 @@ def _sine_attained(
         real["t"] = Interval(best[first])
         val = f(real)
         out[side] = np.broadcast_to(val.lo if side > 0 else val.hi, (n,)).astype(float)
-    return out[-1], out[+1]
+        points[side] = tuple(
+            {**{k: float(x[first[c], 0]) for k, x in cols.items()}, "t": float(best[first[c]])} for c in range(n)
+        )
+    return out[-1], out[+1], points[-1], points[+1]
 
 
 # --------------------------------------------------------------------------- the command
@@ -1452,6 +1471,12 @@ def summary_lines(report: DynamicsReport) -> list[str]:
 
 
 # --------------------------------------------------------------------------- the JSON result
+#: The tubes whose cells' attained ranges the JSON claims at witness points (stored per
+#: cell). The first-mode tubes' attained values come from real points of the ``(K, wr)``
+#: frontier and the full-box refinement, not kept: 2 x (1000 + 500 + 500) witness claims
+#: on the defaults, so their attained ranges stay informative (the coverage says so).
+WITNESSED_TUBES = ("uo_sine", "yhat_error_sine")
+
 #: The enclosures over the declared box that the first-mode tube claims are ``given``
 #: (their reduced boxes, method step 2); each is a claim of its own.
 GIVEN = ("K", "omega_r", "K_omega_r", "K_omega_r2")
@@ -1493,6 +1518,9 @@ def result(report: DynamicsReport, box: Mapping[str, Any], uncertain: Sequence[s
             "inner": np.column_stack([tube.attained.lo, tube.attained.hi]),
             "elapsed_s": tube.elapsed,
         }
+        if tube.witnesses is not None:
+            # per cell, the real points where the attained ends are reached (claimed)
+            tubes[tube.quantity]["argmin"], tubes[tube.quantity]["argmax"] = (list(w) for w in tube.witnesses)
     payload = results.jsonable(
         {
             "settings": dict(report.settings.__dict__),
@@ -1574,18 +1602,41 @@ def dynamics_claims(payload: Mapping[str, Any]) -> list[dict[str, Any]]:
         if name in model.MODAL_FORMS:
             claim["given"] = {k: given[k] for k in GIVEN}
         claims.append(claim)
+    # each sine tube cell's attained ends at their witness points (a part of the declared
+    # box and a t of the cell: dynamics_coverage checks both), as the modal ones above
+    for name, tube in payload["tubes"].items():
+        if name not in WITNESSED_TUBES:
+            continue
+        for key, col in (("argmin", 0), ("argmax", 1)):
+            points = tube.get(key)
+            if not isinstance(points, list):
+                continue  # no witnesses: the coverage rejects the payload (dynamics_coverage)
+            for k, (point, inner) in enumerate(zip(points, tube["inner"], strict=False)):
+                end = float(inner[col])
+                claims.append(
+                    {
+                        "label": f"{name} cell {k} attains its {key[3:]} end at payload.tubes.{name}.{key}[{k}]",
+                        "quantity": name,
+                        "box": _tube_fixed(name, settings) | {n: (float(v), float(v)) for n, v in point.items()},
+                        "parts": "witness",
+                        "within": (-math.inf, end) if col == 0 else (end, math.inf),
+                    }
+                )
     return [results.encode_claim(c, f"claims[{i}]") for i, c in enumerate(claims)]
 
 
 def dynamics_coverage(env: Any) -> Any:
     """What a dynamics payload asserts, for ``verify`` (:class:`robustpiezo.results.Coverage`).
 
-    Required: :func:`dynamics_claims` (every modal enclosure, every given enclosure, every
-    cell's outer bound of every tube). Checked: the tubes are those the settings ask for,
-    with the settings' numbers of cells, tiling their range without a gap (time tubes
-    from 0); every attained range lies in its guaranteed one; the uncertain parameters
-    listed are the declared tolerances. Informative: the attained (inner) ranges (values
-    at points the analysis found, not re-proved), the run times.
+    Required: :func:`dynamics_claims` (every modal enclosure and its attained ends, every
+    given enclosure, every cell's outer bound of every tube, the sine tube cells' attained
+    ends). Checked: the tubes are those the settings ask for, with the settings' numbers
+    of cells, tiling their range without a gap (time tubes from 0); every attained range
+    lies in its guaranteed one; the uncertain parameters listed are the declared
+    tolerances; the sine tubes' witness points (one per cell and end, its ``t`` in the
+    cell, setting only declared tolerances and ``t``). Informative: the first-mode tubes'
+    attained (inner) ranges (values at points the analysis found and does not store),
+    the run times.
     """
     from .results import Coverage, ResultError
 
@@ -1649,6 +1700,8 @@ def dynamics_coverage(env: Any) -> Any:
             cov.problems.append(f"payload.tubes.{name}: the cells end at {cells[-1, 1]!r} s, not the sine_duration")
         if ((inner[:, 0] < outer[:, 0]) | (inner[:, 1] > outer[:, 1]) | (inner[:, 0] > inner[:, 1])).any():
             cov.problems.append(f"payload.tubes.{name}: an attained range is not inside the cell's guaranteed one")
+        if name in WITNESSED_TUBES:
+            _check_cell_witnesses(name, tubes[name], cells, env.tolerances, cov.problems)
     _check_described(env, settings, modal, tubes, arrays, cov.problems)
     tube_text = ", ".join(
         f"{name} over {len(a['cells'])} cells of [{float(a['cells'][0, 0])!r}, {float(a['cells'][-1, 1])!r}] "
@@ -1657,8 +1710,44 @@ def dynamics_coverage(env: Any) -> Any:
     )
     cov.statement.append(f"modal enclosures {', '.join(sorted(modal))}; the outer bound of every cell: {tube_text}")
     cov.statement.append("the modal quantities' attained (inner) ends: each at its witness point (argmin, argmax)")
-    cov.informative.append("attained (inner) ranges of every cell; run times")
+    witnessed = sorted(set(WITNESSED_TUBES) & set(tubes))
+    if witnessed:
+        cov.statement.append(
+            f"the attained (inner) ends of every cell of {', '.join(witnessed)}: each at its witness point"
+            " (argmin, argmax: a part of the declared box and a t of the cell)"
+        )
+    first_mode = sorted(set(tubes) - set(WITNESSED_TUBES))
+    cov.informative.append(
+        f"attained (inner) ranges of the cells of {', '.join(first_mode)} (found at points of the (K, omega_r)"
+        " frontier that the result does not store: one witness claim per cell end would be needed); run times"
+    )
     return cov
+
+
+def _check_cell_witnesses(
+    name: str, tube: Mapping[str, Any], cells: np.ndarray, tolerances: Mapping[str, Any], problems: list[str]
+) -> None:
+    """A witnessed tube's ``argmin``/``argmax``: one point per cell, each setting only declared
+    tolerances and ``t``, its ``t`` inside the cell (exact float comparison): the claim
+    :func:`dynamics_claims` makes at it is then about a part of the declared box in the cell."""
+    for key in ("argmin", "argmax"):
+        points = tube.get(key)
+        if not isinstance(points, list) or len(points) != cells.shape[0]:
+            problems.append(
+                f"payload.tubes.{name}.{key}: no witness point per cell for the attained ranges (a result written"
+                " before attained ends were claimed: write it again)"
+            )
+            continue
+        for k, point in enumerate(points):
+            if not isinstance(point, dict) or "t" not in point:
+                problems.append(f"payload.tubes.{name}.{key}[{k}]: a witness point with its time t is needed")
+                continue
+            stray = sorted(set(point) - set(tolerances) - {"t"})
+            if stray:
+                problems.append(f"payload.tubes.{name}.{key}[{k}] sets {stray}: not declared tolerances nor t")
+            t = point["t"]
+            if not (isinstance(t, (int, float)) and not isinstance(t, bool) and cells[k, 0] <= t <= cells[k, 1]):
+                problems.append(f"payload.tubes.{name}.{key}[{k}].t = {t!r} is not in the cell {cells[k].tolist()}")
 
 
 #: Relative slack of the settings' range check: the writer's range comes from the mid of

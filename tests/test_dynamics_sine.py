@@ -215,3 +215,73 @@ def test_verify_re_proves_the_sine_claims_and_refutes_a_narrowed_cell(sine_resul
     assert not report.ok
     verdict = next(v for v in report.verdicts if v.quantity == "yhat_error_sine")
     assert verdict.status == "refuted", verdict
+
+
+def _reclaimed(r):
+    r["claims"] = D.dynamics_claims(r["payload"])
+    r["sha256"] = results.content_hash(r)
+    return r
+
+
+def test_the_sine_cells_attained_ends_are_claimed_at_their_witness_points(sine_result):
+    # they were "informative, not claimed"; now 2 witness claims per sine cell, each at a
+    # point of its cell, and the kernel at that point reaches the attained end
+    from robustpiezo.intervals import Interval
+
+    env = results.parse_envelope(sine_result)
+    for name in NAMES:
+        tube = sine_result["payload"]["tubes"][name]
+        witness = [c for c in sine_result["claims"] if c.get("parts") == "witness" and c["quantity"] == name]
+        assert len(witness) == 2 * len(tube["cells"]) == 8
+        for key, col in (("argmin", 0), ("argmax", 1)):
+            for (a, b), inner, point in zip(tube["cells"], tube["inner"], tube[key], strict=True):
+                assert a <= point["t"] <= b
+                box = {**env.base_box, "u": interval("100"), "f": interval("1")}
+                box |= {k: Interval(v) for k, v in point.items()}
+                v = model.QUANTITIES[name].func(box)
+                assert (float(v.hi) <= inner[0]) if col == 0 else (float(v.lo) >= inner[1]), (name, key, v, inner)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_sine_cell_attained_end_no_part_reaches_is_not_verified(sine_result, name):
+    # the attained lower end of cell 1 moved down to its claimed (outer) end: consistent
+    # (inside the guaranteed range), and VERIFIED while attained ranges were informative
+    r = copy.deepcopy(sine_result)
+    tube = r["payload"]["tubes"][name]
+    tube["inner"][1][0] = tube["outer"][1][0]
+    report = results.verify(_reclaimed(r))
+    assert not report.ok
+    (bad,) = [v for v in report.verdicts if v.status != "holds"]
+    assert f"{name} cell 1 attains its min end" in bad.label and bad.status in ("refuted", "unproved"), bad
+
+
+def _coverage(r):
+    return D.dynamics_coverage(results.parse_envelope(_reclaimed(r)))
+
+
+def test_sine_witnesses_outside_their_cell_or_missing_are_rejected(sine_result):
+    # what verify's coverage step reports (results.verify: a coverage problem REJECTS)
+    r = copy.deepcopy(sine_result)
+    tube = r["payload"]["tubes"]["uo_sine"]
+    tube["argmax"][0]["t"] = tube["cells"][3][1]  # the upper end of cell 0 reached in cell 3
+    assert any("payload.tubes.uo_sine.argmax[0].t = 1.0 is not in the cell" in p for p in _coverage(r).problems)
+    r = copy.deepcopy(sine_result)
+    r["payload"]["tubes"]["yhat_error_sine"]["argmin"][2]["rho_a"] = 5000.0  # a fixed parameter
+    assert any("argmin[2] sets ['rho_a']: not declared tolerances nor t" in p for p in _coverage(r).problems)
+    r = copy.deepcopy(sine_result)
+    del r["payload"]["tubes"]["uo_sine"]["argmin"]
+    assert any("payload.tubes.uo_sine.argmin: no witness point per cell" in p for p in _coverage(r).problems)
+    report = results.verify(_rehashed_only(r))
+    assert not report.ok and any("no witness point per cell" in p for p in report.problems)
+    # the real result: no problem, and the statement says which attained ranges stay
+    # informative, and why
+    cov = _coverage(copy.deepcopy(sine_result))
+    assert not cov.problems, cov.problems
+    text = " ".join(cov.statement + cov.informative)
+    assert "every cell of uo_sine, yhat_error_sine: each at its witness point" in text
+    assert "attained (inner) ranges of the cells of G_db, G_phase, y_step (found at points" in text
+
+
+def _rehashed_only(r):
+    r["sha256"] = results.content_hash(r)
+    return r
