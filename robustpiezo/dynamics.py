@@ -1200,8 +1200,9 @@ def sine_tube(
     tube = _assemble(name, q.unit, t, (o_lo, o_hi), (i_lo, i_hi), start)
     margin = SINE_PROVABLE_MARGIN * (tube.attained.hi - tube.attained.lo)
     # the witness points reach the attained ends as reported unless _assemble made a cell
-    # thinner than rounding a point (never on the sine tubes: their cells span >= 1e-5 of
-    # the range); there they are dropped and the result's coverage says so
+    # whose attained range is thinner than the rounding of its points a point (none on the
+    # default box): then no point can witness both ends, none are kept, and verify rejects
+    # the JSON result (no witness point per cell) rather than trust an unproved range
     kept = np.array_equal(tube.attained.lo, i_lo) and np.array_equal(tube.attained.hi, i_hi)
     return dataclasses.replace(
         tube,
