@@ -1859,7 +1859,8 @@ def verify(
     report.statement = [*coverage.statement, f"under the declared tolerances (SI): {tols or 'none'}"]
     funcs: dict[str, Any] = {}
     prepared = [_prepare(claim, env, funcs) for claim in env.claims]
-    engines = _engine_batches(env.claims, prepared, max_evaluations)
+    direct = _witness_enclosures(env.claims, prepared)
+    engines = _engine_batches(env.claims, prepared, max_evaluations, skip=set(direct))
     # A claim is a function of its stored form and of the envelope only, so claims that
     # differ in their label alone get one proof (a file repeating one costly claim a
     # thousand times must not cost a thousand proofs).
@@ -1882,7 +1883,13 @@ def verify(
             report.verdicts.append(dataclasses.replace(first, index=claim.index, label=claim.label, detail=detail))
             continue
         func, box = prep
-        if claim.row_targets is not None:
+        if claim.index in direct:
+            # the kernel's enclosure over the witness claim's (point) box lies in its
+            # target: a proof for every point of that box (one evaluation)
+            enc = direct[claim.index]
+            detail = f"proved at the witness point: the kernel's enclosure {enc} lies in the target (1 evaluation)"
+            verdict = ClaimVerdict(claim.index, claim.label, claim.quantity, "holds", detail, 1)
+        elif claim.row_targets is not None:
             verdict = _verify_cells(func, claim, box, env, max_evaluations)
         elif claim.rows is not None:
             rows_done = None if progress is None else (lambda n, d=done - weight: progress(d + n, total))
@@ -2044,16 +2051,61 @@ def _prepare(claim: Claim, env: Envelope, funcs: dict[str, Any]) -> ClaimVerdict
     return func, box
 
 
-def _engine_batches(claims: list[Claim], prepared: list[Any], max_evaluations: int) -> dict[int, tuple[Any, int]]:
+def _witness_enclosures(claims: list[Claim], prepared: list[Any]) -> dict[int, Interval]:
+    """The witness claims (``parts = "witness"``: a ``within`` claim at one part, no rows or
+    ties) that one interval evaluation over their box proves: claim index -> the kernel's
+    enclosure, each inside its claim's target. The boxes of claims of one function and
+    parameter names are evaluated together (one call on arrays: a batch of the sine
+    tubes' cells costs one evaluation, not one engine run each). Sound: an enclosure of
+    the function over the claim's whole box inside the target proves the claim for every
+    point of that box; a claim it does not prove (the enclosure reaches beyond the
+    target, or the function refuses the batch) takes the usual path (engine, probes,
+    bisection), so no claim is decided otherwise than before when this fails."""
+    groups: dict[tuple[Any, ...], tuple[Any, list[tuple[Claim, dict[str, Interval]]]]] = {}
+    for claim, prep in zip(claims, prepared, strict=True):
+        if isinstance(prep, ClaimVerdict) or claim.parts != "witness" or claim.mode != "within":
+            continue
+        if claim.rows is not None or claim.tie:
+            continue  # (an invalid witness claim: _prepare has its verdict already)
+        func, box = prep
+        groups.setdefault((id(func), tuple(sorted(box))), (func, []))[1].append((claim, box))
+    out: dict[int, Interval] = {}
+    for (_, names), (func, members) in groups.items():
+        stacked = {
+            k: Interval(np.array([float(b[k].lo) for _, b in members]), np.array([float(b[k].hi) for _, b in members]))
+            for k in names
+        }
+        try:
+            with np.errstate(all="ignore"):
+                v = func(stacked)
+        except _UNDEFINED:
+            continue
+        if not isinstance(v, Interval):
+            continue
+        lo, hi = np.broadcast_to(v.lo, (len(members),)), np.broadcast_to(v.hi, (len(members),))
+        for j, (claim, _) in enumerate(members):
+            a, b = float(lo[j]), float(hi[j])
+            # NaN ends (an undefined value) compare false: such a claim takes the usual path
+            if float(claim.target.lo) <= a and b <= float(claim.target.hi):
+                out[claim.index] = Interval(a, b)
+    return out
+
+
+def _engine_batches(
+    claims: list[Claim], prepared: list[Any], max_evaluations: int, skip: set[int] = frozenset()
+) -> dict[int, tuple[Any, int]]:
     """The enclosure engine on the single-box ``within`` claims, in shared batches (one per
     function, target and parameter names, e.g. the horizon's slabs): claim index ->
     (enclosure, the claim's share of the batch's evaluations, rounded up). A batch of
-    ``m`` claims may take ``m`` times one claim's engine share of ``max_evaluations``."""
+    ``m`` claims may take ``m`` times one claim's engine share of ``max_evaluations``.
+    ``skip``: claims proved already (:func:`_witness_enclosures`)."""
     from .bounds import bound_many
 
     groups: dict[tuple[Any, ...], tuple[Any, list[tuple[int, dict[str, Interval]]]]] = {}
     for claim, prep in zip(claims, prepared, strict=True):
         if isinstance(prep, ClaimVerdict) or claim.rows is not None or claim.mode != "within":
+            continue
+        if claim.index in skip:
             continue
         func, box = prep
         key = (id(func), float(claim.target.lo), float(claim.target.hi), tuple(sorted(box)))

@@ -266,6 +266,40 @@ def test_the_observer_s_attained_ends_are_claimed_at_their_witness_points(obs_re
         assert float(claim.target.lo) <= float(v.lo) <= float(v.hi) <= float(claim.target.hi)
 
 
+def test_witness_claims_are_proved_by_one_evaluation_at_their_point(obs_result):
+    # each witness claim went through its own engine run (~60 ms of CPU each: 4000 of them
+    # for the step and Bode cells would take minutes); one batched interval evaluation at
+    # the points proves them, and what it cannot prove takes the usual path (below)
+    report = results.verify(obs_result)
+    witness = {c["label"] for c in obs_result["claims"] if c.get("parts") == "witness"}
+    verdicts = [v for v in report.verdicts if v.label in witness]
+    assert len(verdicts) == len(witness) > 20
+    for v in verdicts:
+        assert v.status == "holds" and v.evaluations == 1, v
+        assert "proved at the witness point: the kernel's enclosure" in v.detail, v
+
+
+def test_a_witness_claim_the_point_evaluation_cannot_prove_takes_the_usual_path(obs_result):
+    # a true witness claim whose target the point's enclosure straddles (its end moved to
+    # the middle of that enclosure): not proved by the evaluation, nor refuted by it; the
+    # engine and bisection cannot decide a point either: unproved, never "holds"
+    from robustpiezo.intervals import Interval
+
+    r = copy.deepcopy(obs_result)
+    claim = next(c for c in r["claims"] if c.get("parts") == "witness" and c["quantity"] == "yhat_error")
+    parsed = results.parse_claim(claim)
+    env = results.parse_envelope(r)
+    v = results.claim_function(parsed.quantity, parsed.abs, parsed.tie, parsed.args)({**env.base_box, **parsed.box})
+    assert isinstance(v, Interval) and float(v.lo) < float(v.hi)
+    lo, hi = claim["within"]
+    mid = 0.5 * float(v.lo) + 0.5 * float(v.hi)
+    claim["within"] = [lo, mid] if lo == "-inf" else [mid, hi]
+    r["sha256"] = results.content_hash(r)
+    report = results.verify(r)
+    (bad,) = [x for x in report.verdicts if x.label == claim["label"]]
+    assert bad.status != "holds" and "proved at the witness point" not in bad.detail, bad
+
+
 def test_an_attained_end_no_part_reaches_is_not_verified(obs_result):
     # y's attained lower end moved down to its guaranteed one (inside it: the payload is
     # consistent, and this was VERIFIED as "informative"); the witness point does not get there
