@@ -1474,8 +1474,10 @@ def summary_lines(report: DynamicsReport) -> list[str]:
 # --------------------------------------------------------------------------- the JSON result
 #: The tubes whose cells' attained ranges the JSON claims at witness points (stored per
 #: cell). The first-mode tubes' attained values come from real points of the ``(K, wr)``
-#: frontier and the full-box refinement, not kept: 2 x (1000 + 500 + 500) witness claims
-#: on the defaults, so their attained ranges stay informative (the coverage says so).
+#: frontier (evaluated through the modal shapes, in dB for the gain) and from the
+#: full-box refinement; those points are not kept, so their attained ranges stay
+#: informative (the coverage says so). Claiming them needs the points kept per cell
+#: and the attained ends re-evaluated on the quantity itself at them (not done).
 WITNESSED_TUBES = ("uo_sine", "yhat_error_sine")
 
 #: The enclosures over the declared box that the first-mode tube claims are ``given``
@@ -1720,7 +1722,7 @@ def dynamics_coverage(env: Any) -> Any:
     first_mode = sorted(set(tubes) - set(WITNESSED_TUBES))
     cov.informative.append(
         f"attained (inner) ranges of the cells of {', '.join(first_mode)} (found at points of the (K, omega_r)"
-        " frontier that the result does not store: one witness claim per cell end would be needed); run times"
+        " frontier and by the full-box refinement, which the result does not store); run times"
     )
     return cov
 
