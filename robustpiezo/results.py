@@ -106,7 +106,8 @@ What ``verify`` checks
    as *informative* in the output (never silently trusted).
 3. Every stored claim, from scratch with the interval kernel: a claim over one box is
    re-derived by the enclosure engine (:func:`robustpiezo.bounds.bound_many`, claims of
-   the same function and target in shared batches), and what that leaves by plain
+   the same function and target in shared batches; a witness claim first by one interval
+   evaluation over its point box, those of one function together), and what that leaves by plain
    bisection (a few thousand evaluations, vectorised); a ``rows`` claim is bisected in
    batches over all its rows at once (:func:`prove_rows`), then the engine and the
    one-box check take the rows left; a claim with per-row targets is proved side by
