@@ -171,6 +171,7 @@ __all__ = [
     "ClaimVerdict",
     "Coverage",
     "Envelope",
+    "InlineArray",
     "ResultError",
     "VerifyReport",
     "base_box",
@@ -428,6 +429,48 @@ OUTSIDE_ROUNDS = 16  # the same for outside claims (no engine behind; their boxe
 OUTSIDE_CHUNK = 2048  # rows bisected together (at most 2**18 pieces: up to 128 a row)
 
 
+class InlineArray:
+    """A box array of an inline paving result read as float64 instead of nested lists
+    (:func:`robustpiezo.paving.storage.read_inline`, ``load_result(..., streamed=True)``):
+    ``array`` holds the numbers the text holds, and :meth:`canonical` gives the same
+    canonical JSON as the lists the whole-text reader builds, so the content hash is that
+    of the text.
+
+    Why the same: the reader takes such an array only when every number in it is a float
+    literal (no integer, no NaN, Infinity or string; each converted by ``float``, as
+    ``json.loads`` converts it), finite (``inside_margin``: finite or ``null``). float64
+    holds each of those floats exactly, ``tolist`` gives them back, and ``json.dumps``
+    writes a float as its ``repr``; so the text below is the canonical text of the parsed
+    lists, byte for byte (``null`` in ``inside_margin`` read as ``inf`` and written back
+    as ``null``). A box array (``(n, d, 2)``, or ``(0, 0, 2)`` when empty) has passed
+    :func:`payload_boxes`' checks (finite, ``lo <= hi``); ``inside_margin`` is ``(n,)``."""
+
+    __slots__ = ("array", "key")
+
+    def __init__(self, key: str, array: np.ndarray) -> None:
+        self.key, self.array = key, array
+
+    def __repr__(self) -> str:
+        return f"InlineArray({self.key!r}, shape {list(self.array.shape)})"
+
+    def __len__(self) -> int:
+        return int(self.array.shape[0])
+
+    def canonical(self) -> Any:
+        """The canonical JSON text of the array (bytes, in pieces of ``_CHUNK`` rows)."""
+        a = self.array
+        if a.shape[0] == 0:
+            yield b"[]"
+            return
+        yield b"["
+        for i in range(0, a.shape[0], _CHUNK):
+            rows = a[i : i + _CHUNK].tolist()
+            if self.key == "inside_margin":  # the text's null (a margin without bound) was read as inf
+                rows = [m if math.isfinite(m) else None for m in rows]
+            yield (b"," if i else b"") + _dumps(rows)[1:-1].encode()
+        yield b"]"
+
+
 def _feed(h: Any, x: Any, depth: int = 0) -> None:
     """Feed the canonical JSON of ``x`` to ``h`` piece by piece: the same bytes as
     ``_dumps(x)`` (objects in sorted key order, long lists in chunks), so a large result
@@ -438,6 +481,9 @@ def _feed(h: Any, x: Any, depth: int = 0) -> None:
             h.update((("," if n else "") + _dumps(k) + ":").encode())
             _feed(h, x[k], depth + 1)
         h.update(b"}")
+    elif isinstance(x, InlineArray):
+        for piece in x.canonical():
+            h.update(piece)
     elif isinstance(x, list) and len(x) > _CHUNK:
         h.update(b"[")
         for i in range(0, len(x), _CHUNK):
@@ -558,23 +604,69 @@ def _refuse_constant(path: Any, c: str) -> Any:
     raise ResultError(f'{path}: {c} is not allowed in a result (use "inf"/"-inf")')
 
 
-def load_result(path: str | os.PathLike[str], *, check_hash: bool = True, max_bytes: int = MAX_BYTES) -> dict[str, Any]:
+def _refuse_duplicates(path: Any) -> Callable[[list[tuple[str, Any]]], dict[str, Any]]:
+    """``object_pairs_hook``: an object as a dict, refusing a key given twice (``json.loads``
+    would keep the last value silently: a file whose earlier value is another's)."""
+
+    def pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
+        out = dict(items)
+        if len(out) != len(items):
+            seen: set[str] = set()
+            twice = next(k for k, _ in items if k in seen or seen.add(k))
+            raise ResultError(f"{path}: key {_short(twice)} appears twice in one object; a result names each once")
+        return out
+
+    return pairs
+
+
+def load_result(
+    path: str | os.PathLike[str], *, check_hash: bool = True, max_bytes: int = MAX_BYTES, streamed: bool = False
+) -> dict[str, Any]:
     """Read an envelope; refuse a missing, oversized, invalid or malformed file
     (``ResultError`` naming the file and the field), and, with ``check_hash``, a content
     hash that does not match (a modified file). Reads the file once (bytes, no copy as text).
+
+    ``streamed``: a paving result with its boxes inline is read piece by piece, each box
+    array as float64 (:class:`InlineArray` in the payload, the same numbers and hash;
+    :func:`robustpiezo.paving.storage.read_inline`), never as the whole text or as lists;
+    a file not laid out as robustpiezo writes it is read whole, as without ``streamed``.
     """
     path = Path(path)
     try:
         size = path.stat().st_size
         if size > max_bytes:
             raise ResultError(f"{path}: {size} bytes, more than the {max_bytes} a result may have (--max-bytes)")
-        raw = path.read_bytes()
+        data = None
+        if streamed:
+            from .paving.storage import read_inline
+
+            data = read_inline(path)
+        if data is None:
+            data = _load_whole(path)
     except FileNotFoundError:
         raise ResultError(f"{path}: file not found") from None
+    except ResultError:
+        raise
     except OSError as exc:
         raise ResultError(f"{path}: cannot read: {exc}") from None
+    check_envelope(data, str(path))
+    if check_hash and data["sha256"] != content_hash(data):
+        raise ResultError(f"{path}: content hash mismatch: the file was modified after it was written")
+    return data
+
+
+def _load_whole(path: Path) -> Any:
+    """The JSON value of the file ``path``, read whole (``ResultError`` if it is not JSON)."""
+    raw = path.read_bytes()
     try:
-        data = json.loads(raw, parse_int=_parse_int, parse_constant=lambda c: _refuse_constant(path, c))
+        return json.loads(
+            raw,
+            parse_int=_parse_int,
+            parse_constant=lambda c: _refuse_constant(path, c),
+            object_pairs_hook=_refuse_duplicates(path),
+        )
+    except ResultError:
+        raise
     except RecursionError:
         raise ResultError(f"{path}: not a result: JSON nested too deeply") from None
     except UnicodeDecodeError as exc:
@@ -583,11 +675,6 @@ def load_result(path: str | os.PathLike[str], *, check_hash: bool = True, max_by
         raise ResultError(f"{path}: not valid JSON: {exc}") from None
     except ValueError as exc:  # e.g. a number the decoder cannot convert
         raise ResultError(f"{path}: not valid JSON: {exc}") from None
-    del raw
-    check_envelope(data, str(path))
-    if check_hash and data["sha256"] != content_hash(data):
-        raise ResultError(f"{path}: content hash mismatch: the file was modified after it was written")
-    return data
 
 
 def _check_depth(x: Any, where: str, skip: Callable[[str], bool] = lambda w: False) -> None:
@@ -1274,6 +1361,8 @@ def payload_boxes(payload: Mapping[str, Any], key: str, where: str) -> np.ndarra
     raw = payload.get(key)
     if raw is None:
         return np.zeros((0, 0, 2))
+    if isinstance(raw, InlineArray):  # read as float64 and checked as below (storage.read_inline)
+        return raw.array
     if isinstance(raw, dict) and "side_file" in raw:  # compact result: the caller passes the arrays
         raise ResultError(f"{where}: in the side file {_short(raw['side_file'])}, which was not read")
     if not isinstance(raw, list):
@@ -2228,7 +2317,8 @@ def run(args: argparse.Namespace) -> int:
         raise ResultError(f"--max-evaluations = {args.max_evaluations}: must be > 0")
     from .progress import counter, wanted
 
-    data = load_result(args.result, check_hash=False, max_bytes=args.max_bytes)
+    # a paving's inline box arrays read as float64, piece by piece (not as the whole text and lists)
+    data = load_result(args.result, check_hash=False, max_bytes=args.max_bytes, streamed=True)
     side = _side_file(data, args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -72,6 +72,7 @@ __all__ = [
     "SideFileError",
     "array_digest",
     "has_side_file",
+    "read_inline",
     "read_side_file",
     "side_file_path",
     "side_references",
@@ -501,3 +502,265 @@ def write_inline(
     if progress is not None and total == 0:
         progress(0, 0)
     return digest
+
+
+# ---------------------------------------------------------------------------------
+# the inline form, read piece by piece
+# ---------------------------------------------------------------------------------
+
+#: bytes read from an inline result at a time by :func:`read_inline`
+READ_PIECE = 1 << 20
+_WS = re.compile(rb"[ \t\n\r]*")  # JSON's whitespace
+#: the bytes a box array's text may hold to be read piece by piece: brackets, commas,
+#: JSON whitespace and the characters of a float literal (``inside_margin``: and ``null``)
+_BOX_TEXT = re.compile(rb"[\[\],0-9.eE+\- \t\n\r]*")
+_MARGIN_TEXT = re.compile(rb"[\[\],0-9.eE+\- \t\n\rnul]*")
+_OPEN, _CLOSE, _COMMA = ord("["), ord("]"), ord(",")
+_NUMBER_CHARS = "0123456789.eE+-"
+
+
+class _NotStreamed(Exception):
+    """The text is not laid out as :func:`write_inline` writes it: the whole-text reader decides."""
+
+
+def _not_streamed(*_: Any) -> Any:
+    raise _NotStreamed
+
+
+def _pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
+    out = dict(items)
+    if len(out) != len(items):
+        raise _NotStreamed  # a key twice: refused by the whole-text reader, with its message
+    return out
+
+
+class _Text:
+    """The file's bytes from ``pos`` on, read in pieces of :data:`READ_PIECE` (ASCII only:
+    :func:`write_inline` writes ``json.dumps``' ASCII text)."""
+
+    def __init__(self, fh: IO[bytes]) -> None:
+        self.fh, self.buf, self.pos, self.eof = fh, b"", 0, False
+
+    def more(self, at_least: int = 0) -> bool:
+        """Read one more piece (at least ``at_least`` bytes), dropping what was consumed."""
+        if self.eof:
+            return False
+        data = self.fh.read(max(READ_PIECE, at_least))
+        if not data:
+            self.eof = True
+            return False
+        if not data.isascii():
+            raise _NotStreamed
+        self.buf = self.buf[self.pos :] + data
+        self.pos = 0
+        return True
+
+    def peek(self) -> int:
+        """The next byte after whitespace (which is consumed), -1 at the end of the file."""
+        while True:
+            self.pos = _WS.match(self.buf, self.pos).end()  # type: ignore[union-attr]
+            if self.pos < len(self.buf):
+                return self.buf[self.pos]
+            if not self.more():
+                return -1
+
+    def expect(self, byte: int) -> None:
+        if self.peek() != byte:
+            raise _NotStreamed
+        self.pos += 1
+
+    def value(self, decoder: json.JSONDecoder) -> Any:
+        """One JSON value (not a box array), decoded as the whole-text reader decodes it.
+        A value may go on past the bytes held (``1.5e-05`` cut after ``1.5e`` decodes as
+        1.5): one not followed by a byte held that ends a number is decoded again with
+        more bytes, twice as many each time."""
+        self.peek()
+        while True:
+            text = self.buf[self.pos :].decode("ascii")
+            try:
+                obj, end = decoder.raw_decode(text)
+            except json.JSONDecodeError:
+                obj, end = None, -1
+            except RecursionError:
+                raise _NotStreamed from None
+            if 0 <= end < len(text) and text[end] not in _NUMBER_CHARS:
+                self.pos += end
+                return obj
+            if not self.more(len(text)):
+                if end < 0:
+                    raise _NotStreamed
+                self.pos += end
+                return obj
+
+
+def _rows(seg: bytes, margin: bool) -> list[Any]:
+    """The rows of one piece of a box array's text (the items between two of its top-level
+    commas), as ``json.loads`` reads them; anything but float literals (and ``null`` in
+    ``inside_margin``) is left to the whole-text reader."""
+    if not (_MARGIN_TEXT if margin else _BOX_TEXT).fullmatch(seg):
+        raise _NotStreamed  # a string, an object, NaN, Infinity, true, ...: not what write_inline writes
+    try:
+        return json.loads(b"[" + seg + b"]", parse_int=_not_streamed, parse_constant=_not_streamed)
+    except (ValueError, RecursionError):
+        raise _NotStreamed from None
+
+
+def _box_piece(rows: list[Any], d: int | None) -> np.ndarray:
+    """``rows`` as a float64 ``(k, d, 2)`` array of finite ``[lo, hi]`` boxes (the checks of
+    :func:`robustpiezo.results.payload_boxes`, here per piece), else :class:`_NotStreamed`."""
+    try:
+        a = np.asarray(rows, dtype=np.float64)
+    except (ValueError, TypeError, OverflowError):
+        raise _NotStreamed from None
+    if a.ndim != 3 or a.shape[2] != 2 or (d is not None and a.shape[1] != d):
+        raise _NotStreamed
+    if not np.isfinite(a).all() or (a[:, :, 0] > a[:, :, 1]).any():
+        raise _NotStreamed
+    return a
+
+
+def _margin_piece(rows: list[Any]) -> np.ndarray:
+    """``inside_margin``'s items: finite floats, or ``null`` (read as ``inf``)."""
+    if not all(m is None or (type(m) is float and math.isfinite(m)) for m in rows):
+        raise _NotStreamed  # e.g. 1e999 (inf: no canonical text) or a nested list
+    return np.array([math.inf if m is None else m for m in rows], dtype=np.float64)
+
+
+class _Budget:
+    """The bytes of float64 held so far against :func:`robustpiezo.inputs.memory_budget`."""
+
+    def __init__(self, shown: str) -> None:
+        from ..inputs import memory_budget
+
+        self.shown, self.limit, self.held = shown, memory_budget(), 0
+
+    def take(self, key: str, nbytes: int) -> None:
+        self.held += nbytes
+        if self.held > self.limit:
+            from ..results import ResultError
+
+            raise ResultError(
+                f"{self.shown}: payload.{key}: the box arrays read so far hold {self.held} bytes as float64, beyond"
+                f" the memory budget of {self.limit} bytes (inputs.MEMORY_BUDGET_BYTES, or half the free memory if"
+                " less): refused"
+            )
+
+
+def _array(t: _Text, key: str, budget: _Budget) -> np.ndarray:
+    """The box array whose ``[`` is the next byte of ``t``, read piece by piece.
+
+    Where its text ends and where its rows part, without parsing: the depth of each byte
+    (``[`` +1, ``]`` -1, counted with numpy over each piece read) ends at 0 after the
+    closing bracket, and a comma at depth 1 separates two rows. Counting brackets is exact
+    as long as no string holds one; a piece is parsed only once :func:`_rows` has found
+    it holds no string (no ``"``), so a miscounted end is never taken. Each run of rows
+    between such commas is parsed by ``json.loads`` (the array's items are the items of
+    its runs, in order: a JSON list is its items joined by commas) into a float64 piece;
+    an empty run (``[1.0,,2.0]``) is left to the whole-text reader."""
+    margin = key == "inside_margin"
+    t.expect(_OPEN)
+    depth, scanned = 1, t.pos  # the depth after the byte before ``scanned``
+    pieces: list[np.ndarray] = []
+    d: int | None = None
+
+    def run(seg: bytes, last: bool) -> None:
+        nonlocal d
+        rows = _rows(seg, margin)
+        if not rows:
+            if last and not pieces:
+                return  # the empty array []
+            raise _NotStreamed
+        a = _margin_piece(rows) if margin else _box_piece(rows, d)
+        d = None if margin else a.shape[1]
+        budget.take(key, a.nbytes)
+        pieces.append(a)
+
+    while True:
+        view = np.frombuffer(t.buf, dtype=np.uint8)[scanned:]
+        step = (view == _OPEN).astype(np.int32) - (view == _CLOSE)
+        level = depth + np.cumsum(step, dtype=np.int64)
+        ends = np.flatnonzero(level == 0)
+        stop = int(ends[0]) if ends.size else view.size
+        if ends.size:  # the rest of the array is one run
+            run(t.buf[t.pos : scanned + stop], True)
+            t.pos = scanned + stop + 1
+            break
+        commas = np.flatnonzero((view == _COMMA) & (level == 1))
+        if commas.size:
+            cut = scanned + int(commas[-1])
+            run(t.buf[t.pos : cut], False)
+            t.pos = cut + 1
+        depth = int(level[-1]) if view.size else depth
+        consumed = t.pos
+        scanned = len(t.buf)
+        if not t.more():
+            raise _NotStreamed  # the file ends inside the array (truncated)
+        scanned -= consumed  # ``more`` dropped the consumed bytes
+    if not pieces:
+        return np.zeros(0) if margin else np.zeros((0, 0, 2))
+    return pieces[0] if len(pieces) == 1 else np.concatenate(pieces)
+
+
+def read_inline(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """A paving result with its boxes inline (the text :func:`write_inline` writes), read
+    piece by piece: each box array of the payload becomes a float64
+    :class:`robustpiezo.results.InlineArray` (the same numbers, and the same content
+    hash, as the lists ``json.loads`` of the whole text gives), the rest of the envelope
+    as ``json.loads`` reads it. Holds at most a few pieces of text (:data:`READ_PIECE`
+    bytes; a piece's rows as lists while it is converted) besides the arrays themselves.
+
+    Returns None, having kept nothing, for a file not laid out so (not ASCII, not one JSON
+    object, not a paving result, a key twice, a number in a box array that is not a float
+    literal or not finite, a box of another shape or with ``lo > hi``, a string in a box
+    array, truncated, ...): the caller reads it whole, which refuses what is malformed
+    with its own message (``robustpiezo.results.load_result``), so the streamed reading
+    accepts nothing the whole-text reading would refuse and changes no verdict.
+    Raises ``ResultError`` when the arrays would hold more than the memory budget."""
+    from ..results import FORMAT_VERSION, InlineArray, _parse_int
+
+    decoder = json.JSONDecoder(parse_int=_parse_int, parse_constant=_not_streamed, object_pairs_hook=_pairs)
+    budget = _Budget(os.fspath(path))
+    try:
+        with open(path, "rb") as fh:
+            t = _Text(fh)
+            top = _object(t, decoder, budget, None)
+            if t.peek() != -1:
+                raise _NotStreamed  # more after the object
+    except _NotStreamed:
+        return None
+    if top.get("kind") != "paving" or top.get("format_version") != FORMAT_VERSION:
+        return None
+    payload = top.get("payload")
+    if isinstance(payload, dict):
+        for key, v in payload.items():
+            if isinstance(v, np.ndarray):
+                payload[key] = InlineArray(key, v)
+    return top
+
+
+def _object(t: _Text, decoder: json.JSONDecoder, budget: _Budget, parent: dict[str, Any] | None) -> dict[str, Any]:
+    """The envelope (``parent`` None) or its payload object, its box arrays as numpy arrays."""
+    t.expect(ord("{"))
+    out: dict[str, Any] = {}
+    if t.peek() == ord("}"):
+        t.pos += 1
+        return out
+    while True:
+        key = t.value(decoder)
+        if not isinstance(key, str) or key in out:
+            raise _NotStreamed
+        t.expect(ord(":"))
+        if parent is None and key == "payload" and t.peek() == ord("{"):
+            if out.get("kind") != "paving":
+                raise _NotStreamed  # write_inline's sorted keys put kind first; another kind is small
+            out[key] = _object(t, decoder, budget, out)
+        elif parent is not None and _is_array_field(key) and t.peek() == _OPEN:
+            out[key] = _array(t, key, budget)
+        else:
+            out[key] = t.value(decoder)
+        c = t.peek()
+        t.pos += 1
+        if c == ord("}"):
+            return out
+        if c != _COMMA:
+            raise _NotStreamed
