@@ -519,18 +519,18 @@ _OPEN, _CLOSE, _COMMA = ord("["), ord("]"), ord(",")
 _NUMBER_CHARS = "0123456789.eE+-"
 
 
-class _NotStreamed(Exception):
+class _NotStreamedError(Exception):
     """The text is not laid out as :func:`write_inline` writes it: the whole-text reader decides."""
 
 
 def _not_streamed(*_: Any) -> Any:
-    raise _NotStreamed
+    raise _NotStreamedError
 
 
 def _pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
     out = dict(items)
     if len(out) != len(items):
-        raise _NotStreamed  # a key twice: refused by the whole-text reader, with its message
+        raise _NotStreamedError  # a key twice: refused by the whole-text reader, with its message
     return out
 
 
@@ -550,7 +550,7 @@ class _Text:
             self.eof = True
             return False
         if not data.isascii():
-            raise _NotStreamed
+            raise _NotStreamedError
         self.buf = self.buf[self.pos :] + data
         self.pos = 0
         return True
@@ -566,7 +566,7 @@ class _Text:
 
     def expect(self, byte: int) -> None:
         if self.peek() != byte:
-            raise _NotStreamed
+            raise _NotStreamedError
         self.pos += 1
 
     def value(self, decoder: json.JSONDecoder) -> Any:
@@ -582,13 +582,13 @@ class _Text:
             except json.JSONDecodeError:
                 obj, end = None, -1
             except RecursionError:
-                raise _NotStreamed from None
+                raise _NotStreamedError from None
             if 0 <= end < len(text) and text[end] not in _NUMBER_CHARS:
                 self.pos += end
                 return obj
             if not self.more(len(text)):
                 if end < 0:
-                    raise _NotStreamed
+                    raise _NotStreamedError
                 self.pos += end
                 return obj
 
@@ -598,31 +598,31 @@ def _rows(seg: bytes, margin: bool) -> list[Any]:
     commas), as ``json.loads`` reads them; anything but float literals (and ``null`` in
     ``inside_margin``) is left to the whole-text reader."""
     if not (_MARGIN_TEXT if margin else _BOX_TEXT).fullmatch(seg):
-        raise _NotStreamed  # a string, an object, NaN, Infinity, true, ...: not what write_inline writes
+        raise _NotStreamedError  # a string, an object, NaN, Infinity, true, ...: not what write_inline writes
     try:
         return json.loads(b"[" + seg + b"]", parse_int=_not_streamed, parse_constant=_not_streamed)
     except (ValueError, RecursionError):
-        raise _NotStreamed from None
+        raise _NotStreamedError from None
 
 
 def _box_piece(rows: list[Any], d: int | None) -> np.ndarray:
     """``rows`` as a float64 ``(k, d, 2)`` array of finite ``[lo, hi]`` boxes (the checks of
-    :func:`robustpiezo.results.payload_boxes`, here per piece), else :class:`_NotStreamed`."""
+    :func:`robustpiezo.results.payload_boxes`, here per piece), else :class:`_NotStreamedError`."""
     try:
         a = np.asarray(rows, dtype=np.float64)
     except (ValueError, TypeError, OverflowError):
-        raise _NotStreamed from None
+        raise _NotStreamedError from None
     if a.ndim != 3 or a.shape[2] != 2 or (d is not None and a.shape[1] != d):
-        raise _NotStreamed
+        raise _NotStreamedError
     if not np.isfinite(a).all() or (a[:, :, 0] > a[:, :, 1]).any():
-        raise _NotStreamed
+        raise _NotStreamedError
     return a
 
 
 def _margin_piece(rows: list[Any]) -> np.ndarray:
     """``inside_margin``'s items: finite floats, or ``null`` (read as ``inf``)."""
     if not all(m is None or (type(m) is float and math.isfinite(m)) for m in rows):
-        raise _NotStreamed  # e.g. 1e999 (inf: no canonical text) or a nested list
+        raise _NotStreamedError  # e.g. 1e999 (inf: no canonical text) or a nested list
     return np.array([math.inf if m is None else m for m in rows], dtype=np.float64)
 
 
@@ -669,7 +669,7 @@ def _array(t: _Text, key: str, budget: _Budget) -> np.ndarray:
         if not rows:
             if last and not pieces:
                 return  # the empty array []
-            raise _NotStreamed
+            raise _NotStreamedError
         a = _margin_piece(rows) if margin else _box_piece(rows, d)
         d = None if margin else a.shape[1]
         budget.take(key, a.nbytes)
@@ -694,7 +694,7 @@ def _array(t: _Text, key: str, budget: _Budget) -> np.ndarray:
         consumed = t.pos
         scanned = len(t.buf)
         if not t.more():
-            raise _NotStreamed  # the file ends inside the array (truncated)
+            raise _NotStreamedError  # the file ends inside the array (truncated)
         scanned -= consumed  # ``more`` dropped the consumed bytes
     if not pieces:
         return np.zeros(0) if margin else np.zeros((0, 0, 2))
@@ -725,8 +725,8 @@ def read_inline(path: str | os.PathLike[str]) -> dict[str, Any] | None:
             t = _Text(fh)
             top = _object(t, decoder, budget, None)
             if t.peek() != -1:
-                raise _NotStreamed  # more after the object
-    except _NotStreamed:
+                raise _NotStreamedError  # more after the object
+    except _NotStreamedError:
         return None
     if top.get("kind") != "paving" or top.get("format_version") != FORMAT_VERSION:
         return None
@@ -748,11 +748,11 @@ def _object(t: _Text, decoder: json.JSONDecoder, budget: _Budget, parent: dict[s
     while True:
         key = t.value(decoder)
         if not isinstance(key, str) or key in out:
-            raise _NotStreamed
+            raise _NotStreamedError
         t.expect(ord(":"))
         if parent is None and key == "payload" and t.peek() == ord("{"):
             if out.get("kind") != "paving":
-                raise _NotStreamed  # write_inline's sorted keys put kind first; another kind is small
+                raise _NotStreamedError  # write_inline's sorted keys put kind first; another kind is small
             out[key] = _object(t, decoder, budget, out)
         elif parent is not None and _is_array_field(key) and t.peek() == _OPEN:
             out[key] = _array(t, key, budget)
@@ -763,4 +763,4 @@ def _object(t: _Text, decoder: json.JSONDecoder, budget: _Budget, parent: dict[s
         if c == ord("}"):
             return out
         if c != _COMMA:
-            raise _NotStreamed
+            raise _NotStreamedError
