@@ -456,15 +456,18 @@ class InlineArray:
     def __len__(self) -> int:
         return int(self.array.shape[0])
 
+    #: rows written as text at a time (1024 boxes of 2 variables: ~0.5 MB as lists)
+    ROWS = 1024
+
     def canonical(self) -> Any:
-        """The canonical JSON text of the array (bytes, in pieces of ``_CHUNK`` rows)."""
+        """The canonical JSON text of the array (bytes, in pieces of ``ROWS`` rows)."""
         a = self.array
         if a.shape[0] == 0:
             yield b"[]"
             return
         yield b"["
-        for i in range(0, a.shape[0], _CHUNK):
-            rows = a[i : i + _CHUNK].tolist()
+        for i in range(0, a.shape[0], self.ROWS):
+            rows = a[i : i + self.ROWS].tolist()
             if self.key == "inside_margin":  # the text's null (a margin without bound) was read as inf
                 rows = [m if math.isfinite(m) else None for m in rows]
             yield (b"," if i else b"") + _dumps(rows)[1:-1].encode()

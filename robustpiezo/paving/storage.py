@@ -508,8 +508,11 @@ def write_inline(
 # the inline form, read piece by piece
 # ---------------------------------------------------------------------------------
 
-#: bytes read from an inline result at a time by :func:`read_inline`
-READ_PIECE = 1 << 20
+#: bytes read from an inline result at a time by :func:`read_inline` (a piece costs about
+#: 16 times its size while it is scanned and parsed: depths, its rows as lists)
+READ_PIECE = 1 << 18
+#: the deepest nesting read piece by piece inside a box array (write_inline's is 3)
+_MAX_BOX_DEPTH = 64
 _WS = re.compile(rb"[ \t\n\r]*")  # JSON's whitespace
 #: the bytes a box array's text may hold to be read piece by piece: brackets, commas,
 #: JSON whitespace and the characters of a float literal (``inside_margin``: and ``null``)
@@ -678,7 +681,8 @@ def _array(t: _Text, key: str, budget: _Budget) -> np.ndarray:
     while True:
         view = np.frombuffer(t.buf, dtype=np.uint8)[scanned:]
         step = (view == _OPEN).astype(np.int32) - (view == _CLOSE)
-        level = depth + np.cumsum(step, dtype=np.int64)
+        level = np.cumsum(step, dtype=np.int32)  # |level| <= the piece's size: no overflow
+        level += depth
         ends = np.flatnonzero(level == 0)
         stop = int(ends[0]) if ends.size else view.size
         if ends.size:  # the rest of the array is one run
@@ -691,6 +695,8 @@ def _array(t: _Text, key: str, budget: _Budget) -> np.ndarray:
             run(t.buf[t.pos : cut], False)
             t.pos = cut + 1
         depth = int(level[-1]) if view.size else depth
+        if depth > _MAX_BOX_DEPTH:
+            raise _NotStreamedError  # not a box array (the whole-text reader says what it is)
         consumed = t.pos
         scanned = len(t.buf)
         if not t.more():
