@@ -2,6 +2,7 @@
 
 Run:  .venv/bin/python benchmarks/bench_paving_io.py [--eps L=0.002e-3 --eps h=0.01e-6]
           [--repo CHECKOUT] [--workers 1] [--in-process [--verify | --stdout-text]]
+          [--verify-against CHECKOUT [--results DIR] [--repeats N]]
 
 Default: the commands users run, each in its own process, on the fine query (a paving
 of 320489 boxes): ``robustpiezo design`` without output (the paving alone), with
@@ -13,6 +14,14 @@ status (``os.wait4``: what ``/usr/bin/time -v`` reports). ``--repo`` runs the CL
 another checkout (a "before" column); ``--workers 1`` (default) keeps the paving in one
 process, so CPU and peak memory are the command's own. One run each: the machine is
 shared, so wall times are loose, CPU time and memory firmer; its load is printed.
+
+``--verify-against CHECKOUT``: ``robustpiezo verify`` of the same results (the inline
+file ``--json FILE --json-boxes inline``, the stdout text ``--json -`` and the compact
+form), each run by this checkout and by CHECKOUT alternately (``--repeats`` times, each
+command its own process, ``PYTHONPATH`` the checkout): peak RSS and CPU side by side,
+medians and ranges, and whether both printed the same report and exit status.
+``--results DIR`` takes the results from DIR (``inline.json``, ``stdout.json``,
+``compact.json`` with ``compact.boxes.npz``) instead of writing them first.
 
 ``--in-process``: paves once in this process, writes the result both ways with
 :func:`robustpiezo.design.write_paving_result` and reads it back as ``verify`` does
@@ -97,6 +106,93 @@ def cli_rows(args: argparse.Namespace, eps: list[str]) -> int:
     return 0 if all(r[1] == 0 for r in rows) else 1
 
 
+def _verify_run(result: str, repo: str, out: str) -> tuple[int, float, float]:
+    """``robustpiezo verify RESULT`` by the checkout ``repo`` (stdout to ``out``): (exit
+    status, CPU s, peak RSS MB) of that process."""
+    env = {**os.environ, "PYTHONPATH": repo}
+    with open(out, "wb") as fh:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "robustpiezo.cli", "verify", result],
+            cwd=repo,
+            stdout=fh,
+            stderr=subprocess.DEVNULL,
+            env=env,
+        )
+        _, status, usage = os.wait4(proc.pid, 0)
+    return os.waitstatus_to_exitcode(status), usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0
+
+
+def _median_range(xs: list[float], fmt: str) -> str:
+    xs = sorted(xs)
+    mid = xs[len(xs) // 2] if len(xs) % 2 else (xs[len(xs) // 2 - 1] + xs[len(xs) // 2]) / 2
+    return fmt.format(mid) + ("" if len(xs) == 1 else " (" + fmt.format(xs[0]) + "-" + fmt.format(xs[-1]) + ")")
+
+
+def verify_rows(args: argparse.Namespace, eps: list[str]) -> int:
+    """``verify`` of the same results by this checkout and ``--verify-against`` (module docstring)."""
+    new = os.path.dirname(HERE)
+    old = os.path.abspath(args.verify_against)
+    revs = {}
+    for repo in (new, old):
+        rev = subprocess.run(["git", "-C", repo, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+        revs[repo] = rev.stdout.strip() or "not a git checkout"
+    print(f"new: {new} ({revs[new]}); old: {old} ({revs[old]}); {sys.executable}")
+    with tempfile.TemporaryDirectory() as tmp:
+        d = args.results or tmp
+        if not args.results:
+            design = ["design", *(x for e in eps for x in ("--eps", e)), "--workers", "1"]
+            for argv, stdout in (
+                ([*design, "--json", os.path.join(d, "inline.json"), "--json-boxes", "inline"], None),
+                ([*design, "--json", "-"], os.path.join(d, "stdout.json")),
+                ([*design, "--json", os.path.join(d, "compact.json")], None),
+            ):
+                status, *_ = _command(argv, new, stdout)
+                if status:
+                    print(f"  writing failed: robustpiezo {' '.join(argv)}: exit {status}")
+                    return 1
+        forms = [
+            ("`verify` of `--json FILE --json-boxes inline`", "inline.json", ["inline.json"]),
+            ("`verify` of `--json -` (stdout text)", "stdout.json", ["stdout.json"]),
+            ("`verify FILE` (compact: envelope + side file)", "compact.json", ["compact.json", "compact.boxes.npz"]),
+        ]
+        rows = []
+        for name, result, files in forms:
+            path = os.path.join(d, result)
+            size = sum(os.path.getsize(os.path.join(d, f)) for f in files)
+            runs: dict[str, list[tuple[int, float, float]]] = {new: [], old: []}
+            reports: dict[str, set[bytes]] = {new: set(), old: set()}
+            loads = []
+            for _ in range(args.repeats):
+                for repo in (old, new):
+                    loads.append(os.getloadavg()[0])
+                    out = os.path.join(tmp, "report.txt")
+                    runs[repo].append(_verify_run(path, repo, out))
+                    with open(out, "rb") as fh:
+                        reports[repo].add(fh.read())
+                    status, cpu, peak = runs[repo][-1]
+                    print(f"  {name} by {revs[repo]}: exit {status}, {cpu:.1f} s CPU, {peak:.0f} MB", flush=True)
+            same = len(reports[new]) == len(reports[old]) == 1 and reports[new] == reports[old]
+            same = same and {r[0] for r in runs[new]} == {r[0] for r in runs[old]}
+            rows.append((name, size, runs[old], runs[new], same, min(loads), max(loads)))
+    print()
+    print(
+        f"| command | result | peak RSS old ({revs[old]}) | peak RSS new ({revs[new]}) | old/new |"
+        " CPU old | CPU new | exit, same report | load |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, size, ro, rn, same, lo, hi in rows:
+        po, pn = [r[2] for r in ro], [r[2] for r in rn]
+        ratio = sorted(po)[len(po) // 2] / sorted(pn)[len(pn) // 2]
+        status = ", ".join(sorted({str(r[0]) for r in rn}))
+        print(
+            f"| {name} | {size / 1e6:.1f} MB | {_median_range(po, '{:.0f}')} MB | {_median_range(pn, '{:.0f}')} MB |"
+            f" {ratio:.1f}x | {_median_range([r[1] for r in ro], '{:.1f}')} s |"
+            f" {_median_range([r[1] for r in rn], '{:.1f}')} s | {status}, {'yes' if same else 'NO'} |"
+            f" {lo:.1f}-{hi:.1f} |"
+        )
+    return 0 if all(r[4] for r in rows) else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--eps", action="append", default=None, metavar="NAME=VALUE")
@@ -107,8 +203,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--stdout-text", action="store_true", help="--in-process: the writing of --json - alone, streamed and whole"
     )
+    ap.add_argument("--verify-against", metavar="CHECKOUT", help="verify of the same results, side by side")
+    ap.add_argument("--results", metavar="DIR", help="--verify-against: results already written (module docstring)")
+    ap.add_argument("--repeats", type=int, default=1, help="--verify-against: runs of each command by each checkout")
     args = ap.parse_args(argv)
     eps_items = args.eps or ["L=0.002e-3", "h=0.01e-6"]
+    if args.verify_against:
+        return verify_rows(args, eps_items)
     if not args.in_process:
         args.workers = 1 if args.workers is None else args.workers
         return cli_rows(args, eps_items)
