@@ -44,6 +44,16 @@ the arrays as Python lists, with the same bytes as ``json.dumps`` of the whole e
 (``sort_keys=True``, the given ``indent``) and the same content hash
 (:func:`robustpiezo.results.content_hash`). A side file cannot go to stdout:
 ``design --json - --json-boxes side`` is refused (exit 2) and stdout is always inline.
+
+``robustpiezo verify`` reads such a text piece by piece (:func:`read_inline`): the
+envelope as ``json.loads`` reads it, each box array of the payload parsed a run of rows
+at a time into one float64 array (:class:`robustpiezo.results.InlineArray`), so it holds
+the arrays (8 bytes a number) and a piece of :data:`READ_PIECE` bytes, not the text and
+its lists (about 16 times the arrays under tracemalloc). The numbers are the text's
+exactly (each float literal converted by ``float`` as ``json.loads`` converts it;
+float64 holds it; the writer's ``repr`` of a float64 reads back as that float), and the
+content hash is computed over the same canonical text as for the lists. A file not laid
+out so is read whole, as before, which refuses what is malformed with its own message.
 """
 
 from __future__ import annotations
