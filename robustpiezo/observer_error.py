@@ -86,6 +86,26 @@ _SETTING_PARAMETER = {"ymax": "y", "T": "t", "spec": "y", "F": "F", "horizon_max
 #: Model inputs the observer window sets: a config may not give them in [parameters].
 WINDOW_INPUTS = ("y", "t", "F")
 
+#: The result states each envelope slab's guaranteed enclosure widened by this fraction
+#: of the slab's attained width (a wider enclosure of the same set is still one; 1e-6 of
+#: the width cannot be seen on the plot). ``verify`` re-proves every slab with its own
+#: engine run, whose roundings need not follow the analysis' ``bound_many`` run: on the
+#: default box one slab's lower end came out 1-2 ulps below the analysis' at a monotone
+#: corner, however large the budget, and the default result was NOT VERIFIED.
+ENVELOPE_PROVABLE_MARGIN = 1e-6
+
+
+def _provable_outer(e: Enclosure) -> list[float]:
+    """``e.outer`` widened by :data:`ENVELOPE_PROVABLE_MARGIN` of ``e``'s attained width (m).
+
+    Sound without directed rounding: ``lo - m`` with ``m >= 0`` is at most ``lo`` exactly,
+    and rounding to nearest is monotone, so the float result is at most the float ``lo``
+    (likewise ``hi + m >= hi``)."""
+    lo, hi = float(e.outer.lo), float(e.outer.hi)
+    width = float(e.inner.hi) - float(e.inner.lo)
+    m = ENVELOPE_PROVABLE_MARGIN * width if math.isfinite(width) and width > 0 else 0.0
+    return [lo - m, hi + m]
+
 
 @dataclass(frozen=True)
 class ObserverSettings:
@@ -713,7 +733,7 @@ class ObserverReport:
             "envelope": [
                 {
                     "t": [a, b],
-                    "outer": [float(e.outer.lo), float(e.outer.hi)],
+                    "outer": _provable_outer(e),  # what the result claims (verify re-proves it)
                     "inner": [float(e.inner.lo), float(e.inner.hi)],
                     "argmin": dict(e.argmin),
                     "argmax": dict(e.argmax),

@@ -333,3 +333,29 @@ def test_report_and_horizon_print_readably(analysis):
     assert Fraction(lower) <= Fraction(h.lo) and Fraction(h.hi) <= Fraction(upper)  # rounded to the safe side
     assert (lower, upper) == ("12.65", "12.74") and "|e| <= 150 µm" in text
     assert "no violation found up to 40 s" in str(Horizon(lo=40.0, hi=math.inf, searched=40.0, spec=1.5e-4))
+
+
+def test_default_result_with_its_envelope_verifies(analysis):
+    # the default `robustpiezo observer --json` (the envelope drawn): every claim of the
+    # result, the 24 envelope slabs included, is re-proved by verify's own engine runs.
+    # Stated exactly as computed, one slab's lower end lay 1-2 ulps inside what verify's
+    # run reaches at a monotone corner (NOT VERIFIED, whatever the budget).
+    from robustpiezo import results
+
+    report = analysis.report()
+    assert len(report.envelope) == analysis.settings.slabs
+    result = json.loads(json.dumps(analysis.result(report)))
+    assert results.verify(result).ok
+
+
+def test_envelope_slabs_are_stated_widened_by_the_margin(analysis):
+    from robustpiezo.observer_error import ENVELOPE_PROVABLE_MARGIN
+
+    report = analysis.report()
+    for (a, b, e), slab in zip(report.envelope, report.as_dict()["envelope"], strict=True):
+        lo, hi = slab["outer"]
+        assert slab["t"] == [a, b]
+        assert lo <= float(e.outer.lo) and hi >= float(e.outer.hi)  # an enclosure of the same set
+        m = ENVELOPE_PROVABLE_MARGIN * (float(e.inner.hi) - float(e.inner.lo))
+        assert float(e.outer.lo) - lo == pytest.approx(m, rel=1e-6)
+        assert hi - float(e.outer.hi) == pytest.approx(m, rel=1e-6)
