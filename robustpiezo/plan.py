@@ -88,7 +88,6 @@ travels to worker processes, and a plan pickles as that data (rebuilt where it l
 
 from __future__ import annotations
 
-import itertools
 import operator
 import struct
 import sys
@@ -487,8 +486,10 @@ class _Part:
     """The steps of one support (a set of leaves): its imports (results of smaller
     supports it reads), exports (its results read by larger supports, or the output),
     and, when memoised, the rows computed so far: the bits of their leaf bounds
-    (``keys``), their hashes (sorted for a vectorised search, the newest rows in a dict
-    until the next sort) and, per export, their lower and upper bounds (``store``)."""
+    (``keys``), their hashes in sorted order with their store positions (``sorted_h``,
+    ``sorted_pos``: a vectorised search) and, per export, their lower and upper bounds
+    (``store``). A hash only finds a candidate: a row is found when its bits equal the
+    stored row's bits, so a collision of hashes costs a recomputation, never a value."""
 
     def __init__(self, support: frozenset[int], steps: list[tuple[Any, int, int, int]]) -> None:
         self.support = sorted(support)
@@ -504,10 +505,8 @@ class _Part:
         w = 2 * len(self.support)
         self.count = 0
         self.keys = np.empty((0, w), dtype=np.int64)
-        self.hashes = np.empty(0, dtype=np.uint64)
         self.sorted_h = np.empty(0, dtype=np.uint64)
         self.sorted_pos = np.empty(0, dtype=np.intp)
-        self.pending: dict[bytes, int] = {}
         self.store: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def lookup(self, bits: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
@@ -521,48 +520,49 @@ class _Part:
         if self.sorted_h.size:
             i = np.minimum(np.searchsorted(self.sorted_h, h), self.sorted_h.size - 1)
             cand = self.sorted_pos[i]
-            ok = (self.sorted_h[i] == h) & (self.keys[cand] == bits).all(axis=1)
+            # the first stored row of that hash, taken only when its bits are the row's
+            ok = self.sorted_h[i] == h
+            keys = self.keys[cand]
+            for j in range(bits.shape[1]):  # column by column: a short-axis reduction is slow
+                ok &= keys[:, j] == bits[:, j]
             at[ok] = cand[ok]
         miss = np.flatnonzero(at < 0)
-        if miss.size and self.pending:  # the newest rows, not sorted yet
-            mk = np.ascontiguousarray(bits[miss])
-            byts = mk.view(np.dtype((np.void, mk.shape[1] * 8))).ravel().tolist()
-            got = np.fromiter(map(self.pending.get, byts, itertools.repeat(-1)), dtype=np.intp, count=len(byts))
-            at[miss] = got
-            miss = miss[got < 0]
         if not miss.size:
-            return at, miss, ([], h[miss], bits[miss])
-        # the distinct rows among the rest (a row twice in this batch is computed once)
-        _u, first, inverse = np.unique(bits[miss], axis=0, return_index=True, return_inverse=True)
+            return at, miss, (h[miss], bits[miss])
+        # the distinct rows among the rest (a row twice in this batch is computed once):
+        # grouped by hash, which is exact when every row of a group has its first row's
+        # bits (checked); a collision inside the batch groups by the bits themselves
+        bm = bits[miss]
+        _u, first, inverse = np.unique(h[miss], return_index=True, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        if not (bm[first][inverse] == bm).all():
+            _u, first, inverse = np.unique(bm, axis=0, return_index=True, return_inverse=True)
+            inverse = inverse.reshape(-1)
         rows = miss[first]
-        at[miss] = self.count + inverse.reshape(-1)
-        nb = np.ascontiguousarray(bits[rows])
-        new_bytes = nb.view(np.dtype((np.void, nb.shape[1] * 8))).ravel().tolist()
-        return at, rows, (new_bytes, h[rows], nb)
+        at[miss] = self.count + inverse
+        return at, rows, (h[rows], np.ascontiguousarray(bits[rows]))
 
     def add(self, tentative: Any) -> None:
         """The new rows of the last :meth:`lookup` (their exports are stored)."""
-        new_bytes, h, bits = tentative
-        k = len(new_bytes)
+        h, bits = tentative
+        k = h.shape[0]
         if not k:
             return
-        for j, kb in enumerate(new_bytes):
-            self.pending[kb] = self.count + j
         end = self.count + k
-        if end > self.hashes.shape[0]:  # capacity doubled: amortised O(1) per row
-            cap = max(2 * self.hashes.shape[0], end, 1024)
+        if end > self.keys.shape[0]:  # capacity doubled: amortised O(1) per row
+            cap = max(2 * self.keys.shape[0], end, 1024)
             keys = np.empty((cap, self.keys.shape[1]), dtype=np.int64)
             keys[: self.count] = self.keys[: self.count]
-            hashes = np.empty(cap, dtype=np.uint64)
-            hashes[: self.count] = self.hashes[: self.count]
-            self.keys, self.hashes = keys, hashes
+            self.keys = keys
         self.keys[self.count : end] = bits
-        self.hashes[self.count : end] = h
+        # merged into the sorted hashes (sorted first, so that new hashes landing
+        # between the same two stored ones go in in order; one pass over the stored ones)
+        order = np.argsort(h, kind="stable")
+        hs = h[order]
+        where = np.searchsorted(self.sorted_h, hs)
+        self.sorted_h = np.insert(self.sorted_h, where, hs)
+        self.sorted_pos = np.insert(self.sorted_pos, where, self.count + order.astype(np.intp))
         self.count = end
-        if len(self.pending) > max(1024, self.sorted_h.size // 2):  # amortised: sizes grow geometrically
-            order = np.argsort(self.hashes[: self.count], kind="stable")
-            self.sorted_h, self.sorted_pos = self.hashes[order], order.astype(np.intp)
-            self.pending = {}
 
     def put(self, reg: int, at: int, value: Any) -> None:
         """The rows ``at, at + 1, ...`` of export ``reg`` (growing the store by doubling)."""

@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from .classify import _classify, _Prepared, _State, _take
+from .classify import _any_cols, _classify, _Prepared, _State, _take
 from .problem import BOUNDARY, INSIDE, OUTSIDE, Variable
 
 __all__: list[str] = []  # internal steps of the engine (initial boxes, bisection, final refinement)
@@ -59,6 +59,20 @@ def _bisect(lo: np.ndarray, hi: np.ndarray, state: _State, j: np.ndarray) -> tup
     return np.concatenate([lo, lo2]), np.concatenate([hi1, hi]), both
 
 
+def _argmax_cols(a: np.ndarray) -> np.ndarray:
+    """``np.argmax(a, axis=1)`` of a 2-D float array, column by column: the first index
+    of the row's largest value, or of its first NaN (as numpy's: NaN counts as the
+    maximum); the same indices, without numpy's slow reduction along a short axis."""
+    best = a[:, 0].copy()
+    idx = np.zeros(a.shape[0], dtype=np.intp)
+    for j in range(1, a.shape[1]):
+        c = a[:, j]
+        upd = (c > best) | (np.isnan(c) & ~np.isnan(best))
+        idx[upd] = j
+        best[upd] = c[upd]
+    return idx
+
+
 def _bisection_plan(
     prepared: list[_Prepared], lo: np.ndarray, hi: np.ndarray, state: _State, eps: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -95,10 +109,10 @@ def _bisection_plan(
             unknown |= act & unk
             depends |= act & (unk | (mag > 0))
     candidate = (rel > 1.0) & depends
-    final = ~candidate.any(axis=1)
-    blind = (unknown & candidate).any(axis=1)
+    final = ~_any_cols(candidate)
+    blind = _any_cols(unknown & candidate)
     score = np.where(candidate, np.where(blind[:, None], rel, smear), -1.0)
-    return np.argmax(score, axis=1), final
+    return _argmax_cols(score), final
 
 
 def _refine(
@@ -128,7 +142,7 @@ def _refine(
         act = ~state.done[:, kk]
         score = score + np.where(act[:, None], g * w, 0.0)
     score[:, ~np.isfinite(eps)] = -1.0
-    j = np.argmax(score, axis=1)
+    j = _argmax_cols(score)
     parts: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
     evals = 0
     state = state.forget_faces()  # the levels classified without face derivatives

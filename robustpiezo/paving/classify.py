@@ -48,6 +48,28 @@ def _take(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return np.take(a, rows, axis=0)
 
 
+def _all_cols(a: np.ndarray) -> np.ndarray:
+    """``a.all(axis=1)`` of a 2-D boolean array, as a fresh array: the columns combined
+    one by one (the same truth values; numpy's reduction along a short last axis costs
+    an order of magnitude more than a few whole-column operations)."""
+    if a.shape[1] == 0:
+        return np.ones(a.shape[0], dtype=bool)
+    out = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        out &= a[:, j]
+    return out
+
+
+def _any_cols(a: np.ndarray) -> np.ndarray:
+    """``a.any(axis=1)`` of a 2-D boolean array, as a fresh array (see :func:`_all_cols`)."""
+    if a.shape[1] == 0:
+        return np.zeros(a.shape[0], dtype=bool)
+    out = a[:, 0].copy()
+    for j in range(1, a.shape[1]):
+        out |= a[:, j]
+    return out
+
+
 def _signs(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """+1 where ``[lo, hi] >= 0``, -1 where ``<= 0``, 0 where it straddles 0 or is unknown (NaN)."""
     with np.errstate(invalid="ignore"):
@@ -222,8 +244,8 @@ def _refresh_derivatives(pc: _Prepared, rw: _Rows) -> tuple[np.ndarray, np.ndarr
     thin = np.zeros((n, len(rw.cols)), dtype=bool)
     thin[:, ncont:] = rw.plo[:, rw.wide] == rw.phi[:, rw.wide]
     known = (rw.glo[:, rw.cols] >= 0) | (rw.ghi[:, rw.cols] <= 0) | thin
-    xknown = known[:, :ncont].all(axis=1)
-    need = ~known.all(axis=1) & ((rw.age >= _REFRESH) | ~xknown)
+    xknown = _all_cols(known[:, :ncont])
+    need = ~_all_cols(known) & ((rw.age >= _REFRESH) | ~xknown)
     idx = np.flatnonzero(need)
     if not idx.size:
         return nat_lo, nat_hi, 0
@@ -267,14 +289,21 @@ def _derivative_signs(pc: _Prepared, rw: _Rows, d: int) -> tuple[np.ndarray, np.
     have = ~(np.isnan(rw.glo) | np.isnan(rw.ghi))
     with np.errstate(invalid="ignore"):
         sign_all = _signs(rw.glo, rw.ghi)
-        mid_sign = np.where(have, np.sign(0.5 * np.nan_to_num(rw.glo) + 0.5 * np.nan_to_num(rw.ghi)), 0.0)
-    sx = np.zeros((n, d), dtype=np.int8)
-    sx[:, pc.cont] = sign_all[:, pc.cont]
+    if len(pc.cont) == d:  # every variable continuous: the first d columns, as a copy
+        sx = sign_all[:, :d].copy()
+    else:
+        sx = np.zeros((n, d), dtype=np.int8)
+        sx[:, pc.cont] = sign_all[:, pc.cont]
     sp = np.zeros((n, mu), dtype=np.int8)
     hint = np.zeros((n, mu))
-    for j in rw.wide:
-        sp[:, j] = sign_all[:, d + j]
-        hint[:, j] = mid_sign[:, d + j]
+    if rw.wide:  # the midpoint signs of the wide parameters' columns only (elementwise)
+        cols = [d + j for j in rw.wide]
+        gl, gh = rw.glo[:, cols], rw.ghi[:, cols]
+        with np.errstate(invalid="ignore"):
+            mid_sign = np.where(have[:, cols], np.sign(0.5 * np.nan_to_num(gl) + 0.5 * np.nan_to_num(gh)), 0.0)
+        for t, j in enumerate(rw.wide):
+            sp[:, j] = sign_all[:, d + j]
+            hint[:, j] = mid_sign[:, t]
     gall = [
         Interval._make(np.where(have[:, k], rw.glo[:, k], -np.inf), np.where(have[:, k], rw.ghi[:, k], np.inf))
         for k in range(d + mu)
@@ -299,7 +328,7 @@ def _test_faces(
     ilo, ihi = pc.inner
     plo, phi, lo, hi = rw.plo, rw.phi, rw.lo, rw.hi
     lo_ok, hi_ok = np.maximum(ilo, plo), np.minimum(ihi, phi)
-    meets = np.all(lo_ok <= hi_ok, axis=1)  # per row (its piece)
+    meets = _all_cols(lo_ok <= hi_ok)  # per row (its piece)
     pmid = np.where(meets[:, None], _centre(lo_ok, hi_ok), _centre(plo, phi))
     p_lo_face = (
         np.where(sp > 0, plo, np.where(sp < 0, phi, plo)),
@@ -372,10 +401,12 @@ def _known_faces(
         return None, None, None
     d = sx.shape[1]
     f = (sx * np.int8(pc.reuse_dir)).astype(np.int8)
-    record = np.concatenate([f, np.full((rw.n, 1), 3, dtype=np.int8)], axis=1)
+    record = np.empty((rw.n, d + 1), dtype=np.int8)
+    record[:, :d] = f
+    record[:, d] = 3
     if known is None:
         return None, None, record
-    same = (rw.age != 0) & np.all(known[:, :d] == f, axis=1)  # not refreshed, the same signs
+    same = (rw.age != 0) & _all_cols(known[:, :d] == f)  # not refreshed, the same signs
     bits = known[:, d]
     return same & (bits & 1 != 0), same & (bits & 2 != 0), record
 
@@ -674,7 +705,7 @@ def _face_rows(faces: list[Any], n: int, mu: int) -> list[_FaceRow]:
     for k, (xf, pf) in enumerate(faces):
         pfl, pfh = np.broadcast_to(pf[0], (n, mu)), np.broadcast_to(pf[1], (n, mu))
         rows.append((k, None, xf[0], xf[1], pfl, pfh, False))
-        wide_row = (xf[0] < xf[1]).any(axis=1) | (pfl < pfh).any(axis=1)
+        wide_row = _any_cols(xf[0] < xf[1]) | _any_cols(pfl < pfh)
         ridx = np.flatnonzero(wide_row)
         if ridx.size:
             cx = _centre(_take(xf[0], ridx), _take(xf[1], ridx))
@@ -888,7 +919,10 @@ def _classify(
         sub = cache[k] if every else [(_take(a, idx), _take(b, idx), c[idx]) for (a, b, c) in cache[k]]
         ins, out, mg, ev, sub, record = _classify_pieces(pc, _take(lo, idx), _take(hi, idx), sub, _take(faces[k], idx))
         if record is not None:
-            faces[k][idx] = record
+            if every:  # a fresh array of every row
+                faces[k] = record
+            else:
+                faces[k][idx] = record
         evals += ev
         for q, new in enumerate(sub):
             if every:
@@ -899,6 +933,6 @@ def _classify(
         done[idx, k] = ins
         outside[idx] |= out
         margin[idx[ins]] = np.minimum(margin[idx[ins]], mg[ins])
-    inside = done.all(axis=1) & ~outside
+    inside = _all_cols(done) & ~outside
     status = np.where(outside, OUTSIDE, np.where(inside, INSIDE, BOUNDARY)).astype(np.int8)
     return status, margin, evals, _State(done, margin, cache, faces)

@@ -10,7 +10,14 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..formatting import format_number
 from ..intervals import Interval
+from ..plan import _constant_key, cached_plan
+
+# ``plan`` and ``formatting`` are imported here, with the engine, not on first use: a
+# first use is inside the first ``pave`` of a process (the plan of a model quantity;
+# the hull's drive-field warning formats an interval), which would otherwise pay the
+# modules' import (their compilation, where no bytecode is cached) on every fresh run
 
 __all__ = ["BOUNDARY", "INSIDE", "OUTSIDE", "Constraint", "ModelQuantity", "Problem", "Uncertain", "Variable"]
 
@@ -162,8 +169,6 @@ class Constraint:
         """What an inside box is proved to meet (SI units): ``g >= lo`` printed with ``lo``
         rounded down, ``g <= hi`` with ``hi`` rounded up (6 digits), so the text never
         claims a stricter requirement than the one proved."""
-        from ..formatting import format_number
-
         def lower(x: float) -> str:
             return format_number(x, rounding="down", digits=6, trim=True)
 
@@ -304,7 +309,6 @@ class ModelQuantity:
         """
         from ..model import QUANTITIES
         from ..physics._checks import check_parameter_values
-        from ..plan import cached_plan
 
         try:
             check_parameter_values(self._model_mapping(hull))
@@ -323,8 +327,6 @@ class ModelQuantity:
 
     def _plan_key(self) -> Any:
         """A hashable description of this quantity (None: a given value without one)."""
-        from ..plan import _constant_key
-
         given = []
         for k in sorted(self.given):
             ck = _constant_key(self.given[k], [])
