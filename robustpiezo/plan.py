@@ -486,7 +486,7 @@ class _Part:
     """The steps of one support (a set of leaves): its imports (results of smaller
     supports it reads), exports (its results read by larger supports, or the output),
     and, when memoised, the rows computed so far: the bits of their leaf bounds
-    (``keys``), their hashes in sorted order with their store positions (``sorted_h``,
+    (``keys``, one row per bound), their hashes in sorted order with their store positions (``sorted_h``,
     ``sorted_pos``: a vectorised search) and, per export, their lower and upper bounds
     (``store``). A hash only finds a candidate: a row is found when its bits equal the
     stored row's bits, so a collision of hashes costs a recomputation, never a value."""
@@ -504,7 +504,7 @@ class _Part:
     def clear(self) -> None:
         w = 2 * len(self.support)
         self.count = 0
-        self.keys = np.empty((0, w), dtype=np.int64)
+        self.keys = np.empty((w, 0), dtype=np.int64)  # column-major: 1-D gathers per column
         self.sorted_h = np.empty(0, dtype=np.uint64)
         self.sorted_pos = np.empty(0, dtype=np.intp)
         self.store: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -522,9 +522,8 @@ class _Part:
             cand = self.sorted_pos[i]
             # the first stored row of that hash, taken only when its bits are the row's
             ok = self.sorted_h[i] == h
-            keys = self.keys[cand]
             for j in range(bits.shape[1]):  # column by column: a short-axis reduction is slow
-                ok &= keys[:, j] == bits[:, j]
+                ok &= self.keys[j].take(cand) == bits[:, j]
             at[ok] = cand[ok]
         miss = np.flatnonzero(at < 0)
         if not miss.size:
@@ -549,12 +548,12 @@ class _Part:
         if not k:
             return
         end = self.count + k
-        if end > self.keys.shape[0]:  # capacity doubled: amortised O(1) per row
-            cap = max(2 * self.keys.shape[0], end, 1024)
-            keys = np.empty((cap, self.keys.shape[1]), dtype=np.int64)
-            keys[: self.count] = self.keys[: self.count]
+        if end > self.keys.shape[1]:  # capacity doubled: amortised O(1) per row
+            cap = max(2 * self.keys.shape[1], end, 1024)
+            keys = np.empty((self.keys.shape[0], cap), dtype=np.int64)
+            keys[:, : self.count] = self.keys[:, : self.count]
             self.keys = keys
-        self.keys[self.count : end] = bits
+        self.keys[:, self.count : end] = bits.T
         # merged into the sorted hashes (sorted first, so that new hashes landing
         # between the same two stored ones go in in order; one pass over the stored ones)
         order = np.argsort(h, kind="stable")

@@ -307,3 +307,27 @@ def test_the_row_memo_gives_the_direct_evaluations_bits_across_batches(picks):
                 assert pl.applies(box)
                 _assert_same_bits(pl(box), pl.direct(box))
                 _assert_same_bits(pl(box), pl.replay(box))
+
+
+@pytest.mark.parametrize("buckets", [1, 3])
+def test_the_row_memo_gives_the_direct_evaluations_bits_when_row_hashes_collide(monkeypatch, buckets):
+    # every row hashed into one or three buckets: distinct thickness rows share hashes,
+    # within a batch and across batches; a hash only finds a candidate, the bits decide
+    def colliding(bits):
+        return (bits[:, 0].view(np.uint64) % np.uint64(buckets)).astype(np.uint64)
+
+    monkeypatch.setattr(plan, "_row_hashes", colliding)
+    hull = {**_FIXED, "L": Interval(5e-3, 30e-3), "hah": Interval(50e-6, 300e-6), "hal": Interval(50e-6, 300e-6)}
+    grid = np.linspace(50e-6, 300e-6, 9)
+    rng = np.random.default_rng(buckets)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pl = plan.record(QUANTITIES["y"].unchecked, hull, ["L", "hah", "hal"])
+        assert pl.memo is not None and pl.memo.region.memoised
+        for _batch in range(4):
+            k = rng.integers(0, 8, 30)
+            h = Interval._make(grid[k], np.where(k % 2 == 0, grid[k], grid[k + 1]))
+            length = np.sort(rng.uniform(5e-3, 30e-3, (k.size, 2)), axis=1)
+            box = {**_FIXED, "L": Interval._make(length[:, 0].copy(), length[:, 1].copy()), "hah": h, "hal": h}
+            _assert_same_bits(pl(box), pl.direct(box))
+        assert pl.memo.region.hits > 0  # rows were found in the memo, not only recomputed
