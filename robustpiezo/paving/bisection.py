@@ -30,29 +30,37 @@ def _initial_boxes(variables: Sequence[Variable]) -> tuple[np.ndarray, np.ndarra
     return lo, hi
 
 
-def _bisect(lo: np.ndarray, hi: np.ndarray, state: _State, j: np.ndarray) -> tuple[np.ndarray, np.ndarray, _State]:
+def _bisect(
+    lo: np.ndarray, hi: np.ndarray, state: _State, j: np.ndarray, rows: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, _State]:
     """Both halves of every box, cut at the midpoint of variable ``j[i]``.
 
     The midpoint is any float of ``[a, b]`` (rounded, then clipped): the two halves share
     it, so they cover the box whatever the rounding. Both inherit the parent's state
-    (derivative enclosures on a containing box stay valid).
+    (derivative enclosures on a containing box stay valid). ``rows``: bisect the boxes
+    ``rows`` of ``lo, hi, state`` only (their states gathered once for both halves).
     """
-    rows = np.arange(lo.shape[0])
-    d = lo.shape[1]
+    if rows is None:
+        both = _State.concat([state, state])
+    else:
+        lo, hi = _take(lo, rows), _take(hi, rows)
+        both = state.take(np.concatenate([rows, rows]))
+    m, d = lo.shape
+    r = np.arange(m)
     hi1 = np.array(hi, order="C")  # copies: the flat views below index them element-wise
     lo2 = np.array(lo, order="C")
-    at = rows * d + j  # flat index of (row, j[row]): 1-D indexing, cheaper than [rows, j]
+    at = r * d + j  # flat index of (row, j[row]): 1-D indexing, cheaper than [rows, j]
     a, b = lo2.reshape(-1)[at], hi1.reshape(-1)[at]
     mid = np.clip(0.5 * a + 0.5 * b, a, b)
     hi1.reshape(-1)[at] = mid
     lo2.reshape(-1)[at] = mid
-    both = _State.concat([state, state])
     # the faces known on the parent (classify._known_faces) that each half shares: the
     # lower half keeps the faces at lo_j (bound face where the record's sign is > 0, the
     # p* face where it is < 0), the upper half those at hi_j; a face spanning the cut
     # variable (sign 0) is no half's
-    for k, f in enumerate(state.faces):
-        fj, bits = f[rows, j], f[:, d]
+    for k in range(len(both.faces)):
+        f = both.faces[k][:m]  # the parents' records (both halves start as copies)
+        fj, bits = f[r, j], f[:, d]
         low = (bits & np.where(fj > 0, 1, 0)) | (bits & np.where(fj < 0, 2, 0))
         up = (bits & np.where(fj < 0, 1, 0)) | (bits & np.where(fj > 0, 2, 0))
         both.faces[k][:, d] = np.concatenate([low, up]).astype(np.int8)

@@ -207,7 +207,7 @@ class _Part:
             j_all, small = _bisection_plan(self.prepared, lo, hi, state, self.eps)
             fin = np.flatnonzero(und & small)
             split = np.flatnonzero(und & ~small)
-            nxt = _bisect(_take(lo, split), _take(hi, split), state.take(split), j_all[split])
+            nxt = _bisect(lo, hi, state, j_all[split], split)
         with _deferred_interrupt():
             self.evals += sum(r[2] for r in res)
             self._emit("inside", _take(lo, ins), _take(hi, ins), margin[ins])
@@ -237,7 +237,7 @@ class _Part:
         j_all, small = self._plan
         self._plan = None
         keep, go = np.flatnonzero(small), np.flatnonzero(~small)
-        blo, bhi, bst = _bisect(self.lo[go], self.hi[go], self.state.take(go), j_all[go])
+        blo, bhi, bst = _bisect(self.lo, self.hi, self.state, j_all[go], go)
         self.lo = np.concatenate([self.lo[keep], blo])
         self.hi = np.concatenate([self.hi[keep], bhi])
         self.state = _State.concat([self.state.take(keep), bst])

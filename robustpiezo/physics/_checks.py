@@ -136,7 +136,10 @@ def check_parameter_values(p: Any, names: Any = None) -> None:
         # fast path, two reductions: NaN propagates through min/max and fails the test,
         # inf lies beyond every (finite) range; a sign-fixed parameter whose range
         # reaches 0 (zeta) also needs lo > 0
-        least, most = (np.min(lo), np.max(hi)) if np.size(lo) else (plo, phi)  # (an empty batch: nothing to refuse)
+        if np.ndim(lo) == 0:  # one value (the query's hull): the floats themselves, NaN kept
+            least, most = float(lo), float(hi)
+        else:
+            least, most = (np.min(lo), np.max(hi)) if np.size(lo) else (plo, phi)  # (an empty batch: nothing to refuse)
         if np.size(lo) and not (
             least >= plo and most <= phi and (least > 0 or spec.sign <= 0) and (most < 0 or spec.sign >= 0)
         ):
