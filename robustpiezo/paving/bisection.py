@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from .classify import _any_cols, _classify, _Prepared, _State, _take
+from .classify import _classify, _Prepared, _State, _take
 from .problem import BOUNDARY, INSIDE, OUTSIDE, Variable
 
 __all__: list[str] = []  # internal steps of the engine (initial boxes, bisection, final refinement)
@@ -99,27 +99,43 @@ def _bisection_plan(
     varies with it on the box, its faces are thin in it (sign known), and its halves
     would be classified exactly like the box, so bisecting it cannot decide anything.
     """
+    # Column by column (variable i): every value is the elementwise one of the whole-array
+    # formulas (the same operations on the same floats, the constraints and pieces in the
+    # same order), without numpy's slow broadcasting of an (n, d) array against d values
     n, d = lo.shape
-    w = hi - lo
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rel = np.where(np.isfinite(eps), w / eps, 0.0)
-    smear = np.zeros((n, d))
-    unknown = np.zeros((n, d), dtype=bool)
-    depends = np.zeros((n, d), dtype=bool)
-    for k, pc in enumerate(prepared):
-        act = ~state.done[:, k, None]
-        for glo, ghi, _age in state.cache[k]:
-            gl, gh = glo[:, :d], ghi[:, :d]
-            mag = np.fmax(np.abs(gl), np.abs(gh))
-            unk = ~np.isfinite(mag)  # NaN: not computed; inf: no information either
-            with np.errstate(invalid="ignore", over="ignore"):
-                smear = np.where(act & ~unk, np.fmax(smear, mag * w / pc.c.scale), smear)
-            unknown |= act & unk
-            depends |= act & (unk | (mag > 0))
-    candidate = (rel > 1.0) & depends
-    final = ~_any_cols(candidate)
-    blind = _any_cols(unknown & candidate)
-    score = np.where(candidate, np.where(blind[:, None], rel, smear), -1.0)
+    acts = [~state.done[:, k] for k in range(len(prepared))]
+    rels, smears, unknowns, cands = [], [], [], []
+    for i in range(d):
+        wi = hi[:, i] - lo[:, i]
+        if np.isfinite(eps[i]):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                rel = wi / eps[i]
+        else:
+            rel = np.zeros(n)
+        smear = np.zeros(n)
+        unknown = np.zeros(n, dtype=bool)
+        depends = np.zeros(n, dtype=bool)
+        for k, pc in enumerate(prepared):
+            act = acts[k]
+            for glo, ghi, _age in state.cache[k]:
+                mag = np.fmax(np.abs(glo[:, i]), np.abs(ghi[:, i]))
+                unk = ~np.isfinite(mag)  # NaN: not computed; inf: no information either
+                with np.errstate(invalid="ignore", over="ignore"):
+                    smear = np.where(act & ~unk, np.fmax(smear, mag * wi / pc.c.scale), smear)
+                unknown |= act & unk
+                depends |= act & (unk | (mag > 0))
+        rels.append(rel)
+        smears.append(smear)
+        unknowns.append(unknown)
+        cands.append((rel > 1.0) & depends)
+    final = np.ones(n, dtype=bool)
+    blind = np.zeros(n, dtype=bool)
+    for i in range(d):
+        final &= ~cands[i]
+        blind |= unknowns[i] & cands[i]
+    score = np.empty((n, d))
+    for i in range(d):
+        score[:, i] = np.where(cands[i], np.where(blind, rels[i], smears[i]), -1.0)
     return _argmax_cols(score), final
 
 

@@ -327,9 +327,17 @@ def _test_faces(
     c = pc.c
     ilo, ihi = pc.inner
     plo, phi, lo, hi = rw.plo, rw.phi, rw.lo, rw.hi
-    lo_ok, hi_ok = np.maximum(ilo, plo), np.minimum(ihi, phi)
+    # column by column: the values of the broadcast formulas, without numpy's slow
+    # broadcasting against a short last axis
+    lo_ok, hi_ok = np.empty_like(plo), np.empty_like(phi)
+    for j in range(plo.shape[1]):
+        np.maximum(ilo[j], plo[:, j], out=lo_ok[:, j])
+        np.minimum(ihi[j], phi[:, j], out=hi_ok[:, j])
     meets = _all_cols(lo_ok <= hi_ok)  # per row (its piece)
-    pmid = np.where(meets[:, None], _centre(lo_ok, hi_ok), _centre(plo, phi))
+    if meets.all():  # np.where below would pick the first operand everywhere
+        pmid = _centre(lo_ok, hi_ok)
+    else:
+        pmid = np.where(meets[:, None], _centre(lo_ok, hi_ok), _centre(plo, phi))
     p_lo_face = (
         np.where(sp > 0, plo, np.where(sp < 0, phi, plo)),
         np.where(sp > 0, plo, np.where(sp < 0, phi, phi)),
