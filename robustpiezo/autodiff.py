@@ -72,11 +72,27 @@ from .intervals import Interval
 __all__ = ["Dual", "FloatDual", "IntervalDual", "is_dual", "mean_value_form", "seed", "value_and_gradient"]
 
 
-def _expand(v: Any) -> Any:
-    """``v`` with a trailing axis of length 1, to broadcast against a gradient."""
+def _expand(v: Any, part: Any = None) -> Any:
+    """``v`` with a trailing axis of length 1, to broadcast against a gradient; a scalar
+    ``v`` (0-d: a constant) as it is, which broadcasts against any gradient block; an
+    interval ``v`` of the batch shape of the interval block ``part`` of ``k > 1``
+    columns, repeated into ``part``'s shape. The same floats every way (the kernel's
+    operations are elementwise: an operand broadcast or repeated is the same value at
+    every element), but operands of one shape, or a scalar, keep the kernel's fast paths,
+    which a ``(1,)`` or ``(n, 1)`` operand against an ``(n, k)`` block misses (and numpy
+    broadcasts against a short last axis slowly)."""
     if isinstance(v, Interval):
+        if v.lo.ndim == 0:
+            return v
+        if isinstance(part, Interval) and part.lo.shape[:-1] == v.lo.shape and part.lo.shape[-1] > 1:
+            lo, hi = np.empty(part.lo.shape), np.empty(part.lo.shape)
+            for c in range(part.lo.shape[-1]):
+                lo[..., c] = v.lo
+                hi[..., c] = v.hi
+            return Interval._make(lo, hi)
         return Interval._make(v.lo[..., None], v.hi[..., None])
-    return np.asarray(v, dtype=np.float64)[..., None]
+    a = np.asarray(v, dtype=np.float64)
+    return a if a.ndim == 0 else a[..., None]
 
 
 def _value_of(x: Any) -> Any:
@@ -255,12 +271,12 @@ class Dual:
         # (a b)' = a' b + a b'
         if isinstance(other, Dual):
             self._check_n(other)
-            ta = self.part * _expand(other.value)
-            tb = other.part * _expand(self.value)
+            ta = self.part * _expand(other.value, self.part)
+            tb = other.part * _expand(self.value, other.part)
             ta, tb, cols = _aligned(ta, self.cols, tb, other.cols)
             return Dual._of(self.value * other.value, ta + tb, cols, self._n)
         _check_constant(other)
-        return self._same(self.value * other, self.part * _expand(other))
+        return self._same(self.value * other, self.part * _expand(other, self.part))
 
     __rmul__ = __mul__
 
@@ -270,17 +286,17 @@ class Dual:
             # enclosure, so this real identity evaluated on enclosures is an enclosure.
             self._check_n(other)
             q = self.value / other.value
-            tb = _expand(q) * other.part
+            tb = _expand(q, other.part) * other.part
             pa, tb, cols = _aligned(self.part, self.cols, tb, other.cols)
-            return Dual._of(q, (pa - tb) / _expand(other.value), cols, self._n)
+            return Dual._of(q, (pa - tb) / _expand(other.value, tb), cols, self._n)
         _check_constant(other)
-        return self._same(self.value / other, self.part / _expand(other))
+        return self._same(self.value / other, self.part / _expand(other, self.part))
 
     def __rtruediv__(self, other: Any) -> Dual:
         # (c/b)' = -(c/b) b'/b
         _check_constant(other)
         q = other / self.value
-        return self._same(q, -(_expand(q) * self.part) / _expand(self.value))
+        return self._same(q, -(_expand(q, self.part) * self.part) / _expand(self.value, self.part))
 
     def __pow__(self, n: Any) -> Dual:
         if isinstance(n, Dual):
@@ -296,13 +312,13 @@ class Dual:
         if n == 1:
             return self
         # (a^n)' = n a^(n-1) a'
-        return self._same(self.value**n, (n * _expand(self.value ** (n - 1))) * self.part)
+        return self._same(self.value**n, (n * _expand(self.value ** (n - 1), self.part)) * self.part)
 
     # -- building blocks for code outside the operators ----------------------------------
     def chain(self, value: Any, slope: Any) -> Dual:
         """The dual of ``g(self)``, given ``value`` enclosing ``g(self.value)`` and ``slope``
         enclosing ``g'`` over it (chain rule: ``slope * self.grad``, the same columns)."""
-        return self._same(value, _expand(slope) * self.part)
+        return self._same(value, _expand(slope, self.part) * self.part)
 
     def map_rows(self, f: Callable[[Any], Any]) -> Dual:
         """``f`` applied to the value and to the kept partials (``f`` acts on the leading
@@ -313,14 +329,14 @@ class Dual:
     # -- math layer ------------------------------------------------------------------
     def sqrt(self) -> Dual:
         r = numeric.sqrt(self.value)
-        return self._same(r, self.part / _expand(2 * r))
+        return self._same(r, self.part / _expand(2 * r, self.part))
 
     def exp(self) -> Dual:
         r = numeric.exp(self.value)
-        return self._same(r, _expand(r) * self.part)
+        return self._same(r, _expand(r, self.part) * self.part)
 
     def log(self) -> Dual:
-        return self._same(numeric.log(self.value), self.part / _expand(self.value))
+        return self._same(numeric.log(self.value), self.part / _expand(self.value, self.part))
 
     def sin(self) -> Dual:
         """``sin(u)' = cos(u) u'``."""
