@@ -31,10 +31,18 @@ def _gradient_provider() -> GradientFn:
 
 # ---------------------------------------------------------------------- classification
 def _as_bounds(x: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds of ``x`` as arrays of shape ``(n,)`` (read only: callers copy)."""
     if isinstance(x, Interval):
+        if x.lo.shape == (n,):  # the batch's shape already (no broadcast view needed)
+            return x.lo, x.hi
         return np.broadcast_to(x.lo, (n,)), np.broadcast_to(x.hi, (n,))
     a = np.broadcast_to(np.asarray(x, dtype=np.float64), (n,))
     return a, a
+
+
+def _full(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``np.broadcast_to(a, shape)`` (read only), or ``a`` itself when it has that shape."""
+    return a if a.shape == shape else np.broadcast_to(a, shape)
 
 
 def _take(a: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -695,7 +703,7 @@ def _restrict(faces: list[Any], sel: np.ndarray, n: int, mu: int) -> list[Any]:
     return [
         (
             (_take(xf[0], sel), _take(xf[1], sel)),
-            (_take(np.broadcast_to(pf[0], (n, mu)), sel), _take(np.broadcast_to(pf[1], (n, mu)), sel)),
+            (_take(_full(pf[0], (n, mu)), sel), _take(_full(pf[1], (n, mu)), sel)),
         )
         for xf, pf in faces
     ]
@@ -711,7 +719,7 @@ def _face_rows(faces: list[Any], n: int, mu: int) -> list[_FaceRow]:
     wide in some coordinate (for the mean-value form)."""
     rows: list[_FaceRow] = []
     for k, (xf, pf) in enumerate(faces):
-        pfl, pfh = np.broadcast_to(pf[0], (n, mu)), np.broadcast_to(pf[1], (n, mu))
+        pfl, pfh = _full(pf[0], (n, mu)), _full(pf[1], (n, mu))
         rows.append((k, None, xf[0], xf[1], pfl, pfh, False))
         wide_row = _any_cols(xf[0] < xf[1]) | _any_cols(pfl < pfh)
         ridx = np.flatnonzero(wide_row)
@@ -768,7 +776,7 @@ def _face_derivatives(
         return np.concatenate(
             [
                 np.concatenate(
-                    [_take(faces[k][0][side], ridx), _take(np.broadcast_to(faces[k][1][side], (n, mu)), ridx)], axis=1
+                    [_take(faces[k][0][side], ridx), _take(_full(faces[k][1][side], (n, mu)), ridx)], axis=1
                 )
                 for k, ridx in reqs
             ]
@@ -832,8 +840,8 @@ def _face_enclosures(
             continue
         assert ridx is not None
         (xf, pf) = faces[k]
-        zlo = np.concatenate([_take(xf[0], ridx), _take(np.broadcast_to(pf[0], (n, mu)), ridx)], axis=1)
-        zhi = np.concatenate([_take(xf[1], ridx), _take(np.broadcast_to(pf[1], (n, mu)), ridx)], axis=1)
+        zlo = np.concatenate([_take(xf[0], ridx), _take(_full(pf[0], (n, mu)), ridx)], axis=1)
+        zhi = np.concatenate([_take(xf[1], ridx), _take(_full(pf[1], (n, mu)), ridx)], axis=1)
         zc = np.concatenate([cxl, cpl], axis=1)
         grads_k = face_g.get(k) or [g[ridx] for g in gall]
         g_lo = np.stack([g.lo for g in grads_k], axis=1)
