@@ -31,7 +31,8 @@ def _gradient_provider() -> GradientFn:
 
 # ---------------------------------------------------------------------- classification
 def _as_bounds(x: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The bounds of ``x`` as arrays of shape ``(n,)`` (read only: callers copy)."""
+    """The bounds of ``x`` as arrays of shape ``(n,)``, not to be written (broadcast views
+    or the value's own arrays: callers read them or copy)."""
     if isinstance(x, Interval):
         if x.lo.shape == (n,):  # the batch's shape already (no broadcast view needed)
             return x.lo, x.hi
