@@ -249,12 +249,23 @@ def _refresh_derivatives(pc: _Prepared, rw: _Rows) -> tuple[np.ndarray, np.ndarr
     if pc.grad is None or not rw.cols:
         return nat_lo, nat_hi, 0
     ncont = len(pc.cont)
-    # a parameter that is thin in a row's piece needs no sign there
-    thin = np.zeros((n, len(rw.cols)), dtype=bool)
-    thin[:, ncont:] = rw.plo[:, rw.wide] == rw.phi[:, rw.wide]
-    known = (rw.glo[:, rw.cols] >= 0) | (rw.ghi[:, rw.cols] <= 0) | thin
-    xknown = _all_cols(known[:, :ncont])
-    need = ~_all_cols(known) & ((rw.age >= _REFRESH) | ~xknown)
+    # per derivative column (rw.cols: the continuous variables, then the wide
+    # parameters): its sign known on the row; a parameter that is thin in a row's piece
+    # needs no sign there. Column by column (no 2-D gathers nor short-axis reductions)
+    known = []
+    for t, col in enumerate(rw.cols):
+        kt = (rw.glo[:, col] >= 0) | (rw.ghi[:, col] <= 0)
+        if t >= ncont:
+            j = rw.wide[t - ncont]
+            kt |= rw.plo[:, j] == rw.phi[:, j]
+        known.append(kt)
+    xknown = np.ones(n, dtype=bool)
+    for kt in known[:ncont]:
+        xknown &= kt
+    allknown = xknown.copy()
+    for kt in known[ncont:]:
+        allknown &= kt
+    need = ~allknown & ((rw.age >= _REFRESH) | ~xknown)
     idx = np.flatnonzero(need)
     if not idx.size:
         return nat_lo, nat_hi, 0
@@ -264,7 +275,7 @@ def _refresh_derivatives(pc: _Prepared, rw: _Rows) -> tuple[np.ndarray, np.ndarr
     for j, u in enumerate(pc.unc):
         box[u.name] = Interval._make(np.take(rw.plo[:, j], idx), np.take(rw.phi[:, j], idx))
     names = [pc.var_names[i] for i in pc.cont] + [pc.unc[j].name for j in rw.wide]
-    todo = [t for t in range(len(rw.cols)) if not known[idx, t].all()]
+    todo = [t for t in range(len(rw.cols)) if not known[t][idx].all()]
     ucols = [rw.cols[t] for t in todo]
     wrt = [names[t] for t in todo]
     try:
