@@ -383,6 +383,25 @@ def test_dask_cancelled_task_is_cancelled_on_the_cluster(cluster, monkeypatch):
         runner.close()
 
 
+def test_dask_problem_lost_with_its_workers_is_recomputed(cluster, monkeypatch):
+    # every worker holding the problem is restarted (as a lost worker): its data is gone.
+    # A computed problem is computed again for the next task; a scattered one had no
+    # recipe, so the task depending on it was cancelled (FutureCancelledError: the fault
+    # test failed so under load)
+    monkeypatch.setattr(execution_module, "subpave", lambda problem, task: (len(problem.constraints), task))
+    runner = executors.Cluster([_ring_problem()], cluster)
+    try:
+        (ref,) = runner.refs
+        cluster.wait_for_workers(2)
+        first = runner.submit(0, 1).result(timeout=120)
+        holders = list(cluster.who_has([ref])[ref.key])
+        assert holders
+        cluster.restart_workers(holders)
+        assert runner.submit(0, 2).result(timeout=120) == (first[0], 2)
+    finally:
+        runner.close()
+
+
 def test_merge_holds_each_piece_once():
     # the driver's part first, then the tasks in order (an unfinished task as boundary);
     # each task's arrays released once copied

@@ -25,8 +25,8 @@ distributed:
       interval: 60s
   scheduler:
     # The active memory manager runs every 2 s and drops "extra" replicas: among them the
-    # copies of the query that the paving scattered to every worker so that no task has
-    # to fetch it. Off (its idle cost is within the noise: driver 4.3 -> 3.4 % in one
+    # copies of the query each worker fetched once, so that no task has to fetch it
+    # again. Off (its idle cost is within the noise: driver 4.3 -> 3.4 % in one
     # run, 6.3 -> 7.5 % in another).
     active-memory-manager:
       start: false

@@ -15,7 +15,8 @@ decides where they run, so the paving holds the same boxes whatever runs it.
   0.5 s). A lost worker breaks the pool: the tasks in flight run again in a new pool
   (twice at most per paving), then their boxes are reported as boundary.
 * :class:`Cluster`: a ``dask.distributed`` cluster (a ``Client``, or a scheduler address).
-  The problem is scattered once to every worker; each task is a ``Client.submit`` whose
+  The problem is a task of its own (it returns the problem), computed once and fetched
+  by the workers that run its sub-pavings; each task is a ``Client.submit`` whose
   result is gathered straight from its worker where the driver can reach the workers
   (:func:`gathers_direct`). The scheduler re-runs the task of a lost worker on another
   one (its ``allowed-failures``); past that the task's sub-box is reported as boundary.
@@ -359,11 +360,21 @@ def gathers_direct(client: Any, timeout: float = 1.0) -> bool:
         return False
 
 
-class Cluster:
-    """Tasks on a dask cluster; the problems scattered once to every worker.
+def _held(problem: Problem) -> Problem:
+    """The task whose result is ``problem`` on a dask worker (see :class:`Cluster`)."""
+    return problem
 
-    Each task is one ``client.submit`` whose argument is the scattered problem (no
-    transfer: every worker holds it) and the task's boxes; its result, a
+
+class Cluster:
+    """Tasks on a dask cluster; the problems held by the workers as computed data.
+
+    Each problem is the result of a task that returns it (:func:`_held`), computed once
+    and fetched by each worker that needs it (a few kB, once per worker), not scattered:
+    scattered data has no recipe, so a worker lost mid-run took the only copy the
+    scheduler knew of with it and every task depending on it was cancelled
+    (``FutureCancelledError``, seen under load in the fault test), while a computed
+    result the scheduler recomputes. Each task is one ``client.submit`` whose
+    arguments are that future and the task's boxes; its result, a
     :class:`~robustpiezo.paving.execution.SubPaving` of a few contiguous arrays (pickled
     out of band: no copy into a pickle stream), is gathered once, straight from the
     worker when :func:`gathers_direct` allows, and handed to the driver through a
@@ -375,7 +386,7 @@ class Cluster:
 
         check_serialisable(problems, cloudpickle.dumps)
         self.client, self.own = client, own
-        self.refs = [client.scatter(p, broadcast=True, hash=False) for p in problems]
+        self.refs = [client.submit(_held, p, pure=False) for p in problems]
         self.direct = gathers_direct(client)
         self.pending: set[Any] = set()  # dask futures of the tasks not gathered yet
         workers = len(client.scheduler_info().get("workers", {})) or 1
@@ -412,11 +423,16 @@ class Cluster:
             self.pending.discard(remote)  # once the driver drops its future, the worker frees the result
 
     def lost(self, exc: BaseException) -> bool:
+        """A task the cluster lost: its worker died more often than the scheduler
+        retries (``KilledWorker``), or it was cancelled by the cluster, not by the driver
+        (a future the driver cancels never reaches :func:`_run_tasks` as a result);
+        its sub-box is then reported as boundary."""
         try:
+            from distributed.client import FutureCancelledError
             from distributed.scheduler import KilledWorker
         except ImportError:  # pragma: no cover - distributed is there when a Cluster is
             return False
-        return isinstance(exc, KilledWorker)
+        return isinstance(exc, KilledWorker | FutureCancelledError)
 
     def restart(self) -> bool:
         return False  # the scheduler has retried already
