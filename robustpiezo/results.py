@@ -147,6 +147,7 @@ import json
 import math
 import os
 import re
+import stat
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -603,6 +604,17 @@ def _parse_int(text: str) -> int | _HugeInt:
     return int(text) if len(text) <= 40 else _HugeInt(text)
 
 
+def _parse_float(path: Any, text: str) -> float:
+    # float() reads 1e400 as inf and 1e-400 as 0.0: a stored number no float holds would
+    # be read as another one (a claim "q <= -1e-400" checked as "q <= 0"), so it is refused
+    x = float(text)
+    if math.isinf(x):
+        raise ResultError(f'{path}: the number {_short(text)} overflows a float (use "inf" or an exact decimal string)')
+    if x == 0.0 and any(c in "123456789" for c in text.lower().split("e")[0]):
+        raise ResultError(f"{path}: the number {_short(text)} underflows to 0 (use an exact decimal string)")
+    return x
+
+
 def _refuse_constant(path: Any, c: str) -> Any:
     raise ResultError(f'{path}: {c} is not allowed in a result (use "inf"/"-inf")')
 
@@ -636,7 +648,14 @@ def load_result(
     """
     path = Path(path)
     try:
-        size = path.stat().st_size
+        st = path.stat()
+        if stat.S_ISDIR(st.st_mode):
+            raise ResultError(f"{path}: is a directory, not a result file")
+        if not stat.S_ISREG(st.st_mode):
+            # a fifo's open waits for a writer, a device's read may never end: refused
+            # from the stat, never opened
+            raise ResultError(f"{path}: is not a regular file (a device, fifo or socket is not read)")
+        size = st.st_size
         if size > max_bytes:
             raise ResultError(f"{path}: {size} bytes, more than the {max_bytes} a result may have (--max-bytes)")
         data = None
@@ -645,7 +664,7 @@ def load_result(
 
             data = read_inline(path)
         if data is None:
-            data = _load_whole(path)
+            data = _load_whole(path, max_bytes)
     except FileNotFoundError:
         raise ResultError(f"{path}: file not found") from None
     except ResultError:
@@ -658,13 +677,20 @@ def load_result(
     return data
 
 
-def _load_whole(path: Path) -> Any:
+def _load_whole(path: Path, max_bytes: int = MAX_BYTES) -> Any:
     """The JSON value of the file ``path``, read whole (``ResultError`` if it is not JSON)."""
-    raw = path.read_bytes()
+    # O_NONBLOCK: should the path have become a fifo since the stat, open does not wait
+    with os.fdopen(os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0)), "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise ResultError(f"{path}: is not a regular file")
+        raw = fh.read(max_bytes + 1)
+    if len(raw) > max_bytes:
+        raise ResultError(f"{path}: more than the {max_bytes} bytes a result may have (--max-bytes)")
     try:
         return json.loads(
             raw,
             parse_int=_parse_int,
+            parse_float=lambda t: _parse_float(path, t),
             parse_constant=lambda c: _refuse_constant(path, c),
             object_pairs_hook=_refuse_duplicates(path),
         )

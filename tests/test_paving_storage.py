@@ -229,6 +229,23 @@ def test_side_array_of_the_wrong_dtype(written, tmp_path, capsys):
     _exit2(path, capsys, "c.boxes.npz", "'outside'", "dtype float32")
 
 
+@pytest.mark.parametrize(
+    ("marker", "needle"),
+    [("[" * 2040 + "]" * 2040, "not JSON"), ('{"format": "robustpiezo-side-file", "format": 1}', "repeated")],
+)
+def test_side_file_marker_nested_deeply_or_with_a_repeated_key(marker, needle, written, tmp_path, capsys):
+    # a 4 kB marker nested 2040 deep made json.loads raise RecursionError: a traceback
+    env, arrays, path = _copy(written, tmp_path)
+    _save(env, arrays, path)
+    side = storage.side_file_path(path)
+    with zipfile.ZipFile(side, "w") as zf:
+        zf.writestr("robustpiezo.json", marker)
+        for k, a in arrays.items():
+            with zf.open(k + ".npy", "w") as fh:
+                np.lib.format.write_array(fh, a)
+    _exit2(path, capsys, "c.boxes.npz", "robustpiezo.json", needle)
+
+
 @pytest.mark.parametrize("key", ["inside", "inside_margin"])
 def test_nan_in_a_side_array(key, written, tmp_path, capsys):
     env, arrays, path = _copy(written, tmp_path)

@@ -213,3 +213,59 @@ def test_paving_result_verifies_and_a_tampered_inside_box_is_refuted(tmp_path):
     report = results.verify(forged)
     assert report.counts()["refuted"] == 1 and not report.ok
     assert report.problems  # and the payload's claims are no longer covered
+
+
+# ------------------------------------------------------------------ adversarial reads (session 7)
+def test_load_result_refuses_special_files_from_their_stat(tmp_path, monkeypatch):
+    # a fifo's open waits for a writer and /dev/zero's read never ends: `verify` hung on
+    # both; they are refused from their stat, never opened
+    from guards import never_opened
+
+    fifo = tmp_path / "r.json"
+    os.mkfifo(fifo)
+    opened = never_opened(monkeypatch, "/dev/zero", fifo)
+    for path in (fifo, "/dev/zero"):
+        with pytest.raises(ResultError, match="not a regular file"):
+            load_result(path)
+    assert opened == []
+    with pytest.raises(ResultError, match="directory"):
+        load_result(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("literal", "word"),
+    [("1e400", "overflows"), ("-1e400", "overflows"), ("1e-400", "underflows"), ("-2.5e-999", "underflows")],
+)
+def test_load_result_refuses_number_literals_no_float_holds(tmp_path, literal, word):
+    # json.loads reads 1e400 as inf and 1e-400 as 0.0: a claim "q <= -1e-400" would be
+    # checked as "q <= 0"; such a literal is refused, naming it
+    enc = _y_enclosure()
+    path = tmp_path / "r.json"
+    write_result(path, _fresh([{"quantity": "y", "within": (float(enc.lo) * 0.999, float(enc.hi) * 1.001)}]))
+    text = path.read_text()
+    data = json.loads(text)
+    hi = json.dumps(data["claims"][0]["within"][1])
+    assert text.count(hi) == 1
+    path.write_text(text.replace(hi, literal))
+    with pytest.raises(ResultError, match=word) as err:
+        load_result(path, check_hash=False)
+    assert literal in str(err.value)
+    # the smallest subnormal and the largest float are numbers a float holds
+    for fine in ("5e-324", "1.7976931348623157e308", "0.0", "-0e5"):
+        path.write_text(text.replace(hi, fine))
+        assert load_result(path, check_hash=False)["claims"][0]["within"][1] == float(fine)
+
+
+def test_load_result_refuses_duplicate_keys(tmp_path):
+    # JSON readers differ on a repeated key (this one kept the last): a claim read one
+    # way by a person and another way by verify is refused, naming the key
+    enc = _y_enclosure()
+    path = tmp_path / "r.json"
+    write_result(path, _fresh([{"quantity": "y", "within": (float(enc.lo) * 0.999, float(enc.hi) * 1.001)}]))
+    text = path.read_text()
+    forged = text.replace('"quantity": "y"', '"quantity": "f_r", "quantity": "y"', 1)
+    assert forged != text
+    path.write_text(forged)
+    with pytest.raises(ResultError, match="quantity") as err:
+        load_result(path, check_hash=False)
+    assert "twice" in str(err.value)

@@ -306,9 +306,18 @@ def _check_marker(zf: zipfile.ZipFile, shown: str) -> None:
         raise SideFileError(f"{shown}: not a robustpiezo side file (no {_MARKER} member): a foreign archive") from None
     if info.file_size > 4096:
         raise SideFileError(f"{shown}: {_MARKER}: {info.file_size} bytes, not a side-file marker")
+
+    def unique(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        # a repeated key is read differently by different JSON readers: refused
+        if len({k for k, _ in pairs}) != len(pairs):
+            raise SideFileError(f"{shown}: {_MARKER}: a key is repeated in one object; not a side-file marker")
+        return dict(pairs)
+
     try:
-        marker = json.loads(zf.read(info))
-    except (ValueError, UnicodeDecodeError):
+        marker = json.loads(zf.read(info), object_pairs_hook=unique)
+    except SideFileError:
+        raise
+    except (ValueError, UnicodeDecodeError, RecursionError):  # 4 kB of "[" nest too deep for json
         raise SideFileError(f"{shown}: {_MARKER}: not JSON; not a robustpiezo side file") from None
     if not isinstance(marker, dict) or marker.get("format") != SIDE_FORMAT:
         raise SideFileError(f"{shown}: {_MARKER}: format is not {SIDE_FORMAT!r}; a foreign archive")
