@@ -568,7 +568,7 @@ def calibrated_coverage(env: Any) -> Any:
 
     Required: :func:`calibrated_claims`. Checked: the shared box holds ``y in [-ymax,
     ymax]``, ``t in [0, T]``, ``F = 0`` and, for every parameter that is not a declared
-    tolerance, its stored value; the calibration's error bounds are the declared
+    tolerance, its stored value (``F`` included); the calibration's error bounds are the declared
     tolerances of ``cal_*`` and its procedure values their stored values; the budget's
     input boxes are the shared box's; the proof slabs run from 0 to ``T*`` without a gap;
     the witness lies in the box at ``t <= T*`` upper bound; every attained (inner) end
@@ -588,6 +588,7 @@ def calibrated_coverage(env: Any) -> Any:
         slabs = [(float(a), float(b)) for a, b in period["proof_slabs_s"]]
         t_lo, t_hi, witness = period["T_star_guaranteed_s"], period["T_star_upper_s"], period["witness"]
         budget = {r["input"]: r["box"] for r in p["budget"]}
+        units = {r["input"]: r["unit"] for r in p["budget"]}
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         if isinstance(exc, ResultError):
             raise
@@ -606,7 +607,7 @@ def calibrated_coverage(env: Any) -> Any:
         if not holds(k, lo, hi) or (k == "F" and box[k].hi != box[k].lo):
             cov.problems.append(f"box.{k} does not hold {k} in [{lo}, {hi}] (the settings)")
     for k, v in box.items():
-        if k in tols or k in ("y", "t", "F"):
+        if k in tols or k in ("y", "t"):  # (F: 0 in the box, above, and its stored value)
             continue
         x = env.parameters.get(k)
         wide = float(v.hi) - float(v.lo) > 4 * float(np.spacing(max(abs(float(v.lo)), abs(float(v.hi)))))
@@ -636,6 +637,9 @@ def calibrated_coverage(env: Any) -> Any:
     for k, pair in budget.items():
         if k not in box or [float(box[k].lo), float(box[k].hi)] != [float(x) for x in pair]:
             cov.problems.append(f"payload.budget: the box of {k} is not the shared box's")
+        if k not in PARAMETERS or units[k] != PARAMETERS[k].unit:
+            # the budget's boxes are SI: another unit would misread them (by 1e6 for µm)
+            cov.problems.append(f"payload.budget: the unit of {k} is {units[k]!r}, not its SI unit")
     uncertain = sorted(k for k, v in box.items() if float(v.hi) > float(v.lo))
     if sorted(budget) != uncertain:
         cov.problems.append(f"payload.budget lists {sorted(budget)}, the box's uncertain inputs are {uncertain}")

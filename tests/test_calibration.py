@@ -363,3 +363,29 @@ def test_tau_step_example_is_the_defaults_plus_the_step():
     example = Path(__file__).resolve().parents[1] / "examples" / "calibration_tau_step.toml"
     assert Calibration.load(example) == Calibration(tau_time=Fraction(100))  # (tau_noise: 1 mV with the step)
     assert Calibration.load(example).tau_noise == Fraction(1, 1000) and Calibration().tau_noise == 0
+
+
+# ------------------------------------------------------------------ forged calibrated results (session 7)
+@pytest.mark.parametrize(
+    ("edit", "fragment"),
+    [
+        # the budget's numbers are SI: a unit other than the input's would misread them
+        (lambda r: r["payload"]["budget"][0].__setitem__("unit", "µm"), "payload.budget: the unit of"),
+        (lambda r: r["payload"]["budget"][1].__setitem__("unit", "%"), "payload.budget: the unit of"),
+        # the claims are proved at F = 0: the stored fixed value may not say 1 N
+        (lambda r: r["parameters"].__setitem__("F", 1.0), "box.F is not the stored value"),
+    ],
+)
+def test_calibrated_result_with_a_forged_unit_or_force_is_rejected(cal_result, edit, fragment):
+    import copy
+
+    from helpers import rehashed
+
+    from robustpiezo import results
+
+    assert results.verify(cal_result).ok
+    r = copy.deepcopy(cal_result)
+    edit(r)
+    report = results.verify(rehashed(r))
+    assert not report.ok
+    assert any(fragment in p for p in report.problems), report.problems
