@@ -1542,6 +1542,8 @@ def run(args: argparse.Namespace) -> int:
         overrides = {}
         for item in args.eps:
             name, _, value = item.partition("=")
+            if name.strip() in overrides:  # which one was meant: refused, not the last taken
+                raise InputError(f"--eps {name.strip()}", inputs.shown(value), "SI unit", "given twice")
             overrides[name.strip()] = inputs.finite_float(value, f"--eps {name.strip()}", "SI unit", positive=True)
         names = {v.name for v in spec.variables}
         bad = set(overrides) - names

@@ -2344,6 +2344,8 @@ def run(args: argparse.Namespace) -> int:
     """``robustpiezo verify RESULT.json``: hash, coverage, then every claim re-evaluated."""
     if args.max_evaluations <= 0:
         raise ResultError(f"--max-evaluations = {args.max_evaluations}: must be > 0")
+    if args.max_bytes <= 0:  # (every file would be "larger than" it: a misleading refusal)
+        raise ResultError(f"--max-bytes = {args.max_bytes} bytes: must be > 0")
     from .progress import counter, wanted
 
     # a paving's inline box arrays read as float64, piece by piece (not as the whole text and lists)

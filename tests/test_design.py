@@ -231,3 +231,14 @@ def test_design_warns_when_inside_designs_exceed_the_coercive_field(capsys):
     assert main(["design", "--workers", "1"]) == 0
     captured = capsys.readouterr()
     assert "coercive field" in captured.err and "coercive" not in captured.out
+
+
+def test_eps_given_twice_is_refused_naming_it(capsys, tmp_path, monkeypatch):
+    from robustpiezo.cli import main
+
+    # --eps L=1e-3 --eps L=2e-3 paved at the last one silently: which one was meant?
+    monkeypatch.chdir(tmp_path)
+    assert main(["design", "--eps", "L=1e-3", "--eps", "L=2e-3", "--json", "out.json"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--eps L" in err and "'2e-3'" in err and "twice" in err, err
+    assert list(tmp_path.iterdir()) == []

@@ -269,3 +269,14 @@ def test_load_result_refuses_duplicate_keys(tmp_path):
     with pytest.raises(ResultError, match="quantity") as err:
         load_result(path, check_hash=False)
     assert "twice" in str(err.value)
+
+
+@pytest.mark.parametrize("value", ["0", "-1"])
+def test_verify_max_bytes_not_positive_is_refused_naming_it(tmp_path, capsys, value):
+    # --max-bytes -1 refused every file as "N bytes, more than the -1 a result may have"
+    enc = _y_enclosure()
+    claim = {"quantity": "y", "within": (float(enc.lo) * 0.99, float(enc.hi) * 1.01)}
+    path = write_result(tmp_path / "r.json", _fresh([claim]))
+    assert cli.main(["verify", str(path), "--max-bytes", value]) == 2
+    out = capsys.readouterr()
+    assert not out.out and f"--max-bytes = {value} bytes: must be > 0" in out.err, out
