@@ -2274,8 +2274,17 @@ class _Kind:
 def enclosure_coverage(env: Envelope) -> Coverage:
     """Kind ``"enclosure"``: the claims are the whole statement; every claim must cover
     the declared tolerances (a narrower one is invalid unless about nominal parts); a
-    payload, if any, is informative."""
+    payload, if any, holds only the rows (and row targets) of its claims: a field no
+    claim reads is refused, as is a result with no claim (another kind's result relabelled
+    ``"enclosure"``, its claims dropped, would otherwise verify with its payload unread)."""
     cov = Coverage()
+    if not env.claims:
+        cov.problems.append("an enclosure result with no claim states nothing that can be verified")
+    read = {c.rows[0] for c in env.claims if c.rows} | {
+        c.row_targets.split(".")[0] for c in env.claims if c.row_targets
+    }
+    for key in sorted(set(env.payload) - read):
+        cov.problems.append(f"payload.{key}: no claim reads it (an enclosure result's statement is its claims)")
     for claim in env.claims:
         narrow = _narrowed(claim, env.tolerances)
         if narrow:
@@ -2288,8 +2297,6 @@ def enclosure_coverage(env: Envelope) -> Coverage:
             cov.statement.append(
                 f"claim {claim.index} ({claim.label}) is about one part of the declared box (a witness), not every part"
             )
-    if env.payload:
-        cov.informative.append(f"payload fields {sorted(env.payload)} (not re-proved)")
     return cov
 
 

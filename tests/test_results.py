@@ -280,3 +280,37 @@ def test_verify_max_bytes_not_positive_is_refused_naming_it(tmp_path, capsys, va
     assert cli.main(["verify", str(path), "--max-bytes", value]) == 2
     out = capsys.readouterr()
     assert not out.out and f"--max-bytes = {value} bytes: must be > 0" in out.err, out
+
+
+def test_a_paving_relabelled_enclosure_is_rejected():
+    """A paving result relabelled kind "enclosure", its inside boxes forged and its claims
+    dropped, verified (its payload was merely "informative"): a field no claim reads and
+    a result with no claim are refused."""
+    import dataclasses
+
+    from helpers import rehashed
+
+    from robustpiezo import design, results
+
+    spec = design.load()
+    coarse = tuple(dataclasses.replace(v, eps=v.eps * 20) for v in spec.variables)
+    spec = dataclasses.replace(spec, variables=coarse)
+    pv = design.solve(spec)
+    result = design.paving_result(spec, pv)
+    forged = dict(result, kind="enclosure")
+    forged["payload"] = dict(result["payload"], inside=result["payload"]["inside"] + result["payload"]["outside"][:1])
+    for claims in ([], result["claims"][:1]):
+        report = results.verify(rehashed(dict(forged, claims=claims)))
+        assert not report.ok, report.problems
+    report = results.verify(rehashed(dict(forged, claims=[])))
+    assert any("no claim" in p for p in report.problems) and any("payload.counts" in p for p in report.problems)
+    # an enclosure result whose payload holds only its claims' rows still verifies
+    enc = _y_enclosure()
+    ok = _fresh([{"quantity": "y", "within": (float(enc.lo) * 0.99, float(enc.hi) * 1.01)}])
+    assert results.verify(ok).ok
+    extra = make_result(
+        "enclosure",
+        **{k: ok[k] for k in ("parameters", "tolerances", "resolution", "box", "claims")},
+        payload={"note": 1},
+    )
+    assert any("payload.note" in p for p in results.verify(extra).problems)
