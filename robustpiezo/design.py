@@ -635,6 +635,19 @@ def _from_mapping(data: Mapping[str, Any], source: str) -> DesignSpec | Toleranc
     reqs = [_requirement_from(i, c, source) for i, c in enumerate(cons)]
     params = dict(inputs.table(data.get("parameters", {}), f"{source}: parameters"))
     use_defaults = inputs.boolean(params.pop("defaults", True), f"{source}: parameters.defaults")
+    for v in variables:
+        for t in v.targets():
+            if t in params:
+                # a design variable is exact (its value comes from the paving): a tolerance
+                # given for it would not be applied, so it is refused, not silently dropped
+                unit = PARAMETERS[t].unit if t in PARAMETERS else ""
+                raise InputError(
+                    f"{source}: parameters.{t}",
+                    inputs.shown(params[t]),
+                    unit,
+                    f"{t} is set by the design variable {v.name} (exact, from the paving): a tolerance on it is not"
+                    " applied; remove it",
+                )
     base = ToleranceSet.defaults(observer=False) if use_defaults else ToleranceSet.exact_nominal()
     try:
         tol = ToleranceSet.from_mapping(params, base) if params else base
@@ -717,8 +730,9 @@ def to_toml(spec: DesignSpec) -> str:
             lines.append("over = { " + ", ".join(f"{k} = [{q(a)}, {q(b)}]" for k, (a, b) in r.over.items()) + " }")
     if spec.tolerances is not None:
         lines += ["", "[parameters]", "defaults = false"]
+        designed = {t for v in spec.variables for t in v.targets()}  # exact: their tolerances are not applied
         for name, u in spec.tolerances.items():
-            if not u.is_exact:
+            if not u.is_exact and name not in designed:
                 lines.append(
                     f'{name} = {{ interval = ["{_dec(u.lo)}", "{_dec(u.hi)}"], nominal = "{_dec(u.nominal)}" }}'
                 )

@@ -242,3 +242,18 @@ def test_eps_given_twice_is_refused_naming_it(capsys, tmp_path, monkeypatch):
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "--eps L" in err and "'2e-3'" in err and "twice" in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("new", ['L = { rel = "0.10" }', 'hal = { abs = "2e-6" }'])
+def test_a_tolerance_on_a_design_variable_is_refused_not_dropped(tmp_path, new):
+    # [parameters] L = { rel = "0.10" } with L a design variable paved L exact: the
+    # tolerance was dropped silently (the result's tolerances had no L)
+    text = design.DEFAULT_SPEC.read_text()
+    old = 'd31a = { rel = "0.10" }'
+    assert old in text
+    with pytest.raises(design.SpecError, match=f"parameters.{new.split()[0]}.*design variable"):
+        design.load(_write(tmp_path, text.replace(old, new)))
+    # the TOML text of a spec (its defaults on: L, hah, hal have default tolerances) reads back
+    spec = design.load(_write(tmp_path, text.replace("defaults = false", "defaults = true")))
+    again = design.load(_write(tmp_path, design.to_toml(spec)))
+    assert set(again.tolerances.uncertain_names()) == set(spec.tolerances.uncertain_names()) - {"L", "hah", "hal"}
