@@ -141,6 +141,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime as _dt
+import functools
 import hashlib
 import importlib
 import json
@@ -604,15 +605,22 @@ def _parse_int(text: str) -> int | _HugeInt:
     return int(text) if len(text) <= 40 else _HugeInt(text)
 
 
-def _parse_float(path: Any, text: str) -> float:
+def _parse_float(path: Any, raw: bytes, text: str) -> float:
     # float() reads 1e400 as inf and 1e-400 as 0.0: a stored number no float holds would
     # be read as another one (a claim "q <= -1e-400" checked as "q <= 0"), so it is refused
     x = float(text)
     if math.isinf(x):
-        raise ResultError(f'{path}: the number {_short(text)} overflows a float (use "inf" or an exact decimal string)')
-    if x == 0.0 and any(c in "123456789" for c in text.lower().split("e")[0]):
-        raise ResultError(f"{path}: the number {_short(text)} underflows to 0 (use an exact decimal string)")
-    return x
+        why = 'overflows a float (use "inf" or an exact decimal string)'
+    elif x == 0.0 and any(c in "123456789" for c in text.lower().split("e")[0]):
+        why = "underflows to 0 (use an exact decimal string)"
+    else:
+        return x
+    # where it is (the parser does not say): its first occurrence, and the key before it
+    at = max(raw.find(text.encode()), 0)
+    keys = re.findall(rb'"([^"\\]{1,60})"\s*:', raw[max(0, at - 400) : at])
+    line = raw.count(b"\n", 0, at) + 1
+    where = f' (after the key "{keys[-1].decode(errors="replace")}", line {line})' if keys else f" (line {line})"
+    raise ResultError(f"{path}: the number {_short(text)}{where} {why}")
 
 
 def _refuse_constant(path: Any, c: str) -> Any:
@@ -690,7 +698,7 @@ def _load_whole(path: Path, max_bytes: int = MAX_BYTES) -> Any:
         return json.loads(
             raw,
             parse_int=_parse_int,
-            parse_float=lambda t: _parse_float(path, t),
+            parse_float=functools.partial(_parse_float, path, raw),
             parse_constant=lambda c: _refuse_constant(path, c),
             object_pairs_hook=_refuse_duplicates(path),
         )

@@ -249,7 +249,7 @@ def test_load_result_refuses_number_literals_no_float_holds(tmp_path, literal, w
     path.write_text(text.replace(hi, literal))
     with pytest.raises(ResultError, match=word) as err:
         load_result(path, check_hash=False)
-    assert literal in str(err.value)
+    assert literal in str(err.value) and 'key "within"' in str(err.value)
     # the smallest subnormal and the largest float are numbers a float holds
     for fine in ("5e-324", "1.7976931348623157e308", "0.0", "-0e5"):
         path.write_text(text.replace(hi, fine))

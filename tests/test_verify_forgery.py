@@ -288,7 +288,7 @@ TEXT_EDITS = {
     "int-5000-digits": (lambda t: t.replace('"format_version": 2', '"format_version": ' + "9" * 5000), "digits"),
     "int-5000-digits-in-box": (lambda t: t.replace('"box": {}', '"box": {"u": [' + "9" * 5000 + ", 1]}"), "box.u"),
     "nested-100000": (lambda t: t.replace('"box": {}', '"box": ' + _nested(100000)), "nested"),
-    "float-overflow": (lambda t: t.replace('"box": {}', '"box": {"u": [1e999, 1e999]}'), "box.u"),
+    "float-overflow": (lambda t: t.replace('"box": {}', '"box": {"u": [1e999, 1e999]}'), 'key "u"'),
     "nan": (lambda t: t.replace('"box": {}', '"box": {"u": NaN}'), "NaN"),
 }
 
