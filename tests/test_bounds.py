@@ -213,3 +213,46 @@ def test_readable_unit_reads_one_to_a_thousand(unit, value, expected):
     from robustpiezo.bounds import readable_unit
 
     assert readable_unit(unit, Interval(min(0.0, value), max(0.0, value))) == expected
+
+
+def _sub(draw, iv):
+    """A random sub-interval of ``iv`` (often sharing an end, sometimes a point)."""
+    lo, hi = float(iv.lo), float(iv.hi)
+    if hi == lo:
+        return iv
+    a, b = sorted(draw(st.one_of(st.sampled_from([lo, hi]), st.floats(lo, hi))) for _ in range(2))
+    return Interval(a, b)
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(sorted(model.QUANTITIES)), st.data())
+def test_every_quantity_on_random_sub_boxes_encloses_its_exact_values(name, data):
+    """bound() of any model quantity over a random sub-box of the tolerance box (y, t
+    included): the exact value (50 digits) at random points and at the witnesses lies in
+    the outer enclosure, and the witnesses attain the inner ends (session 7 campaign:
+    46 quantities x 3 sub-boxes x 12 points, 3 seeds, held). Not checked: a degenerate
+    inner [x, x], which bound() reports when the range is thinner than the rounding of its
+    point evaluations (e.g. a point box) and which need not be attained (known, open)."""
+    from robustpiezo.testing import classify, reference_value
+
+    q = model.QUANTITIES[name]
+    box = {k: _sub(data.draw, v) for k, v in _box().items()}
+    e = bound(q.func, box, local=False, max_iter=30)
+    lo, hi = float(e.outer.lo), float(e.outer.hi)
+    points = []
+    if e.argmin is not None:
+        points.append(("argmin", {**{k: float(v.lo) for k, v in box.items()}, **e.argmin}))
+    if e.argmax is not None:
+        points.append(("argmax", {**{k: float(v.lo) for k, v in box.items()}, **e.argmax}))
+    for i in range(4):
+        ends = {k: (float(v.lo), float(v.hi)) for k, v in box.items()}
+        pt = {k: data.draw(st.one_of(st.sampled_from(ab), st.floats(*ab)), label=f"{k}{i}") for k, ab in ends.items()}
+        points.append(("random", pt))
+    thin = e.inner is None or float(e.inner.lo) == float(e.inner.hi)
+    for what, pt in points:
+        ref = reference_value(q.func, pt)
+        assert classify(ref, lo, hi) != "escape", (name, what, pt, e.outer, ref)
+        if what == "argmin" and not thin:
+            assert classify(ref, -np.inf, float(e.inner.lo)) != "escape", (name, pt, e.inner, ref)
+        if what == "argmax" and not thin:
+            assert classify(ref, float(e.inner.hi), np.inf) != "escape", (name, pt, e.inner, ref)
