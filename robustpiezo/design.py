@@ -1211,6 +1211,20 @@ def paving_coverage(env: Any) -> Any:
     d = len(variables)
     if [v.get("name") for v in p.get("variables", [])] != [v["name"] for v in variables]:
         cov.problems.append("payload.variables do not name the spec's variables")
+    else:
+        # the payload's own copy of the variables (range, resolution, unit) is what a reader
+        # of the boxes takes: it must be the spec's, in the SI unit of what it sets
+        for j, (pv_, sv) in enumerate(zip(p["variables"], variables, strict=True)):
+            target = (sv.get("targets") or [sv["name"]])[0]
+            want = {
+                "lo": sv["range"][0] if sv["range"] else None,
+                "hi": sv["range"][1] if sv["range"] else None,
+                "eps": sv["eps"],
+                "unit": PARAMETERS[target].unit if target in PARAMETERS else None,
+            }
+            bad = sorted(k for k, x in want.items() if x is not None and pv_.get(k) != x)
+            if bad:
+                cov.problems.append(f"payload.variables[{j}] ({sv['name']}): {bad} are not the spec's")
     cont = [j for j, v in enumerate(variables) if v["choices"] is None]
     arrays = {}
     for key in ("inside", "boundary", "outside", "nominal_inside", "nominal_boundary"):
