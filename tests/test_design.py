@@ -259,22 +259,29 @@ def test_a_tolerance_on_a_design_variable_is_refused_not_dropped(tmp_path, new):
     assert set(again.tolerances.uncertain_names()) == set(spec.tolerances.uncertain_names()) - {"L", "hah", "hal"}
 
 
-@pytest.mark.parametrize(("key", "value"), [("unit", "um"), ("lo", 2.5e-5), ("eps", 1e-3)])
-def test_paving_result_with_forged_variables_record_is_rejected(key, value):
-    # payload.variables (range, resolution, unit of the boxes) was checked by name only:
-    # a unit "um" over SI boxes (a 1e6 misreading) or another range was VERIFIED
+@pytest.fixture(scope="module")
+def coarse_result():
+    """The default query's paving result at 20 times its eps (shared, read only)."""
     import dataclasses
-
-    from helpers import rehashed
-
-    from robustpiezo import results
 
     spec = design.load()
     coarse = tuple(dataclasses.replace(v, eps=v.eps * 20) for v in spec.variables)
     spec = dataclasses.replace(spec, variables=coarse)
-    result = design.paving_result(spec, design.solve(spec))
-    assert results.verify(result).ok
-    forged = rehashed(result)
+    return design.paving_result(spec, design.solve(spec))
+
+
+@pytest.mark.parametrize(("key", "value"), [("unit", "um"), ("lo", 2.5e-5), ("eps", 1e-3), (None, None)])
+def test_paving_result_with_forged_variables_record_is_rejected(coarse_result, key, value):
+    # payload.variables (range, resolution, unit of the boxes) was checked by name only:
+    # a unit "um" over SI boxes (a 1e6 misreading) or another range was VERIFIED
+    from helpers import rehashed
+
+    from robustpiezo import results
+
+    if key is None:  # the true result verifies
+        assert results.verify(coarse_result).ok
+        return
+    forged = rehashed(coarse_result)
     forged["payload"]["variables"][1][key] = value
     report = results.verify(rehashed(forged))
     assert not report.ok and any(f"payload.variables[1] (h): ['{key}']" in p for p in report.problems), report.problems
