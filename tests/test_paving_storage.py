@@ -584,3 +584,23 @@ def test_an_output_failing_at_the_end_leaves_stdout_empty(tmp_path, monkeypatch,
     assert cli.main([*COARSE, "--json", "-", "--npz", str(tmp_path / "out.npz")]) == 2
     out = capsys.readouterr()
     assert out.out == "" and "disk full" in out.err and not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("where", ["inside", "inside_volume"])
+def test_streamed_inline_read_refuses_a_literal_no_float_holds(where, tmp_path, capsys):
+    # verify reads an inline paving piece by piece: 1e-400 in a box array or in the
+    # envelope was read as 0.0 there, where the whole-text reader refuses it
+    spec = _coarse_spec()
+    path = tmp_path / "p.json"
+    design.write_paving_result(spec, design.solve(spec), path, boxes="inline")
+    text = path.read_text()
+    key = f'"{where}": [' if where == "inside" else f'"{where}": '  # (the box array, not counts.inside)
+    at = text.index(key) + len(key)
+    if where == "inside":
+        at = text.index("0.", at)
+    end = at
+    while text[end] in "0123456789.e-":
+        end += 1
+    path.write_text(text[:at] + "1e-400" + text[end:])
+    status, out, err = _verify(path, capsys)
+    assert status == 2 and not out and "'1e-400'" in err and "underflows" in err and f'"{where}"' in err, out + err

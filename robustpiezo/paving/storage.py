@@ -615,12 +615,28 @@ class _Text:
                 return obj
 
 
+#: a literal that may overflow to inf or underflow to 0 (a 3-digit exponent, a long run of
+#: zeros): left to the whole-text reader, which refuses one no float holds (``results._parse_float``)
+_EXTREME = re.compile(rb"[eE][+-]?\d{3}|0{300}")
+
+
+def _streamed_float(text: str) -> float:
+    """``parse_float`` of the streamed envelope: a literal no float holds (1e400, 1e-400) is
+    left to the whole-text reader, which refuses it naming it."""
+    x = float(text)
+    if math.isinf(x) or (x == 0.0 and any(c in "123456789" for c in text.lower().split("e")[0])):
+        raise _NotStreamedError
+    return x
+
+
 def _rows(seg: bytes, margin: bool) -> list[Any]:
     """The rows of one piece of a box array's text (the items between two of its top-level
     commas), as ``json.loads`` reads them; anything but float literals (and ``null`` in
     ``inside_margin``) is left to the whole-text reader."""
     if not (_MARGIN_TEXT if margin else _BOX_TEXT).fullmatch(seg):
         raise _NotStreamedError  # a string, an object, NaN, Infinity, true, ...: not what write_inline writes
+    if _EXTREME.search(seg):
+        raise _NotStreamedError  # (1e-400 would be read as 0.0)
     try:
         return json.loads(b"[" + seg + b"]", parse_int=_not_streamed, parse_constant=_not_streamed)
     except (ValueError, RecursionError):
@@ -743,7 +759,9 @@ def read_inline(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     Raises ``ResultError`` when the arrays would hold more than the memory budget."""
     from ..results import FORMAT_VERSION, InlineArray, _parse_int
 
-    decoder = json.JSONDecoder(parse_int=_parse_int, parse_constant=_not_streamed, object_pairs_hook=_pairs)
+    decoder = json.JSONDecoder(
+        parse_int=_parse_int, parse_float=_streamed_float, parse_constant=_not_streamed, object_pairs_hook=_pairs
+    )
     budget = _Budget(os.fspath(path))
     try:
         with open(path, "rb") as fh:
