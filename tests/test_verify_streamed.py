@@ -355,9 +355,9 @@ def test_boxes_of_the_wrong_shape_are_refused(rows, row, needle, coarse, tmp_pat
 @pytest.mark.parametrize(
     ("number", "status", "needle"),
     [
-        ("1e999", 2, "cannot be written as canonical JSON"),  # inf: no JSON text for it
-        ("-1e400", 2, "cannot be written as canonical JSON"),
-        ("1e-999", 1, "content hash: MISMATCH"),  # 0.0: a changed number
+        ("1e999", 2, "overflows a float"),  # inf: no float holds it (session 7: refused naming it)
+        ("-1e400", 2, "overflows a float"),
+        ("1e-999", 2, "underflows to 0"),  # was read as 0.0: a changed number
         ("1" * 60, 2, "a box with a non-finite or inverted"),  # an integer too long to convert
         ("0", 1, "content hash: MISMATCH"),  # an integer: not what write_inline writes
     ],
@@ -376,7 +376,7 @@ def test_huge_exponent_in_the_margins_is_refused(coarse, tmp_path, capsys, monke
     start = text.index('"inside_margin": [')
     m = re.compile(r"\d+\.\d+(?:e-?\d+)?").search(text, start)
     status, _, err = _verify_text(text[: m.start()] + "1e999" + text[m.end() :], tmp_path, capsys, monkeypatch)
-    assert status == 2 and "cannot be written as canonical JSON" in err
+    assert status == 2 and "overflows a float" in err
 
 
 @pytest.mark.parametrize(

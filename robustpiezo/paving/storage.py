@@ -615,8 +615,8 @@ class _Text:
                 return obj
 
 
-#: a literal that may overflow to inf or underflow to 0 (a 3-digit exponent, a long run of
-#: zeros): left to the whole-text reader, which refuses one no float holds (``results._parse_float``)
+#: a piece with a literal that may overflow to inf or underflow to 0 (a 3-digit exponent, a
+#: long run of zeros): its numbers are read by :func:`_streamed_float`, one by one
 _EXTREME = re.compile(rb"[eE][+-]?\d{3}|0{300}")
 
 
@@ -635,10 +635,10 @@ def _rows(seg: bytes, margin: bool) -> list[Any]:
     ``inside_margin``) is left to the whole-text reader."""
     if not (_MARGIN_TEXT if margin else _BOX_TEXT).fullmatch(seg):
         raise _NotStreamedError  # a string, an object, NaN, Infinity, true, ...: not what write_inline writes
-    if _EXTREME.search(seg):
-        raise _NotStreamedError  # (1e-400 would be read as 0.0)
+    # a literal that may not fit a float (rare: a 3-digit exponent) is checked one by one
+    extreme = {"parse_float": _streamed_float} if _EXTREME.search(seg) else {}
     try:
-        return json.loads(b"[" + seg + b"]", parse_int=_not_streamed, parse_constant=_not_streamed)
+        return json.loads(b"[" + seg + b"]", parse_int=_not_streamed, parse_constant=_not_streamed, **extreme)
     except (ValueError, RecursionError):
         raise _NotStreamedError from None
 
