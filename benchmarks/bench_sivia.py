@@ -31,7 +31,11 @@ Queries (units of the table: L, w in mm, thicknesses in um, areas in mm*um):
   thickness hs in [20, 100] um as a fifth design variable (no longer a tolerance),
   eps = 4, hah's 3.85 (one bisection more than at 4: the 52.7 s that eps = 4 took in one
   process on 575675a were under the 60 s asked); rows on 1 and 2 local processes and a
-  dask LocalCluster of 2 workers.
+  dask LocalCluster of 2 workers, and the machine's ceiling: the 1-process run twice at
+  once ("2 side by side": two independent processes, no communication), whose tasks'
+  CPU against the 1-process row's is what two busy cores cost the same work (printed
+  under CEILING, with the speed-up of 2 workers that this CPU inflation leaves).
+``--rows TEXT`` (repeatable) runs only the robustpiezo rows whose label holds TEXT.
 The exact robust area of the 2-D query is computed independently on a fine grid at the
 parameter box's corners (y and f_r are monotone in d31a and s11a).
 """
@@ -343,11 +347,39 @@ def _run(python: str, script: str, q: dict, timeout: float) -> dict | None:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def _run_pair(python: str, script: str, q: dict, timeout: float) -> dict:
+    """Two independent runs of ``q`` started at once (two processes side by side, no
+    communication): what the machine gives each of two processes busy at the same time.
+
+    Returns the slower one's time as ``time``, both runs as ``pair`` (or ``error``)."""
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    procs = [
+        subprocess.Popen(
+            [python, "-c", script, json.dumps(q)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+        )
+        for _ in range(2)
+    ]
+    runs = []
+    for p in procs:
+        try:
+            out, err = p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            for other in procs:
+                other.kill()
+                other.communicate()
+            return {"error": f"timeout {timeout:.0f} s"}
+        if p.returncode != 0:
+            return {"error": err.strip().splitlines()[-1] if err.strip() else f"exit {p.returncode}"}
+        runs.append(json.loads(out.strip().splitlines()[-1]))
+    slow = max(runs, key=lambda r: r["time"])
+    return {**slow, "pair": runs}
+
+
 def _median_run(python: str, script: str, q: dict, timeout: float, repeats: int) -> dict | None:
     """``repeats`` fresh runs (each its own process); the median time, the rest of the last run."""
     runs = []
     for _ in range(max(1, repeats)):
-        r = _run(python, script, q, timeout)
+        r = _run_pair(python, script, q, timeout) if q.get("pair") else _run(python, script, q, timeout)
         if r is None or "error" in r:  # a timeout or failure is not repeated
             return r
         runs.append(r)
@@ -389,6 +421,34 @@ def _print_accounting(rows: list[tuple[str, str, dict | None]]) -> None:
             f"  {name:10s} {label:34s} driver {r['cpu']:7.2f}  workers {r['workers_cpu']:7.2f}  "
             f"tasks {task_cpu:7.2f} ({len(r['tasks'])})  load {r.get('load', float('nan')):.1f}"
         )
+    alone = {n: r for n, lbl, r in rows if r and "error" not in r and r.get("tasks") and lbl.endswith("1 process")}
+    for name, _label, r in rows:
+        if not r or "error" in r or "pair" not in r:
+            continue
+        print(f"CEILING {name}: the 1-process run twice at once (two independent processes, both cores busy)")
+        for k, p in enumerate(r["pair"]):
+            print(
+                f"  run {k + 1}: {p['time']:7.2f} s wall, {p['cpu']:7.2f} s CPU, tasks "
+                f"{sum(c for _w, c in p['tasks']):7.2f} s CPU, peak RSS {p['rss_mb']:.0f} MB"
+            )
+        one = alone.get(name)
+        if one is None:
+            continue
+        t1, c1, k1 = one["time"], one["cpu"], sum(c for _w, c in one["tasks"])
+        k2 = sum(sum(c for _w, c in p["tasks"]) for p in r["pair"]) / 2
+        serial = max(0.0, c1 - k1)
+        infl = k2 / k1
+        # CPU seconds, which the other jobs of a shared machine disturb less than wall times
+        bound = c1 / (serial + infl * k1 / 2)
+        print(
+            f"  alone: {t1:.2f} s wall, {c1:.2f} s CPU, tasks {k1:.2f} s; side by side the same tasks cost "
+            f"{100 * (infl - 1):.1f} % more CPU ({k2:.2f} s each)"
+        )
+        print(
+            f"  ceiling of 2 workers from CPU seconds: {c1:.2f} / ({serial:.2f} serial + {k1:.2f} x {infl:.3f} / 2) "
+            f"= {bound:.2f}x (no tail, no driver, no transfer); from wall times (a quiet machine only): "
+            f"2 x {t1:.2f} / {r['time']:.2f} = {2 * t1 / r['time']:.2f}x"
+        )
     for name, label, r in rows:
         if not r or "error" in r or not r.get("tasks") or not label.endswith("1 process"):
             continue
@@ -416,6 +476,7 @@ def main() -> int:
     ap.add_argument("--only", choices=sorted(QUERIES))
     ap.add_argument("--repeats", type=int, default=3, help="runs per engine; the table shows the median time")
     ap.add_argument("--s11a-pieces", type=int, help="pieces of s11a for the closed form's robust 2-D query (default 4)")
+    ap.add_argument("--rows", action="append", metavar="TEXT", help="only the robustpiezo rows whose label holds TEXT")
     args = ap.parse_args()
     have_codac = os.path.exists(args.codac_python)
     rows = []
@@ -444,6 +505,10 @@ def main() -> int:
         )
         if name == "5d-robust":
             variants.append(("robustpiezo closed, 1 process", dict(model="closed", nominal=False, workers=1)))
+            # the machine's ceiling: the same one-process run twice at once, side by side
+            variants.append(
+                ("closed, 1 process, 2 side by side", dict(model="closed", nominal=False, workers=1, pair=True))
+            )
         if name == "4d-robust":
             variants.append(("robustpiezo closed, no refinement", dict(model="closed", nominal=False, refine=0)))
         if name in ("4d-robust", "5d-robust"):
@@ -463,6 +528,8 @@ def main() -> int:
                     )
                 )
         for label, extra in variants:
+            if args.rows and not any(r in label for r in args.rows):
+                continue
             rows.append((name, label, _median_run(sys.executable, RP, {**q, **extra}, args.timeout, args.repeats)))
     # after the runs: a child's max RSS on Linux starts from the parent's at fork time
     nominal_area, robust_area = _exact_area_2d()
