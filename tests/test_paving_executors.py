@@ -417,9 +417,7 @@ def test_merge_holds_each_piece_once():
         execution_module.SubPaving(boxes(0), boxes(4), boxes(2), rng.random(0), 1, 1, 1, True, ""),
     ]
     unfinished = boxes(5)
-    shares = [
-        execution_module.Task(i, unfinished[:, :, 0], unfinished[:, :, 1], None, None) for i in range(3)
-    ]
+    shares = [execution_module.Task(i, unfinished[:, :, 0], unfinished[:, :, 1], None, None) for i in range(3)]
     expect = {
         key: np.concatenate([first[key]] + [getattr(r, key) for r in subs if r is not None])
         for key in ("inside", "outside", "margin")
@@ -430,6 +428,39 @@ def test_merge_holds_each_piece_once():
     assert results == [None, None, None]
     for key, want in expect.items():
         assert merged[key].shape == want.shape and np.array_equal(merged[key], want), key
+
+
+@pytest.mark.skipif(not hasattr(os, "memfd_create"), reason="needs memfd_create (Linux)")
+def test_result_through_a_memory_file_is_the_same():
+    # a worker writes its result's arrays into the driver's memory file; the driver maps
+    # them back: the same values and shapes, empty arrays included
+    rng = np.random.default_rng(2)
+    sub = execution_module.SubPaving(
+        rng.random((5, 3, 2)), np.zeros((0, 3, 2)), rng.random((2, 3, 2)), rng.random(5), 7, 8, 9, True, "r"
+    )
+    fd = os.memfd_create("test")
+    try:
+        sunk = executors._sink(sub, os.getpid(), fd)
+        assert all(isinstance(getattr(sunk, k), tuple) for k in executors._SUNK)  # no arrays left in it
+        back = executors._unsink(sunk, fd)
+    finally:
+        os.close(fd)
+    for key in executors._SUNK:
+        a, b = getattr(sub, key), getattr(back, key)
+        assert a.shape == b.shape and np.array_equal(a, b), key
+    assert (back.evals, back.processed, back.levels, back.reason) == (7, 8, 9, "r")
+
+
+def test_result_through_the_pipe_where_no_memory_file_opens(monkeypatch, splits):
+    # no memory file (another platform): the results come through the pool's pipe, and the
+    # paving is the same
+    monkeypatch.setattr(executors, "_memory_file", lambda task: None)
+    _assert_identical(pave(_ring_problem(), workers=1, **SPLIT), pave(_ring_problem(), workers=2, **SPLIT))
+    rng = np.random.default_rng(3)
+    sub = execution_module.SubPaving(
+        rng.random((1, 2, 2)), rng.random((1, 2, 2)), rng.random((0, 2, 2)), rng.random(1), 1, 1, 1, True, ""
+    )
+    assert executors._sink(sub, os.getpid(), 10**6) is sub  # /proc/PID/fd/N does not open: kept as it is
 
 
 # ------------------------------------------------------------ no orphan processes

@@ -160,10 +160,122 @@ def _worker_start(problems: Sequence[Problem] | bytes, parent: int) -> None:
     _INSTALLED[:] = list(pickle.loads(problems) if isinstance(problems, bytes) else problems)
 
 
-def _run_installed(which: int, task: Any) -> Any:
+def _run_installed(which: int, task: Any, sink: tuple[int, int] | None = None) -> Any:
     from .execution import subpave
 
-    return subpave(_INSTALLED[which], task)
+    result = subpave(_INSTALLED[which], task)
+    return result if sink is None else _sink(result, *sink)
+
+
+#: the box arrays of a sub-paving, in the order they are written to a sink
+_SUNK = ("inside", "boundary", "outside", "margin")
+
+
+def _sink(result: Any, parent: int, fd: int) -> Any:
+    """Write the box arrays of ``result`` (a SubPaving) into the driver's memory file
+    ``fd`` (a ``memfd`` of process ``parent``, opened here through ``/proc``) and return
+    the result with each array replaced by its place there, ``(offset, shape)``.
+
+    Through the pool's pipe, a result is pickled (a copy), written and read in pieces,
+    gathered into one buffer and unpickled (two more copies in the driver): measured
+    3 ms of driver CPU per MB (a 400 MB result, one worker), about 1.6 s of the driver's
+    CPU on the 5-D benchmark query's 540 MB of results, while both cores run the tasks.
+    Written here, the bytes are copied once (into the file's pages) and the driver maps
+    them. Where the file cannot be opened (no ``/proc``), the result goes through the
+    pipe as before.
+    """
+    import dataclasses
+
+    import numpy as np
+
+    try:
+        out = os.open(f"/proc/{parent}/fd/{fd}", os.O_WRONLY | os.O_TRUNC | os.O_CLOEXEC)
+    except OSError:
+        return result
+    places = {}
+    try:
+        at = 0
+        for key in _SUNK:
+            arr = np.ascontiguousarray(getattr(result, key), dtype=np.float64)
+            places[key] = (at, arr.shape)
+            view = memoryview(arr.reshape(-1)).cast("B") if arr.nbytes else b""
+            while view:
+                view = view[os.write(out, view) :]
+            at += arr.nbytes
+    finally:
+        os.close(out)
+    return dataclasses.replace(result, **places)
+
+
+def _unsink(result: Any, fd: int) -> Any:
+    """The result of :func:`_sink` with its arrays back: read-only views of the memory
+    file ``fd`` mapped (the mapping lives as long as the arrays; ``fd`` is closed by the
+    caller). A result that came through the pipe is returned as it is."""
+    import dataclasses
+    import mmap
+
+    import numpy as np
+
+    if not isinstance(result.inside, tuple):
+        return result
+    size = max(off + 8 * int(np.prod(shape)) for off, shape in (getattr(result, k) for k in _SUNK))
+    if size == 0:
+        return dataclasses.replace(result, **{k: np.zeros(getattr(result, k)[1]) for k in _SUNK})
+    flags = mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0)  # the pages mapped at once, not one fault each
+    mem = mmap.mmap(fd, size, flags=flags, prot=mmap.PROT_READ)
+    arrays = {}
+    for key in _SUNK:
+        off, shape = getattr(result, key)
+        n = int(np.prod(shape))
+        arrays[key] = np.frombuffer(mem, dtype=np.float64, count=n, offset=off).reshape(shape)
+    return dataclasses.replace(result, **arrays)
+
+
+def _memory_file(task: Any) -> int | None:
+    """A memory file (Linux ``memfd``: no name, freed when its last user closes it) for
+    the result of ``task`` (:func:`_sink`), or None where there is none."""
+    if not hasattr(os, "memfd_create") or not os.path.isdir(f"/proc/{os.getpid()}/fd"):
+        return None
+    try:
+        return os.memfd_create(f"robustpiezo-task-{getattr(task, 'index', 0)}", os.MFD_CLOEXEC)
+    except OSError:
+        return None
+
+
+def _received(inner: cf.Future, fd: int) -> cf.Future:
+    """A future of the result of ``inner`` with its arrays read back from ``fd``
+    (:func:`_unsink`); ``fd`` is closed once the result is mapped, or the task failed or
+    was cancelled. Cancelling the returned future cancels ``inner``."""
+    out: cf.Future = cf.Future()
+
+    def done(f: cf.Future) -> None:
+        try:
+            if f.cancelled():
+                out.cancel()
+                return
+            exc = f.exception()
+            if exc is not None:
+                with contextlib.suppress(cf.InvalidStateError):
+                    out.set_exception(exc)
+                return
+            try:
+                result = _unsink(f.result(), fd)
+            except Exception as err:  # the result could not be read back: the task failed
+                with contextlib.suppress(cf.InvalidStateError):
+                    out.set_exception(err)
+                return
+            with contextlib.suppress(cf.InvalidStateError):  # cancelled by the driver meanwhile
+                out.set_result(result)
+        finally:
+            os.close(fd)
+
+    def cancel_inner(f: cf.Future) -> None:
+        if f.cancelled():
+            inner.cancel()
+
+    out.add_done_callback(cancel_inner)
+    inner.add_done_callback(done)
+    return out
 
 
 class LocalProcesses:
@@ -203,11 +315,23 @@ class LocalProcesses:
         # (logging has one) would be printed and ignored, so it is held until after
         with _deferred_interrupt():
             try:
-                return self._start().submit(_run_installed, which, task)
+                pool = self._start()
             except BrokenProcessPool as exc:  # lost for good (no restart left): as a lost task
                 fut: cf.Future = cf.Future()
                 fut.set_exception(exc)
                 return fut
+            fd = _memory_file(task)
+            try:
+                inner = pool.submit(_run_installed, which, task, None if fd is None else (os.getpid(), fd))
+            except BrokenProcessPool as exc:
+                if fd is not None:
+                    os.close(fd)
+                fut = cf.Future()
+                fut.set_exception(exc)
+                return fut
+        if fd is None:
+            return inner
+        return _received(inner, fd)
 
     def lost(self, exc: BaseException) -> bool:
         return isinstance(exc, BrokenProcessPool)
