@@ -451,6 +451,35 @@ def test_result_through_a_memory_file_is_the_same():
     assert (back.evals, back.processed, back.levels, back.reason) == (7, 8, 9, "r")
 
 
+def _fixed_result(which, task, sink=None):  # stands for a task's run in a worker process
+    sub = execution_module.SubPaving(
+        np.ones((1000, 2, 2)), np.ones((3, 2, 2)), np.zeros((0, 2, 2)), np.ones(1000), 1, 1, 1, True, ""
+    )
+    return sub if sink is None else executors._sink(sub, *sink)
+
+
+def test_received_result_is_freed_once_dropped(monkeypatch):
+    # the merge frees each result once copied (test_merge_holds_each_piece_once): nothing
+    # of the executor may keep it alive, not even a reference cycle until the next
+    # collection (the parent's peak memory of the 5-D benchmark query rose by 330 MB)
+    import gc
+    import weakref
+
+    monkeypatch.setattr(executors, "_run_installed", _fixed_result)  # the forked worker inherits it
+    pool = executors.LocalProcesses([], 1)
+    gc.disable()
+    try:
+        fut = pool.submit(0, None)
+        result = fut.result(timeout=60)
+        assert np.array_equal(result.inside, np.ones((1000, 2, 2)))
+        ref = weakref.ref(result)
+        del fut, result
+        assert ref() is None
+    finally:
+        gc.enable()
+        pool.close()
+
+
 def test_result_through_the_pipe_where_no_memory_file_opens(monkeypatch, splits):
     # no memory file (another platform): the results come through the pool's pipe, and the
     # paving is the same

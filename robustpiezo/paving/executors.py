@@ -247,31 +247,38 @@ def _received(inner: cf.Future, fd: int) -> cf.Future:
     (:func:`_unsink`); ``fd`` is closed once the result is mapped, or the task failed or
     was cancelled. Cancelling the returned future cancels ``inner``."""
     out: cf.Future = cf.Future()
+    # each future reaches the other only through these lists, emptied once ``inner`` is
+    # done: neither a reference cycle nor the pool's own reference to ``inner`` (kept
+    # until its next result) keeps ``out``, and the result it holds, alive once the
+    # driver has dropped it, so that the merge frees each result when it has copied it
+    held, target = [inner], [out]
 
     def done(f: cf.Future) -> None:
+        to = target.pop()
+        held.clear()
         try:
             if f.cancelled():
-                out.cancel()
+                to.cancel()
                 return
             exc = f.exception()
             if exc is not None:
                 with contextlib.suppress(cf.InvalidStateError):
-                    out.set_exception(exc)
+                    to.set_exception(exc)
                 return
             try:
                 result = _unsink(f.result(), fd)
             except Exception as err:  # the result could not be read back: the task failed
                 with contextlib.suppress(cf.InvalidStateError):
-                    out.set_exception(err)
+                    to.set_exception(err)
                 return
             with contextlib.suppress(cf.InvalidStateError):  # cancelled by the driver meanwhile
-                out.set_result(result)
+                to.set_result(result)
         finally:
             os.close(fd)
 
     def cancel_inner(f: cf.Future) -> None:
-        if f.cancelled():
-            inner.cancel()
+        if f.cancelled() and held:
+            held[0].cancel()
 
     out.add_done_callback(cancel_inner)
     inner.add_done_callback(done)
