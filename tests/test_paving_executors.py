@@ -474,6 +474,11 @@ def test_received_result_is_freed_once_dropped(monkeypatch):
         assert np.array_equal(result.inside, np.ones((1000, 2, 2)))
         ref = weakref.ref(result)
         del fut, result
+        # the pool's thread may still be returning from the callback that handed it over
+        # (its frame holds it until then): a guard against a hang, not a timing
+        give_up = time.monotonic() + 30
+        while ref() is not None and time.monotonic() < give_up:
+            time.sleep(0.01)
         assert ref() is None
     finally:
         gc.enable()
