@@ -29,8 +29,8 @@ Queries (units of the table: L, w in mm, thicknesses in um, areas in mm*um):
   infinite on large boxes, and no interval engine decided anything in 60 s with it.
 * 5-D robust (``--only 5d-robust``, the scaling query): the 4-D query with the film
   thickness hs in [20, 100] um as a fifth design variable (no longer a tolerance),
-  eps = 4, hah's 3.85 (one bisection more than at 4: the 52.7 s that eps = 4 took in one
-  process on 575675a were under the 60 s asked); rows on 1 and 2 local processes and a
+  eps = 4, hah's 3.85 and w's 3.7 (one bisection more each than at 4: see QUERIES for
+  the times that sized it, >= 60 s in one process); rows on 1 and 2 local processes and a
   dask LocalCluster of 2 workers, and the machine's ceiling: the 1-process run twice at
   once ("2 side by side": two independent processes, no communication), whose tasks'
   CPU against the 1-process row's is what two busy cores cost the same work (printed
@@ -123,12 +123,16 @@ QUERIES = {
             ("hs", 20, 100, 1e-6),
         ],
         "full",
-        # sized for >= 60 s in one process (issue 15; eps 4 took 52.7 s on 575675a). Boxes are
-        # halved, so the work changes only where an eps crosses a width range/2^k: hah's
-        # 3.85 gives it one bisection more (250/64 = 3.906 um); eps 3.85 for all (hah and hal
-        # one more) and 3.5 (w too) took over 158 and 334 s of CPU, unfinished; this one
-        # 146.3 s in one process (144.0 s CPU, load 2.1), 2.05e6 inside, 3.06e6 boundary boxes
-        {"*": 4.0, "hah": 3.85},
+        # sized for >= 60 s in one process (issue 15). Boxes are halved, so the work changes
+        # only where an eps crosses a width range/2^k: hah's 3.85 gives it one bisection
+        # more (250/64 = 3.906 um), w's 3.7 one more (30/8 = 3.75, in 0.1 mm). Session 7
+        # (commit 13306b3, one process, CPU seconds side by side at load 10-17): the session-6
+        # sizing {"*": 4, "hah": 3.85} 78.7 s CPU (58.7 s on a quiet machine, lead, cc47913:
+        # under the 60 s asked), with w at 3.7 104.3 s (x 1.33, so about 78 s quiet; 2.97e6
+        # inside, 4.28e6 boundary boxes), with hal at 3.85 instead over 154 s (x 1.96, stopped);
+        # L in [5, 35] mm (coarser L boxes, 3.75 mm) 82.8 s against 83.6 s, no more work.
+        # Earlier: eps 4 for all 52.7 s (575675a); 3.5 for all over 334 s of CPU.
+        {"*": 4.0, "hah": 3.85, "w": 3.7},
     ),
 }
 
