@@ -202,6 +202,8 @@ def _sink(result: Any, parent: int, fd: int) -> Any:
             while view:
                 view = view[os.write(out, view) :]
             at += arr.nbytes
+    except OSError:  # e.g. no memory left for the file's pages: the pipe, as without one
+        return result
     finally:
         os.close(out)
     return dataclasses.replace(result, **places)
