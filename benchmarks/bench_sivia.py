@@ -126,7 +126,7 @@ QUERIES = {
         # sized for >= 60 s in one process (issue 15). Boxes are halved, so the work changes
         # only where an eps crosses a width range/2^k: hah's 3.85 gives it one bisection
         # more (250/64 = 3.906 um), w's 3.7 one more (30/8 = 3.75, in 0.1 mm). Session 7
-        # (commit 13306b3, one process, CPU seconds side by side at load 10-17): the session-6
+        # (the engine of cc47913, one process, CPU seconds side by side at load 10-17): the session-6
         # sizing {"*": 4, "hah": 3.85} 78.7 s CPU (58.7 s on a quiet machine, lead, cc47913:
         # under the 60 s asked), with w at 3.7 104.3 s (x 1.33, so about 78 s quiet; 2.97e6
         # inside, 4.28e6 boundary boxes), with hal at 3.85 instead over 154 s (x 1.96, stopped);
