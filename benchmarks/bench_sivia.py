@@ -128,7 +128,7 @@ QUERIES = {
         # more (250/64 = 3.906 um), w's 3.7 one more (30/8 = 3.75, in 0.1 mm). Session 7
         # (the engine of cc47913, one process, CPU seconds side by side at load 10-17): the session-6
         # sizing {"*": 4, "hah": 3.85} 78.7 s CPU (58.7 s on a quiet machine, lead, cc47913:
-        # under the 60 s asked), with w at 3.7 104.3 s (x 1.33, so about 78 s quiet; 2.97e6
+        # under the 60 s asked), with w at 3.7 104.3 s (x 1.33; 95.9 s, 95.0 s CPU, at load 1.1-1.8 on 01daab5; 2.97e6
         # inside, 4.28e6 boundary boxes), with hal at 3.85 instead over 154 s (x 1.96, stopped);
         # L in [5, 35] mm (coarser L boxes, 3.75 mm) 82.8 s against 83.6 s, no more work.
         # Earlier: eps 4 for all 52.7 s (575675a); 3.5 for all over 334 s of CPU.
