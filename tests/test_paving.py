@@ -536,20 +536,34 @@ def test_plot_shows_the_boundary_thresholds_partial_and_projection(tmp_path):
     assert "PARTIAL" not in title2 and "projection" not in title2
 
 
+def _in_task_levels() -> bool:
+    """Whether the caller's caller runs inside the level loop of a sub-paving task."""
+    import sys
+
+    names = set()
+    f = sys._getframe(2)
+    while f is not None:
+        names.add(f.f_code.co_name)
+        f = f.f_back
+    return {"_subpave", "_level_loop"} <= names
+
+
 def test_stop_by_caller_inside_an_in_process_task():
-    # in this process the caller's stop is also checked between the levels of a task:
-    # a stop that strikes there leaves a partial paving that keeps every box
+    # in this process the caller's stop is also checked inside the levels of a task
+    # (between levels, slices and bisections): a stop that strikes there leaves a
+    # partial paving that keeps every box
     c = Constraint("r2", lambda p: p["x"] ** 2 + p["y"] ** 2, hi=1.0)
     prob = Problem(_xy(eps=0.001), (c,))
     split = {"workers": 1, "parallel_threshold": 64, "tasks": 1, "nominal": False}
     calls = []
-    pave(prob, should_stop=lambda: calls.append(1) and False, **split)
+    pave(prob, should_stop=lambda: calls.append(_in_task_levels()) and False, **split)
     levels = pave(prob, max_boxes=10**9, **split).levels
-    assert len(calls) > 4 and levels > 4
+    assert sum(calls) > 4 and levels > 4
+    last = max(i for i, inside in enumerate(calls) if inside) + 1  # the last call in the task's levels
     seen = []
-    pv = pave(prob, should_stop=lambda: seen.append(1) is None and len(seen) >= len(calls) - 1, **split)
+    pv = pave(prob, should_stop=lambda: seen.append(1) is None and len(seen) >= last, **split)
     _check_partial(pv, "stopped by caller")
-    assert len(seen) == len(calls) - 1  # stopped at that call, inside the task's levels
+    assert len(seen) == last  # stopped at that call, inside the task's levels
 
 
 # ------------------------------------------------ model quantities: checks once per query

@@ -111,6 +111,49 @@ def _chunk_size(chunk_seconds: float, per_box: float, least: int, most: int) -> 
     return int(min(most, max(least, chunk_seconds / max(per_box, 1e-9))))
 
 
+#: Rows (box x P-piece) of the first slice of a stoppable run (a time limit or the
+#: caller's stop): a few milliseconds of model calls whatever the constraint, before any
+#: rate is measured. The slices grow from there at most :data:`SLICE_GROWTH` fold per
+#: slice, towards ``chunk_seconds`` of work (:meth:`_Part.level`).
+FIRST_SLICE_ROWS = 4096
+
+#: Most growth of a slice over the previous one: the next slice is planned from the
+#: rate measured on the last, which the cheap boxes of one slice can flatter; a slice
+#: that is at most 4 times the last one is at most 4 times its measured time at that rate.
+SLICE_GROWTH = 4
+
+#: Seconds of work per slice when only the caller's stop (``should_stop``) asks for
+#: slicing (no time limit): the stop is checked about this often.
+STOP_SLICE_SECONDS = 0.5
+
+
+def _slice_seconds(max_seconds: float | None, should_stop: Callable[[], bool] | None) -> float | None:
+    """Seconds of work per slice between two checks of the stops (None: no slicing).
+
+    A twentieth of the time limit, at least 0.25 s (a slice then holds at least
+    :data:`FIRST_SLICE_ROWS` rows of a cheap constraint, so the per-call overhead stays
+    small) and at most 2 s (the overshoot of a long run); :data:`STOP_SLICE_SECONDS`
+    with ``should_stop`` and no time limit."""
+    if max_seconds is not None:
+        return min(2.0, max(0.25, max_seconds / 20))
+    return STOP_SLICE_SECONDS if should_stop is not None else None
+
+
+class _Stops:
+    """The early stops checked between slices: the ``deadline`` (perf_counter seconds)
+    and the caller's ``should_stop``. Calling it gives the reason to stop, or None."""
+
+    def __init__(self, deadline: float | None, should_stop: Callable[[], bool] | None) -> None:
+        self.deadline, self.should_stop = deadline, should_stop
+
+    def __call__(self) -> str | None:
+        if self.deadline is not None and time.perf_counter() >= self.deadline:  # >=: no time left is none
+            return "time limit"
+        if self.should_stop is not None and self.should_stop():
+            return "stopped by caller"
+        return None
+
+
 class _Part:
     """A share of the frontier and every box that came out of it: the engine's unit of work.
 
@@ -142,7 +185,7 @@ class _Part:
         # and decided further down. Measured on the benchmark queries: the same inside
         # and boundary volumes, 7-26 % less time (single runs).
         self.for_levels = prepared if refine_slices <= 1 else [replace(pc, face_grad=False) for pc in prepared]
-        self.step = chunk  # boxes per classification call (smaller under a time limit)
+        self.step: int | None = None  # boxes per slice of a level (planned at the first level)
         self.finals: list[tuple[np.ndarray, np.ndarray, _State]] = []  # at eps, refined last
         self._refined = 0  # boxes of finals[0] already refined (during refine only)
         self.out: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
@@ -167,25 +210,56 @@ class _Part:
     def _take(self, idx: np.ndarray) -> None:
         self.lo, self.hi, self.state = self.lo[idx], self.hi[idx], self.state.take(idx)
 
-    def level(self, deadline: float | None, chunk_seconds: float | None) -> tuple[bool, dict[str, int], int]:
+    def _first_slice(self, per_box: int = 1) -> int:
+        """Boxes of the first slice of a stoppable level or refinement: about
+        :data:`FIRST_SLICE_ROWS` rows, ``per_box`` classifications of every P-piece a
+        box (at least one box, at most ``self.chunk``)."""
+        pieces = max((len(pc.pieces) for pc in self.prepared), default=1)
+        return max(1, min(self.chunk, FIRST_SLICE_ROWS // (per_box * pieces)))
+
+    def _next_slice(self, chunk_seconds: float, seconds: float, boxes: int, most: int) -> int:
+        """Boxes of the next slice: about ``chunk_seconds`` of work at the rate just measured
+        (``seconds`` for ``boxes``), at most :data:`SLICE_GROWTH` times ``boxes`` and
+        ``most``, at least one box."""
+        return _chunk_size(chunk_seconds, seconds / boxes, 1, min(most, SLICE_GROWTH * boxes))
+
+    def level(self, stops: _Stops, chunk_seconds: float | None) -> tuple[str | None, dict[str, int], int]:
         """Classify the frontier, stream out the decided boxes, bisect the others.
 
-        Chunks of at most ``self.step`` boxes; past ``deadline`` (perf_counter seconds)
-        the level stops between chunks: the decided boxes of the classified chunks are
-        kept and every other box of the part (finals included) becomes boundary. Under a
-        time limit the chunks hold about ``chunk_seconds`` of work (at least 256 boxes),
-        so that a costly constraint cannot overrun the limit by a whole chunk; decisions
-        do not depend on the chunking. The part changes only at the end, with Ctrl-C
-        deferred (:func:`_deferred_interrupt`): an interrupt leaves it as it was before
-        the level or as it is after, never with a box both output and in the frontier.
-        Returns (cut short, counts so far, frontier size after the level).
+        The frontier is classified in slices of at most ``self.step`` boxes, and the
+        stops (the deadline, the caller's stop) are checked between two slices and once
+        more before the bisection. When one strikes, the level ends there: the decided
+        boxes of the classified slices are kept and every other box of the part
+        (undecided, not classified yet, finals) becomes boundary.
+
+        Bounded work between two checks: under a stop (``chunk_seconds`` not None) the
+        first slice holds about :data:`FIRST_SLICE_ROWS` rows (box x P-piece: a query
+        whose uncertain box is cut into thousands of sub-boxes gets a slice of a few
+        boxes, not a batch of ``chunk`` boxes times every sub-box), and each next one about
+        ``chunk_seconds`` of work at the rate measured on the last, at most
+        :data:`SLICE_GROWTH` times its size: a stop waits for one slice at most.
+
+        Why slicing keeps the guarantee: every decision is per box (a box's status,
+        margin and derivative cache do not depend on the other boxes of its batch:
+        :mod:`robustpiezo.paving.classify`), so the same boxes come out whatever the
+        slicing, and a run that is not stopped gives the same paving with or without
+        slices. A stop only turns boxes not decided yet into boundary boxes, which cover
+        them: nothing is dropped, nothing is decided without its proof.
+
+        The part changes only at the end, with Ctrl-C deferred (:func:`_deferred_interrupt`):
+        an interrupt leaves it as it was before the level or as it is after, never with a
+        box both output and in the frontier. Returns (the stop's reason or None, counts
+        so far, frontier size after the level).
         """
         n = self.size()
         res = []
         i = 0
         cut = None
+        why = None
+        if self.step is None:
+            self.step = self.chunk if chunk_seconds is None else self._first_slice()
         while i < n:
-            if i and deadline is not None and time.perf_counter() > deadline:
+            if i and (why := stops()) is not None:
                 cut = i
                 break
             e = min(n, i + self.step)
@@ -193,10 +267,12 @@ class _Part:
             st = self.state if (i, e) == (0, n) else self.state.take(np.arange(i, e))
             res.append(_classify(self.for_levels, self.lo[i:e], self.hi[i:e], st))
             if chunk_seconds is not None:
-                self.step = _chunk_size(chunk_seconds, (time.perf_counter() - tc) / (e - i), 256, self.chunk)
+                self.step = self._next_slice(chunk_seconds, time.perf_counter() - tc, e - i, self.chunk)
             i = e
         if not res:
-            return False, dict(self.counts), 0
+            return None, dict(self.counts), 0
+        if cut is None and (why := stops()) is not None:
+            cut = n  # classified, not bisected: the undecided boxes become boundary
         status = np.concatenate([r[0] for r in res])
         margin = np.concatenate([r[1] for r in res])
         m = status.shape[0]
@@ -217,14 +293,14 @@ class _Part:
                 self._emit("boundary", self.lo[cut:], self.hi[cut:])
                 self._take(np.zeros(0, dtype=np.intp))
                 self.drop_finals()
-                return True, dict(self.counts), 0
+                return why, dict(self.counts), 0
             if fin.size:
                 if self.refine_slices > 1:
                     self.finals.append((_take(lo, fin), _take(hi, fin), state.take(fin)))
                 else:
                     self._emit("boundary", _take(lo, fin), _take(hi, fin))
             self.lo, self.hi, self.state = nxt
-        return False, dict(self.counts), self.size()
+        return None, dict(self.counts), self.size()
 
     def all_final(self) -> bool:
         """Whether no box of the frontier can be bisected (the plan is kept for grow)."""
@@ -258,40 +334,46 @@ class _Part:
 
     def refine(
         self,
-        deadline: float | None,
+        stops: _Stops,
         chunk_seconds: float | None,
         report: Callable[[int, int], None] | None = None,
-    ) -> bool:
-        """The final refinement of the finals (:func:`_refine`), in chunks; past
-        ``deadline`` the rest stay boundary boxes at eps. Returns whether it was cut.
+    ) -> str | None:
+        """The final refinement of the finals (:func:`_refine`), in slices; when a stop
+        strikes (checked between slices) the rest stay boundary boxes at eps. Returns the
+        stop's reason, or None when it refined every final box.
 
-        Under a time limit the chunks start at 64 boxes and then hold about
-        ``chunk_seconds`` of work (a refinement chunk of a costly constraint could
-        otherwise overrun the limit by minutes). A chunk leaves the finals only when its
-        pieces are output (Ctrl-C deferred), so an interrupt (:meth:`stop`) reports every
-        box not refined yet as boundary. ``report(done, total)``: after each chunk.
+        Under a stop (``chunk_seconds`` not None) the slices are bounded as in
+        :meth:`level`: the first holds about :data:`FIRST_SLICE_ROWS` rows (a slice's
+        rounds classify both halves of each box: 2 rows per box and P-piece; at most 64
+        boxes), the next ones about ``chunk_seconds`` of work at the rate measured on the
+        last, at most :data:`SLICE_GROWTH` times its size (a refinement slice of a costly
+        constraint could otherwise overrun the limit by minutes). The refinement of a box
+        does not depend on the others of its slice, so the slicing changes no box. A slice
+        leaves the finals only when its pieces are output (Ctrl-C deferred), so an
+        interrupt (:meth:`stop`) reports every box not refined yet as boundary.
+        ``report(done, total)``: after each slice.
         """
         if not self.finals:
-            return False
+            return None
         flo = np.concatenate([f[0] for f in self.finals])
         fhi = np.concatenate([f[1] for f in self.finals])
         fst = self.finals[0][2] if len(self.finals) == 1 else _State.concat([f[2] for f in self.finals])
         self.finals, self._refined = [(flo, fhi, fst)], 0
         most = max(1, self.chunk // 2)  # a round classifies both halves: 2 * most boxes
-        step = most if chunk_seconds is None else min(most, 64)
+        step = most if chunk_seconds is None else min(most, 64, self._first_slice(2))
         n = flo.shape[0]
         while self._refined < n:
             i = self._refined
-            if i and deadline is not None and time.perf_counter() > deadline:
+            if i and (why := stops()) is not None:
                 self.drop_finals()
-                return True
+                return why
             e = min(n, i + step)
             tc = time.perf_counter()
             ev, parts = _refine(
                 self.prepared, flo[i:e], fhi[i:e], fst.take(np.arange(i, e)), self.eps, self.refine_slices
             )
             if chunk_seconds is not None:
-                step = _chunk_size(chunk_seconds, (time.perf_counter() - tc) / (e - i), 64, most)
+                step = self._next_slice(chunk_seconds, time.perf_counter() - tc, e - i, most)
             with _deferred_interrupt():
                 self.evals += ev
                 self._add("inside", parts["inside"], parts["margin"])
@@ -301,7 +383,7 @@ class _Part:
             if report is not None:
                 report(e, n)
         self.finals, self._refined = [], 0
-        return False
+        return None
 
     def collect(self) -> tuple[dict[str, np.ndarray], int]:
         """The output boxes (concatenated) and the evaluation count."""
@@ -372,12 +454,16 @@ def _level_loop(
     """Levels on ``part`` until its frontier is empty, a stop strikes (the frontier and the
     finals become boundary) or the frontier holds ``split_at`` boxes (left as it is).
 
+    The stops are checked before each level, between the slices of a level
+    (:meth:`_Part.level`) and between the bisections that grow a small frontier, so the
+    work between two checks is one slice or one bisection of the frontier.
     Returns (complete, reason, levels, boxes processed)."""
     level = processed = 0
     total = part.size()
+    stops = _Stops(deadline, should_stop)
     while total:
         stop = None
-        if deadline is not None and time.perf_counter() > deadline:
+        if deadline is not None and time.perf_counter() >= deadline:
             stop = "time limit"
         elif max_boxes is not None and processed + total > max_boxes:
             stop = f"box limit {max_boxes}"
@@ -388,20 +474,38 @@ def _level_loop(
             return False, stop, level, processed
         if split_at is not None and total >= split_at:
             break
-        cut, counts, total_next = part.level(deadline, chunk_seconds)
+        cut, counts, total_next = part.level(stops, chunk_seconds)
         processed += total
-        if cut:
-            return False, "time limit", level, processed
+        if cut is not None:
+            return False, cut, level, processed
         total = total_next
         # a small frontier costs a level about as much as a large one (per-call overhead
         # of the kernel): bisect it again, without classifying in between, until it has
-        # min_level boxes (final boxes stay as they are)
-        while 0 < total < min_level and not part.all_final():
+        # min_level boxes (final boxes stay as they are). A bisection of a frontier whose
+        # uncertain box is cut into thousands of sub-boxes costs as much as a slice (the
+        # derivative cache of every box and sub-box is copied): the stops are checked
+        # between two.
+        why = None
+        while 0 < total < min_level:
+            if (why := stops()) is not None or part.all_final():
+                break
             total = part.grow()
         level += 1
         if report is not None:
             report(level, counts, total)
+        if why is not None:
+            part.stop()
+            return False, why, level, processed
     return True, "resolution eps reached", level, processed
+
+
+def _refined_reason(reason: str, why: str | None) -> str:
+    """The reason of a paving whose levels ran to the end, after its final refinement
+    (``why``: the stop that cut the refinement short, or None)."""
+    if why is None:
+        return reason
+    cut = "at the time limit" if why == "time limit" else f"by a stop: {why}"
+    return f"resolution eps reached (final refinement cut short {cut})"
 
 
 def subpave(problem: Problem, task: Task, should_stop: Callable[[], bool] | None = None) -> SubPaving:
@@ -426,16 +530,18 @@ def _subpave(problem: Problem, task: Task, should_stop: Callable[[], bool] | Non
     eps = np.array([v.eps for v in problem.variables])
     part = _Part(prepared, eps, task.lo, task.hi, task.state, o.chunk, o.refine_slices)
     deadline = None if o.deadline is None else time.perf_counter() + (o.deadline - time.time())
+    # the driver's slices under its time limit; this process's own stop slices too
+    chunk_seconds = o.chunk_seconds if o.chunk_seconds is not None else _slice_seconds(None, should_stop)
     complete, reason, levels, processed = _level_loop(
         part,
         deadline=deadline,
-        chunk_seconds=o.chunk_seconds,
+        chunk_seconds=chunk_seconds,
         max_boxes=o.max_boxes,
         should_stop=should_stop,
         min_level=o.min_level,
     )
-    if complete and part.refine(deadline, o.chunk_seconds):
-        reason = "resolution eps reached (final refinement cut short at the time limit)"
+    if complete:
+        reason = _refined_reason(reason, part.refine(_Stops(deadline, should_stop), chunk_seconds))
     out, evals = part.collect()
     return SubPaving(
         out["inside"],
@@ -576,7 +682,7 @@ def _run(
     lo, hi = _initial_boxes(problem.variables)
     part = _Part(prepared, eps, lo, hi, _State.fresh(prepared, lo.shape[0], d), chunk, refine_slices)
     deadline = None if max_seconds is None else t0 + max_seconds
-    chunk_seconds = None if max_seconds is None else max(1.0, max_seconds / 20)
+    chunk_seconds = _slice_seconds(max_seconds, should_stop)
 
     # progress (robustpiezo.progress): one line per stage, each with its fraction and time left
     make = progress if callable(progress) else (Progress if progress else None)
@@ -680,8 +786,8 @@ def _run(
             if complete:
                 if part.finals:
                     stage("final refinement")
-                if part.refine(deadline, chunk_seconds, report=report_refined if make else None):
-                    reason = "resolution eps reached (final refinement cut short at the time limit)"
+                why = part.refine(_Stops(deadline, should_stop), chunk_seconds, report=report_refined if make else None)
+                reason = _refined_reason(reason, why)
             else:
                 part.stop()
         except KeyboardInterrupt:
