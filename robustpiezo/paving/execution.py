@@ -756,7 +756,7 @@ def _run(
                     refine_slices,
                     max(1, min_level // n_tasks),
                     None if max_seconds is None else wall0 + max_seconds,
-                    chunk_seconds,
+                    _slice_seconds(max_seconds, None),  # a task slices for its own stop (subpave)
                     None if max_boxes is None else max(0, max_boxes - processed) // n_tasks,
                     _portable_filters(),
                 )
@@ -951,7 +951,11 @@ def pave(
 
     ``max_seconds``/``max_boxes``/``should_stop``: early stop (shared by both pavings;
     unfinished boxes become boundary, never dropped; a task's share of ``max_boxes`` is
-    the rest of the budget over the tasks). ``max_memory`` (bytes): refuse, before any
+    the rest of the budget over the tasks). Under a time limit or ``should_stop`` the
+    levels and the final refinement run in slices of bounded work, and the stops are
+    checked between them (:meth:`_Part.level`): a stop waits for one slice (about a
+    twentieth of ``max_seconds``, 0.25-2 s; ``should_stop`` alone: about
+    :data:`STOP_SLICE_SECONDS`), and the slicing changes no box. ``max_memory`` (bytes): refuse, before any
     work, a query whose estimated box count (:func:`estimate_boxes`) would not fit
     (default: half the available memory). ``refine_slices``: slabs per final boundary
     box, cut by bisection across the boundary (0 or 1: no final refinement).
