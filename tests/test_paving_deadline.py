@@ -142,7 +142,8 @@ def test_stop_after_the_kth_slice_keeps_every_box_and_does_no_more_work(monkeypa
     rows = [b * PIECES for b in seen.boxes]
     assert rows[0] <= 2 * execution.FIRST_SLICE_ROWS
     first = execution.FIRST_SLICE_ROWS // PIECES
-    assert all(b <= max(first, execution.SLICE_GROWTH * a) for a, b in itertools.pairwise(seen.boxes))
+    grown = itertools.accumulate(seen.boxes, max)  # the largest slice so far
+    assert all(b <= max(first, execution.SLICE_GROWTH * a) for a, b in zip(grown, seen.boxes[1:], strict=False))
 
 
 @pytest.mark.parametrize("where", ["driver", "task"])

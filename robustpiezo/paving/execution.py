@@ -217,11 +217,14 @@ class _Part:
         pieces = max((len(pc.pieces) for pc in self.prepared), default=1)
         return max(1, min(self.chunk, FIRST_SLICE_ROWS // (per_box * pieces)))
 
-    def _next_slice(self, chunk_seconds: float, seconds: float, boxes: int, most: int) -> int:
+    @staticmethod
+    def _next_slice(chunk_seconds: float, seconds: float, boxes: int, planned: int, most: int) -> int:
         """Boxes of the next slice: about ``chunk_seconds`` of work at the rate just measured
-        (``seconds`` for ``boxes``), at most :data:`SLICE_GROWTH` times ``boxes`` and
-        ``most``, at least one box."""
-        return _chunk_size(chunk_seconds, seconds / boxes, 1, min(most, SLICE_GROWTH * boxes))
+        (``seconds`` for ``boxes``), at least one box, at most ``most`` and
+        :data:`SLICE_GROWTH` times the slice planned (``planned`` boxes; the last slice
+        of a frontier may hold fewer, and the per-call overhead makes its rate, if
+        anything, pessimistic)."""
+        return _chunk_size(chunk_seconds, seconds / boxes, 1, min(most, SLICE_GROWTH * max(boxes, planned)))
 
     def level(self, stops: _Stops, chunk_seconds: float | None) -> tuple[str | None, dict[str, int], int]:
         """Classify the frontier, stream out the decided boxes, bisect the others.
@@ -267,7 +270,7 @@ class _Part:
             st = self.state if (i, e) == (0, n) else self.state.take(np.arange(i, e))
             res.append(_classify(self.for_levels, self.lo[i:e], self.hi[i:e], st))
             if chunk_seconds is not None:
-                self.step = self._next_slice(chunk_seconds, time.perf_counter() - tc, e - i, self.chunk)
+                self.step = self._next_slice(chunk_seconds, time.perf_counter() - tc, e - i, self.step, self.chunk)
             i = e
         if not res:
             return None, dict(self.counts), 0
@@ -373,7 +376,7 @@ class _Part:
                 self.prepared, flo[i:e], fhi[i:e], fst.take(np.arange(i, e)), self.eps, self.refine_slices
             )
             if chunk_seconds is not None:
-                step = self._next_slice(chunk_seconds, time.perf_counter() - tc, e - i, most)
+                step = self._next_slice(chunk_seconds, time.perf_counter() - tc, e - i, step, most)
             with _deferred_interrupt():
                 self.evals += ev
                 self._add("inside", parts["inside"], parts["margin"])
