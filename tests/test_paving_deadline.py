@@ -15,8 +15,6 @@ closed form), and every point of that set lies in inside + boundary.
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import pytest
 from guards import FakeClock
@@ -122,12 +120,16 @@ def test_slicing_changes_no_box(monkeypatch):
     assert_same_paving(whole, never)
 
 
-@pytest.mark.parametrize("k", [1, 3, 8])
+@pytest.mark.parametrize("k", [1, 3, 8, 40])
 def test_stop_after_the_kth_slice_keeps_every_box_and_does_no_more_work(monkeypatch, k):
     # the caller's stop fires once k classifications have run: no classification after
     # it (the stop is checked before every slice and every bisection), the boxes not
     # decided yet are boundary, nothing is dropped
-    seen = _Slices(monkeypatch)
+    # (a model of 1e-3 simulated s a row: the stop's slices of 0.5 s hold ~15 boxes, so
+    # the k-th classification is in the levels)
+    clock = FakeClock()
+    monkeypatch.setattr(execution, "time", clock)
+    seen = _Slices(monkeypatch, clock)
     fired: list[int] = []
 
     def stop() -> bool:
@@ -135,15 +137,11 @@ def test_stop_after_the_kth_slice_keeps_every_box_and_does_no_more_work(monkeypa
             fired.append(len(seen.boxes))
         return bool(fired)
 
-    pv = pave(_problem(eps=0.01), workers=1, nominal=False, should_stop=stop)
+    pv = pave(_problem(clock, cost=1e-3, eps=0.01), workers=1, nominal=False, should_stop=stop)
     _check_kept(pv, "stopped by caller")
     assert fired == [k] and len(seen.boxes) == k  # the work after the stop: none
-    # the slices of a level are bounded: about FIRST_SLICE_ROWS rows first, then growing
-    rows = [b * PIECES for b in seen.boxes]
-    assert rows[0] <= 2 * execution.FIRST_SLICE_ROWS
-    first = execution.FIRST_SLICE_ROWS // PIECES
-    grown = itertools.accumulate(seen.boxes, max)  # the largest slice so far
-    assert all(b <= max(first, execution.SLICE_GROWTH * a) for a, b in zip(grown, seen.boxes[1:], strict=False))
+    # the first slice of a level is bounded in rows (box x piece), not in boxes
+    assert seen.rows[0] <= execution.FIRST_SLICE_ROWS
 
 
 @pytest.mark.parametrize("where", ["driver", "task"])

@@ -220,11 +220,17 @@ class _Part:
     @staticmethod
     def _next_slice(chunk_seconds: float, seconds: float, boxes: int, planned: int, most: int) -> int:
         """Boxes of the next slice: about ``chunk_seconds`` of work at the rate just measured
-        (``seconds`` for ``boxes``), at least one box, at most ``most`` and
-        :data:`SLICE_GROWTH` times the slice planned (``planned`` boxes; the last slice
-        of a frontier may hold fewer, and the per-call overhead makes its rate, if
-        anything, pessimistic)."""
-        return _chunk_size(chunk_seconds, seconds / boxes, 1, min(most, SLICE_GROWTH * max(boxes, planned)))
+        (``seconds`` for ``boxes``), at least one box, at most ``most``, and at most
+        :data:`SLICE_GROWTH` times the slice planned (``planned`` boxes; the last slice of
+        a frontier may hold fewer) unless that rate puts it under a
+        :data:`SLICE_GROWTH`-th of ``chunk_seconds``: a rate flattered by cheap boxes
+        (up to that factor) still keeps the slice within ``chunk_seconds``, and the
+        first slices of a cheap query (whose per-call overhead makes its rate
+        pessimistic) do not climb by fourfold steps."""
+        per_box = seconds / boxes
+        quarter = chunk_seconds / (SLICE_GROWTH * max(per_box, 1e-9))
+        cap = max(SLICE_GROWTH * max(boxes, planned), quarter)
+        return _chunk_size(chunk_seconds, per_box, 1, int(min(most, cap)))
 
     def level(self, stops: _Stops, chunk_seconds: float | None) -> tuple[str | None, dict[str, int], int]:
         """Classify the frontier, stream out the decided boxes, bisect the others.
