@@ -113,13 +113,14 @@ def _chunk_size(chunk_seconds: float, per_box: float, least: int, most: int) -> 
 
 #: Rows (box x P-piece) of the first slice of a stoppable run (a time limit or the
 #: caller's stop): a few milliseconds of model calls whatever the constraint, before any
-#: rate is measured. The slices grow from there at most :data:`SLICE_GROWTH` fold per
-#: slice, towards ``chunk_seconds`` of work (:meth:`_Part.level`).
+#: rate is measured. The slices grow from there towards ``chunk_seconds`` of work
+#: (:meth:`_Part._next_slice`).
 FIRST_SLICE_ROWS = 4096
 
-#: Most growth of a slice over the previous one: the next slice is planned from the
-#: rate measured on the last, which the cheap boxes of one slice can flatter; a slice
-#: that is at most 4 times the last one is at most 4 times its measured time at that rate.
+#: Most growth of a slice over the one planned before it, unless the measured rate puts
+#: it under a fourth of ``chunk_seconds`` (:meth:`_Part._next_slice`): the next slice is
+#: planned from the rate measured on the last, which the cheap boxes of one slice can
+#: flatter.
 SLICE_GROWTH = 4
 
 #: Seconds of work per slice when only the caller's stop (``should_stop``) asks for
@@ -245,8 +246,8 @@ class _Part:
         first slice holds about :data:`FIRST_SLICE_ROWS` rows (box x P-piece: a query
         whose uncertain box is cut into thousands of sub-boxes gets a slice of a few
         boxes, not a batch of ``chunk`` boxes times every sub-box), and each next one about
-        ``chunk_seconds`` of work at the rate measured on the last, at most
-        :data:`SLICE_GROWTH` times its size: a stop waits for one slice at most.
+        ``chunk_seconds`` of work at the rate measured on the last, its growth bounded
+        (:meth:`_next_slice`): a stop waits for one slice at most.
 
         Why slicing keeps the guarantee: every decision is per box (a box's status,
         margin and derivative cache do not depend on the other boxes of its batch:
@@ -355,7 +356,7 @@ class _Part:
         :meth:`level`: the first holds about :data:`FIRST_SLICE_ROWS` rows (a slice's
         rounds classify both halves of each box: 2 rows per box and P-piece; at most 64
         boxes), the next ones about ``chunk_seconds`` of work at the rate measured on the
-        last, at most :data:`SLICE_GROWTH` times its size (a refinement slice of a costly
+        last, its growth bounded (:meth:`_next_slice`; a refinement slice of a costly
         constraint could otherwise overrun the limit by minutes). The refinement of a box
         does not depend on the others of its slice, so the slicing changes no box. A slice
         leaves the finals only when its pieces are output (Ctrl-C deferred), so an
