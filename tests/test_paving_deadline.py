@@ -176,10 +176,10 @@ def test_time_limit_in_a_grown_frontier(monkeypatch):
     grows = []
     original = execution._Part.grow
 
-    def grow(self):
+    def grow(self, *args):
         grows.append(1)
         clock.advance(1.0)  # simulated: each bisection of the frontier costs 1 s
-        return original(self)
+        return original(self, *args)
 
     monkeypatch.setattr(execution._Part, "grow", grow)
     pv = pave(_problem(), workers=1, max_seconds=2.5, nominal=False)
@@ -206,3 +206,26 @@ def test_stop_during_the_final_refinement_keeps_every_box(monkeypatch):
     full = pave(_problem(), workers=1, nominal=False)
     assert pv.boundary_volume > full.boundary_volume  # some finals were not refined
     assert pv.inside_volume <= full.inside_volume
+
+
+def test_stop_inside_a_sliced_bisection_keeps_every_box(monkeypatch):
+    # the bisection that grows a small frontier runs in slices under a stop (slices of a
+    # few boxes here: a model of 1e-3 simulated s a row); a stop between two of its
+    # slices leaves the frontier as it was, reported as boundary
+    import sys
+
+    clock = FakeClock()
+    monkeypatch.setattr(execution, "time", clock)
+    in_grow = []
+
+    def stop() -> bool:
+        f = sys._getframe(1)
+        while f is not None and f.f_code.co_name != "grow":
+            f = f.f_back
+        if f is not None:
+            in_grow.append(1)
+        return len(in_grow) >= 2  # the second check inside a bisection
+
+    pv = pave(_problem(clock, cost=1e-3), workers=1, nominal=False, should_stop=stop)
+    assert len(in_grow) == 2
+    _check_kept(pv, "stopped by caller")

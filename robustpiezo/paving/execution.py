@@ -187,6 +187,7 @@ class _Part:
         # and boundary volumes, 7-26 % less time (single runs).
         self.for_levels = prepared if refine_slices <= 1 else [replace(pc, face_grad=False) for pc in prepared]
         self.step: int | None = None  # boxes per slice of a level (planned at the first level)
+        self._grow_step: int | None = None  # boxes per slice of a bisection without classification
         self.finals: list[tuple[np.ndarray, np.ndarray, _State]] = []  # at eps, refined last
         self._refined = 0  # boxes of finals[0] already refined (during refine only)
         self.out: dict[str, list[np.ndarray]] = {"inside": [], "boundary": [], "outside": [], "margin": []}
@@ -317,17 +318,55 @@ class _Part:
         self._plan = _bisection_plan(self.prepared, self.lo, self.hi, self.state, self.eps)
         return bool(self._plan[1].all())
 
-    def grow(self) -> int:
-        """Bisect every box that can be, without classifying (after :meth:`all_final`)."""
+    def grow(self, stops: _Stops | None = None, chunk_seconds: float | None = None) -> str | None:
+        """Bisect every box that can be, without classifying (after :meth:`all_final`).
+
+        Under a stop (``chunk_seconds`` not None) in slices planned like the levels'
+        (:meth:`_next_slice`, from the bisection's own measured rate; first: the levels'
+        slice), with ``stops`` checked between two (else in one piece): a bisection
+        copies the derivative cache of every box and P-piece, seconds for a frontier of a
+        thousand boxes whose uncertain box is cut into thousands of sub-boxes. A stop
+        leaves the part as it was (its frontier, not bisected, is then reported as
+        boundary) and gives its reason; None when the frontier was bisected. The new
+        frontier is the one an unsliced bisection gives, in the same order: the boxes
+        kept, then the lower halves, then the upper halves (the states of a slice's
+        halves are taken apart, one more copy, in the sliced case only).
+        """
         assert self._plan is not None
         j_all, small = self._plan
         self._plan = None
         keep, go = np.flatnonzero(small), np.flatnonzero(~small)
-        blo, bhi, bst = _bisect(self.lo, self.hi, self.state, j_all[go], go)
-        self.lo = np.concatenate([self.lo[keep], blo])
-        self.hi = np.concatenate([self.hi[keep], bhi])
-        self.state = _State.concat([self.state.take(keep), bst])
-        return self.size()
+        if stops is None or chunk_seconds is None:
+            blo, bhi, bst = _bisect(self.lo, self.hi, self.state, j_all[go], go)
+            lo = np.concatenate([self.lo[keep], blo])
+            hi = np.concatenate([self.hi[keep], bhi])
+            state = _State.concat([self.state.take(keep), bst])
+        else:
+            if self._grow_step is None:
+                self._grow_step = max(1, self.step or 1)
+            lows: list[tuple[np.ndarray, np.ndarray, _State]] = []
+            ups: list[tuple[np.ndarray, np.ndarray, _State]] = []
+            i = 0
+            while i < go.size:
+                if i and (why := stops()) is not None:
+                    return why
+                e = min(go.size, i + self._grow_step)
+                m = e - i
+                tc = time.perf_counter()
+                blo, bhi, bst = _bisect(self.lo, self.hi, self.state, j_all[go[i:e]], go[i:e])
+                lows.append((blo[:m], bhi[:m], bst.take(np.arange(m))))
+                ups.append((blo[m:], bhi[m:], bst.take(np.arange(m, 2 * m))))
+                self._grow_step = self._next_slice(
+                    chunk_seconds, time.perf_counter() - tc, m, self._grow_step, max(1, self.chunk)
+                )
+                i = e
+            parts = [(self.lo[keep], self.hi[keep], self.state.take(keep)), *lows, *ups]
+            lo = np.concatenate([p[0] for p in parts])
+            hi = np.concatenate([p[1] for p in parts])
+            state = _State.concat([p[2] for p in parts])
+        with _deferred_interrupt():
+            self.lo, self.hi, self.state = lo, hi, state
+        return None
 
     def stop(self) -> None:
         """Early stop: the frontier and the finals become boundary boxes."""
@@ -497,9 +536,11 @@ def _level_loop(
         # between two.
         why = None
         while 0 < total < min_level:
-            if (why := stops()) is not None or part.all_final():
+            if (why := stops()) is not None or part.all_final() or (why := stops()) is not None:
                 break
-            total = part.grow()
+            if (why := part.grow(stops, chunk_seconds)) is not None:
+                break
+            total = part.size()
         level += 1
         if report is not None:
             report(level, counts, total)
