@@ -209,13 +209,21 @@ def test_stop_during_the_final_refinement_keeps_every_box(monkeypatch):
 
 
 def test_stop_inside_a_sliced_bisection_keeps_every_box(monkeypatch):
-    # the bisection that grows a small frontier runs in slices under a stop (slices of a
-    # few boxes here: a model of 1e-3 simulated s a row); a stop between two of its
-    # slices leaves the frontier as it was, reported as boundary
+    # the bisection that grows a small frontier runs in slices under a stop (planned from
+    # its own rate: here 0.05 simulated s a box, so slices of ~10 boxes for the stop's
+    # 0.5 s); a stop between two of its slices leaves the frontier as it was, reported
+    # as boundary
     import sys
 
     clock = FakeClock()
     monkeypatch.setattr(execution, "time", clock)
+    bisect = execution._bisect
+
+    def costly_bisect(lo, hi, state, j, rows=None):
+        clock.advance(0.05 * (lo.shape[0] if rows is None else rows.size))
+        return bisect(lo, hi, state, j, rows)
+
+    monkeypatch.setattr(execution, "_bisect", costly_bisect)
     in_grow = []
 
     def stop() -> bool:
