@@ -250,12 +250,15 @@ class _Part:
         ``chunk_seconds`` of work at the rate measured on the last, its growth bounded
         (:meth:`_next_slice`): a stop waits for one slice at most.
 
-        Why slicing keeps the guarantee: every decision is per box (a box's status,
-        margin and derivative cache do not depend on the other boxes of its batch:
-        :mod:`robustpiezo.paving.classify`), so the same boxes come out whatever the
-        slicing, and a run that is not stopped gives the same paving with or without
-        slices. A stop only turns boxes not decided yet into boundary boxes, which cover
-        them: nothing is dropped, nothing is decided without its proof.
+        Why slicing keeps the guarantee: every decision is per box (a box's status does
+        not depend on the other boxes of its batch: :mod:`robustpiezo.paving.classify`),
+        so the same boxes come out whatever the slicing, and a run that is not stopped
+        gives the same boxes with or without slices. A stop only turns boxes not decided
+        yet into boundary boxes, which cover them: nothing is dropped, nothing is decided
+        without its proof. (The inside margins, each a proved lower bound, are not
+        batch-independent everywhere: the 4-D benchmark query with ``chunk=300`` gives
+        the same boxes with other margins, before slicing as now; a run without a stop
+        does not slice, so its margins are those of the unsliced engine.)
 
         The part changes only at the end, with Ctrl-C deferred (:func:`_deferred_interrupt`):
         an interrupt leaves it as it was before the level or as it is after, never with a
