@@ -576,7 +576,7 @@ def calibrated_coverage(env: Any) -> Any:
     tolerances and ``y``, ``t`` inside the analysis box. Informative: the budget shares
     (first-order estimates, no claim), searched_up_to_s.
     """
-    from .results import Coverage, ResultError, decode_interval, exact_value
+    from .results import Coverage, ResultError, decode_interval, exact_value, witness_problems
 
     cov = Coverage()
     p, where, res = env.payload, f"{env.where}.payload", env.data["resolution"]
@@ -669,20 +669,8 @@ def calibrated_coverage(env: Any) -> Any:
         cov.problems.append("payload.reset_period.witness given without T*_upper")
     entries = [("payload.yhat_error_m", p.get("yhat_error_m"))]
     entries += [(f"payload.calibrated.{k}", e) for k, e in p.get("calibrated", {}).items()]
-    for path, entry in entries:
-        for key in ("argmin", "argmax"):
-            point = entry.get(key) if isinstance(entry, dict) else None
-            if not isinstance(point, dict) or not point:
-                cov.problems.append(
-                    f"{path}.{key}: no witness point for the attained range (a result written before"
-                    " attained ends were claimed: write it again)"
-                )
-                continue
-            # (y, t: calibrated_claims refuses a value outside the analysis box)
-            stray = sorted(set(point) - set(tols) - {"y", "t"})
-            if stray:
-                # a witness is a part of the declared box: it may set only what the box varies
-                cov.problems.append(f"{path}.{key} sets {stray}: not declared tolerances nor y, t")
+    # (y, t: calibrated_claims refuses a value outside the analysis box)
+    cov.problems += witness_problems(entries, tols, ("y", "t"))
     cov.statement.append(
         "the attained (inner) ends of the error and of the calibrated values: each at its witness point"
         " (argmin, argmax), a part of the declared box"

@@ -1641,7 +1641,7 @@ def dynamics_coverage(env: Any) -> Any:
     attained (inner) ranges (values at points the analysis found and does not store),
     the run times.
     """
-    from .results import Coverage, ResultError
+    from .results import Coverage, ResultError, witness_problems
 
     cov = Coverage()
     p, where = env.payload, f"{env.where}.payload"
@@ -1676,18 +1676,7 @@ def dynamics_coverage(env: Any) -> Any:
     for name, (lo, hi) in inner_modal.items():
         if not outer_modal[name][0] <= lo <= hi <= outer_modal[name][1]:
             cov.problems.append(f"payload.modal.{name}: the attained range is not inside the guaranteed one")
-        for key in ("argmin", "argmax"):
-            point = modal[name].get(key)
-            if not isinstance(point, dict) or not point:
-                cov.problems.append(
-                    f"payload.modal.{name}.{key}: no witness point for the attained range (a result written"
-                    " before attained ends were claimed: write it again)"
-                )
-                continue
-            stray = sorted(set(point) - set(env.tolerances))
-            if stray:
-                # a witness is a part of the declared box: it may set only the declared tolerances
-                cov.problems.append(f"payload.modal.{name}.{key} sets {stray}: not declared tolerances")
+        cov.problems += witness_problems([(f"payload.modal.{name}", modal[name])], env.tolerances)
     for name, a in arrays.items():
         cells, outer, inner = a["cells"], a["outer"], a["inner"]
         if name in want and cells.shape[0] != want[name]:

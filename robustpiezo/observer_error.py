@@ -584,7 +584,7 @@ def observer_coverage(env: Any) -> Any:
     enclosures, run statistics.
     """
     from .physics.observer import Observer
-    from .results import Coverage, ResultError, exact_value
+    from .results import Coverage, ResultError, exact_value, witness_problems
 
     cov = Coverage()
     p, where = env.payload, f"{env.where}.payload"
@@ -676,20 +676,8 @@ def observer_coverage(env: Any) -> Any:
     entries = [(f"payload.headline.{name}", headline[name]) for name in headline]
     entries += [(f"payload.{k}", p.get(k)) for k in ("force_bias_m", "leakage_gap_m")]
     entries += [(f"payload.envelope[{i}]", slab) for i, slab in enumerate(p["envelope"])]
-    for path, entry in entries:
-        for key in ("argmin", "argmax"):
-            point = entry.get(key) if isinstance(entry, dict) else None
-            if not isinstance(point, dict) or not point:
-                cov.problems.append(
-                    f"{path}.{key}: no witness point for the attained range (a result written before"
-                    " attained ends were claimed: write it again)"
-                )
-                continue
-            # (t, y, F: observer_claims refuses a value outside the claim's box)
-            stray = sorted(set(point) - set(env.tolerances) - {"t", "y", "F"})
-            if stray:
-                # a witness is a part of the declared box: it may set only what the box varies
-                cov.problems.append(f"{path}.{key} sets {stray}: not declared tolerances nor t, y, F")
+    # (t, y, F: observer_claims refuses a value outside the claim's box)
+    cov.problems += witness_problems(entries, env.tolerances, ("t", "y", "F"))
     cov.statement.append(
         "the attained (inner) ends of the headline, the force bias, the leakage gap and every envelope slab:"
         " each at its witness point (argmin, argmax), a part of the declared box (at a t of the slab)"

@@ -150,7 +150,7 @@ import os
 import re
 import stat
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
@@ -353,6 +353,32 @@ def verify_hint(path: str | os.PathLike[str]) -> str:
     """``(check it with: robustpiezo verify PATH)``: what a command prints after the result
     file it wrote (the one wording, for every command)."""
     return f"(check it with: robustpiezo verify {os.fspath(path)})"
+
+
+def witness_problems(
+    entries: Iterable[tuple[str, Any]], tolerances: Iterable[str], inputs: Sequence[str] = ()
+) -> list[str]:
+    """What is wrong with the witness points of ``entries`` (``(path, entry)`` pairs of a
+    payload whose ``entry["argmin"]``/``entry["argmax"]`` are the points where the
+    attained ends are claimed), for a result's coverage check: a missing point, or one
+    that sets a name other than the declared ``tolerances`` and the analysis ``inputs``
+    (a witness is a part of the declared box: it may set only what the box varies)."""
+    allowed = set(tolerances) | set(inputs)
+    nor = f" nor {', '.join(inputs)}" if inputs else ""
+    problems = []
+    for path, entry in entries:
+        for key in ("argmin", "argmax"):
+            point = entry.get(key) if isinstance(entry, dict) else None
+            if not isinstance(point, dict) or not point:
+                problems.append(
+                    f"{path}.{key}: no witness point for the attained range (a result written before"
+                    " attained ends were claimed: write it again)"
+                )
+                continue
+            stray = sorted(set(point) - allowed)
+            if stray:
+                problems.append(f"{path}.{key} sets {stray}: not declared tolerances{nor}")
+    return problems
 
 
 def _num(x: float, where: str) -> float | str:
