@@ -1568,11 +1568,14 @@ def run(args: argparse.Namespace) -> int:
         return run_spec(args, spec)
     if args.eps:
         overrides = {}
+        units = {v.name: PARAMETERS[v.targets()[0]].unit for v in spec.variables if v.targets()[0] in PARAMETERS}
         for item in args.eps:
             name, _, value = item.partition("=")
-            if name.strip() in overrides:  # which one was meant: refused, not the last taken
-                raise InputError(f"--eps {name.strip()}", inputs.shown(value), "SI unit", "given twice")
-            overrides[name.strip()] = inputs.finite_float(value, f"--eps {name.strip()}", "SI unit", positive=True)
+            name = name.strip()
+            unit = units.get(name, "SI unit")
+            if name in overrides:  # which one was meant: refused, not the last taken
+                raise InputError(f"--eps {name}", inputs.shown(value), unit, "given twice")
+            overrides[name] = inputs.finite_float(value, f"--eps {name}", unit, positive=True)
         names = {v.name for v in spec.variables}
         bad = set(overrides) - names
         if bad:

@@ -240,8 +240,10 @@ def test_eps_given_twice_is_refused_naming_it(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["design", "--eps", "L=1e-3", "--eps", "L=2e-3", "--json", "out.json"]) == 2
     err = capsys.readouterr().err
-    assert len(err.strip().splitlines()) == 1 and "--eps L" in err and "'2e-3'" in err and "twice" in err, err
+    assert len(err.strip().splitlines()) == 1 and "--eps L = '2e-3' m: given twice" in err, err  # L's unit
     assert list(tmp_path.iterdir()) == []
+    assert main(["design", "--eps", "h=-1"]) == 2  # h sets hah and hal: their unit
+    assert "--eps h = '-1' m: must be > 0" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("new", ['L = { rel = "0.10" }', 'hal = { abs = "2e-6" }'])
