@@ -8,6 +8,7 @@ same box arrays, in the same order (the driver merges the tasks by index).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -396,10 +397,12 @@ def test_dask_problem_lost_with_its_workers_is_recomputed(cluster, monkeypatch):
         first = runner.submit(0, 1).result(timeout=120)
         holders = list(cluster.who_has([ref])[ref.key])
         assert holders
-        cluster.restart_workers(holders)
+        with contextlib.suppress(Exception):  # killed, as by the OOM killer: no reply comes
+            cluster.run(os._exit, 1, workers=holders)
         assert runner.submit(0, 2).result(timeout=120) == (first[0], 2)
     finally:
         runner.close()
+        cluster.wait_for_workers(2, timeout=120)  # the nannies have restarted them, for the next tests
 
 
 def test_merge_holds_each_piece_once():
