@@ -631,15 +631,22 @@ def _parse_int(text: str) -> int | _HugeInt:
     return int(text) if len(text) <= 40 else _HugeInt(text)
 
 
-def _parse_float(path: Any, raw: bytes, text: str) -> float:
-    # float() reads 1e400 as inf and 1e-400 as 0.0: a stored number no float holds would
-    # be read as another one (a claim "q <= -1e-400" checked as "q <= 0"), so it is refused
-    x = float(text)
+def float_literal_misread(text: str, x: float) -> str | None:
+    """Why the JSON float literal ``text``, read by ``float`` as ``x``, is not the number it
+    writes, or None: ``float`` reads 1e400 as inf and 1e-400 as 0.0, so a stored number no
+    float holds would be read as another one (a claim "q <= -1e-400" checked as "q <= 0")."""
     if math.isinf(x):
-        why = 'overflows a float (use "inf" or an exact decimal string)'
-    elif x == 0.0 and any(c in "123456789" for c in text.lower().split("e")[0]):
-        why = "underflows to 0 (use an exact decimal string)"
-    else:
+        return 'overflows a float (use "inf" or an exact decimal string)'
+    if x == 0.0 and any(c in "123456789" for c in text.lower().split("e")[0]):
+        return "underflows to 0 (use an exact decimal string)"
+    return None
+
+
+def _parse_float(path: Any, raw: bytes, text: str) -> float:
+    # a literal float_literal_misread names is refused, never read as another number
+    x = float(text)
+    why = float_literal_misread(text, x)
+    if why is None:
         return x
     # where it is (the parser does not say): its first occurrence, and the key before it
     at = max(raw.find(text.encode()), 0)

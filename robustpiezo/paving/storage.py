@@ -623,8 +623,10 @@ _EXTREME = re.compile(rb"[eE][+-]?\d{3}|0{300}")
 def _streamed_float(text: str) -> float:
     """``parse_float`` of the streamed envelope: a literal no float holds (1e400, 1e-400) is
     left to the whole-text reader, which refuses it naming it."""
+    from ..results import float_literal_misread
+
     x = float(text)
-    if math.isinf(x) or (x == 0.0 and any(c in "123456789" for c in text.lower().split("e")[0])):
+    if float_literal_misread(text, x) is not None:
         raise _NotStreamedError
     return x
 
